@@ -1,0 +1,42 @@
+//! The command-line interface: `check`, `eval`, `run`, `serve`. Each subcommand lives in its
+//! own file with its own `Args` struct and a `run(args) -> ExitCode` function.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod check;
+pub mod eval;
+pub mod run;
+pub mod serve;
+
+/// Human reasons-based supervision of an automated vehicle.
+#[derive(Debug, Parser)]
+#[command(name = "reasonable", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Check stakeholder files: print every diagnostic, exit 1 on any error.
+    Check(check::Args),
+    /// Score a recorded trace of signals with stakeholder files, step by step.
+    Eval(eval::Args),
+    /// Run a scenario in the closed loop (simulator, planner, MPC, supervisor).
+    Run(run::Args),
+    /// Serve the HTTP API and the dashboard.
+    Serve(serve::Args),
+}
+
+/// Parses the command line and runs the chosen subcommand.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check(args) => check::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Serve(args) => serve::run(args),
+    }
+}

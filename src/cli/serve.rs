@@ -1,0 +1,11 @@
+//! `reasonable serve` (lands with its layer).
+
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> ExitCode {
+    eprintln!("reasonable serve: not available in this build yet");
+    ExitCode::from(2)
+}

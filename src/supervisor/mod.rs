@@ -1,0 +1,1 @@
+//! (placeholder until this layer lands; see ARCHITECTURE.md)

@@ -135,3 +135,95 @@ mod tests {
         assert!((b.distance_to(Point::new(4.0, 5.0)) - 5.0).abs() < 1e-12);
     }
 }
+
+/// Whether two convex polygons (corners in order, either winding) overlap, by the separating
+/// axis theorem. Touching counts as overlap.
+pub fn convex_polygons_overlap(a: &[Point], b: &[Point]) -> bool {
+    fn separated_along_edges_of(p: &[Point], a: &[Point], b: &[Point]) -> bool {
+        (0..p.len()).any(|i| {
+            let edge = p[(i + 1) % p.len()] - p[i];
+            let axis = Vec2::new(-edge.y, edge.x);
+            let project = |poly: &[Point]| {
+                poly.iter()
+                    .map(|q| axis.dot(&q.coords))
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                        (lo.min(x), hi.max(x))
+                    })
+            };
+            let (a_lo, a_hi) = project(a);
+            let (b_lo, b_hi) = project(b);
+            a_hi < b_lo || b_hi < a_lo
+        })
+    }
+    !(separated_along_edges_of(a, a, b) || separated_along_edges_of(b, a, b))
+}
+
+/// Distance from a point to a convex polygon (0 inside), m.
+pub fn distance_to_convex_polygon(p: Point, poly: &[Point]) -> f64 {
+    let n = poly.len();
+    let mut inside = true;
+    let mut sign = 0.0;
+    let mut best = f64::INFINITY;
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        let ab = b - a;
+        let ap = p - a;
+        let cross = ab.x * ap.y - ab.y * ap.x;
+        if cross != 0.0 {
+            if sign == 0.0 {
+                sign = cross.signum();
+            } else if cross.signum() != sign {
+                inside = false;
+            }
+        }
+        let t = (ap.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        best = best.min((a + ab * t - p).norm());
+    }
+    if inside { 0.0 } else { best }
+}
+
+#[cfg(test)]
+mod polygon_tests {
+    use super::*;
+
+    fn square(cx: f64, cy: f64, half: f64) -> [Point; 4] {
+        [
+            Point::new(cx - half, cy - half),
+            Point::new(cx + half, cy - half),
+            Point::new(cx + half, cy + half),
+            Point::new(cx - half, cy + half),
+        ]
+    }
+
+    #[test]
+    fn overlap_by_separating_axes() {
+        assert!(convex_polygons_overlap(
+            &square(0.0, 0.0, 1.0),
+            &square(1.5, 0.0, 1.0)
+        ));
+        assert!(!convex_polygons_overlap(
+            &square(0.0, 0.0, 1.0),
+            &square(2.5, 0.0, 1.0)
+        ));
+        // A diamond whose corner points into the square's corner gap: separated along its own
+        // edge normal only.
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let diamond = [
+            Point::new(2.0 + 1.2, 2.0),
+            Point::new(2.0, 2.0 + 1.2),
+            Point::new(2.0 - 1.2 * r * r * 2.0, 2.0),
+            Point::new(2.0, 2.0 - 1.2),
+        ];
+        assert!(!convex_polygons_overlap(&square(0.0, 0.0, 1.0), &diamond));
+    }
+
+    #[test]
+    fn point_polygon_distance() {
+        let sq = square(0.0, 0.0, 1.0);
+        assert_eq!(distance_to_convex_polygon(Point::new(0.2, -0.3), &sq), 0.0);
+        assert!((distance_to_convex_polygon(Point::new(3.0, 0.0), &sq) - 2.0).abs() < 1e-12);
+        let d = distance_to_convex_polygon(Point::new(2.0, 2.0), &sq);
+        assert!((d - 2f64.sqrt()).abs() < 1e-12);
+    }
+}

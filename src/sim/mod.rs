@@ -1,1 +1,3 @@
 //! (placeholder until this layer lands; see ARCHITECTURE.md)
+
+pub mod vehicle;

@@ -2,4 +2,5 @@
 //! fixed-step integration. Knows nothing of planning, control, reasons or HTTP.
 
 pub mod road;
+pub mod vehicle;
 pub mod vru;

@@ -1,1 +1,4 @@
-//! (placeholder until this layer lands; see ARCHITECTURE.md)
+//! The supervisor: signals from the world -> evaluate every stakeholder -> trigger -> replan
+//! -> record explanations. Synchronous, deterministic, no I/O, no clock.
+
+pub mod trigger;

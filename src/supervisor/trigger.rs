@@ -22,7 +22,10 @@ pub struct ReplanPolicy {
 
 impl Default for ReplanPolicy {
     fn default() -> Self {
-        Self { min_interval_s: 2.0, max_replans: 10 }
+        Self {
+            min_interval_s: 2.0,
+            max_replans: 10,
+        }
     }
 }
 
@@ -70,7 +73,12 @@ pub struct Trigger {
 
 impl Trigger {
     pub fn new(policy: ReplanPolicy) -> Self {
-        Self { policy, armed: true, last_replan_t_s: None, replans: 0 }
+        Self {
+            policy,
+            armed: true,
+            last_replan_t_s: None,
+            replans: 0,
+        }
     }
 
     pub fn is_armed(&self) -> bool {
@@ -82,7 +90,11 @@ impl Trigger {
     }
 
     /// Decides for the step at `t_s` given every stakeholder's `(score, threshold)`.
-    pub fn update(&mut self, t_s: f64, scores_and_thresholds: impl Iterator<Item = (f64, f64)>) -> Decision {
+    pub fn update(
+        &mut self,
+        t_s: f64,
+        scores_and_thresholds: impl Iterator<Item = (f64, f64)>,
+    ) -> Decision {
         let mut any_below = false;
         for (score, threshold) in scores_and_thresholds {
             // NaN counts as misaligned: a score that cannot be computed is not "fine".
@@ -95,14 +107,20 @@ impl Trigger {
             return Decision::Aligned;
         }
         if !self.armed {
-            return Decision::Held { because: HeldBack::Disarmed };
+            return Decision::Held {
+                because: HeldBack::Disarmed,
+            };
         }
         if self.replans >= self.policy.max_replans {
-            return Decision::Held { because: HeldBack::MaxReplans };
+            return Decision::Held {
+                because: HeldBack::MaxReplans,
+            };
         }
         if let Some(last) = self.last_replan_t_s {
             if t_s - last < self.policy.min_interval_s {
-                return Decision::Held { because: HeldBack::TooSoon };
+                return Decision::Held {
+                    because: HeldBack::TooSoon,
+                };
             }
         }
         self.armed = false;
@@ -122,40 +140,66 @@ mod tests {
 
     #[test]
     fn fires_once_then_rearms_only_when_every_score_recovers() {
-        let mut trigger = Trigger::new(ReplanPolicy { min_interval_s: 0.0, max_replans: 10 });
-        assert_eq!(decide(&mut trigger, 0.0, &[1.0, 0.9, 0.7]), Decision::Aligned);
-        assert_eq!(decide(&mut trigger, 0.1, &[1.0, 0.9, 0.69]), Decision::Replan);
+        let mut trigger = Trigger::new(ReplanPolicy {
+            min_interval_s: 0.0,
+            max_replans: 10,
+        });
+        assert_eq!(
+            decide(&mut trigger, 0.0, &[1.0, 0.9, 0.7]),
+            Decision::Aligned
+        );
+        assert_eq!(
+            decide(&mut trigger, 0.1, &[1.0, 0.9, 0.69]),
+            Decision::Replan
+        );
         assert!(!trigger.is_armed());
         // Still below, and another stakeholder drops too: no second replan.
         assert_eq!(
             decide(&mut trigger, 0.2, &[0.5, 0.9, 0.69]),
-            Decision::Held { because: HeldBack::Disarmed }
+            Decision::Held {
+                because: HeldBack::Disarmed
+            }
         );
         // One recovers but another is still below: still disarmed.
         assert_eq!(
             decide(&mut trigger, 0.3, &[0.5, 0.9, 1.0]),
-            Decision::Held { because: HeldBack::Disarmed }
+            Decision::Held {
+                because: HeldBack::Disarmed
+            }
         );
-        assert_eq!(decide(&mut trigger, 0.4, &[0.7, 0.9, 1.0]), Decision::Aligned);
+        assert_eq!(
+            decide(&mut trigger, 0.4, &[0.7, 0.9, 1.0]),
+            Decision::Aligned
+        );
         assert!(trigger.is_armed());
-        assert_eq!(decide(&mut trigger, 0.5, &[0.1, 1.0, 1.0]), Decision::Replan);
+        assert_eq!(
+            decide(&mut trigger, 0.5, &[0.1, 1.0, 1.0]),
+            Decision::Replan
+        );
         assert_eq!(trigger.replans(), 2);
     }
 
     #[test]
     fn minimum_interval_and_budget_hold_replans_back() {
-        let mut trigger = Trigger::new(ReplanPolicy { min_interval_s: 2.0, max_replans: 2 });
+        let mut trigger = Trigger::new(ReplanPolicy {
+            min_interval_s: 2.0,
+            max_replans: 2,
+        });
         assert_eq!(decide(&mut trigger, 1.0, &[0.1]), Decision::Replan);
         assert_eq!(decide(&mut trigger, 1.1, &[1.0]), Decision::Aligned);
         assert_eq!(
             decide(&mut trigger, 2.9, &[0.1]),
-            Decision::Held { because: HeldBack::TooSoon }
+            Decision::Held {
+                because: HeldBack::TooSoon
+            }
         );
         assert_eq!(decide(&mut trigger, 3.0, &[0.1]), Decision::Replan);
         assert_eq!(decide(&mut trigger, 3.1, &[1.0]), Decision::Aligned);
         assert_eq!(
             decide(&mut trigger, 9.0, &[0.1]),
-            Decision::Held { because: HeldBack::MaxReplans }
+            Decision::Held {
+                because: HeldBack::MaxReplans
+            }
         );
     }
 

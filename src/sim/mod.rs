@@ -4,3 +4,4 @@
 pub mod road;
 pub mod vehicle;
 pub mod vru;
+pub mod world;

@@ -1,4 +1,5 @@
 //! The supervisor: signals from the world -> evaluate every stakeholder -> trigger -> replan
 //! -> record explanations. Synchronous, deterministic, no I/O, no clock.
 
+pub mod signals;
 pub mod trigger;

@@ -1,5 +1,6 @@
 //! The supervisor: signals from the world -> evaluate every stakeholder -> trigger -> replan
 //! -> record explanations. Synchronous, deterministic, no I/O, no clock.
 
+pub mod records;
 pub mod signals;
 pub mod trigger;

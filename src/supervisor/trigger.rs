@@ -39,7 +39,7 @@ impl ReplanPolicy {
 }
 
 /// Why a step with a score below its threshold did not replan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HeldBack {
     /// Already replanned for this misalignment; waiting for every score to recover.
@@ -51,7 +51,7 @@ pub enum HeldBack {
 }
 
 /// The trigger's decision for one step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "decision")]
 pub enum Decision {
     /// Every score is at or above its threshold.

@@ -1,1 +1,9 @@
-//! (placeholder until this layer lands; see ARCHITECTURE.md)
+//! Control: the MPC tracker that turns a reference path into steering and acceleration.
+//!
+//! [`mpc`] is the paper's linear time-varying MPC solved by Clarabel; [`qp_pattern`] keeps the
+//! QP's sparsity fixed so that Clarabel's data can be updated in place every step.
+
+pub mod mpc;
+mod qp_pattern;
+
+pub use mpc::{Mpc, MpcOutcome, MpcSettings, MpcStatus, MpcWeights, ReferencePoint};

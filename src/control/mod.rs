@@ -4,7 +4,7 @@
 //! QP's sparsity fixed so that Clarabel's data can be updated in place every step.
 
 pub mod mpc;
-pub mod reference;
 mod qp_pattern;
+pub mod reference;
 
 pub use mpc::{Mpc, MpcOutcome, MpcSettings, MpcStatus, MpcWeights, ReferencePoint};

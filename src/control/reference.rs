@@ -40,7 +40,11 @@ pub struct SpeedProfileSettings {
 
 impl Default for SpeedProfileSettings {
     fn default() -> Self {
-        Self { cruise_speed_kmh: 30.0, accel_mps2: 2.0, decel_mps2: 3.0 }
+        Self {
+            cruise_speed_kmh: 30.0,
+            accel_mps2: 2.0,
+            decel_mps2: 3.0,
+        }
     }
 }
 
@@ -87,7 +91,12 @@ impl FollowingSettings {
     pub fn validate(&self) -> Result<(), Vec<SettingError>> {
         let mut v = Validator::new();
         v.check_range("lookahead_s", self.lookahead_s, 0.0, 30.0);
-        v.check_range("longitudinal_margin_m", self.longitudinal_margin_m, 0.0, 50.0);
+        v.check_range(
+            "longitudinal_margin_m",
+            self.longitudinal_margin_m,
+            0.0,
+            50.0,
+        );
         v.check_range("lateral_margin_m", self.lateral_margin_m, 0.0, 10.0);
         v.check_range("cut_margin_m", self.cut_margin_m, 0.0, 50.0);
         v.finish()
@@ -100,6 +109,11 @@ pub struct VruView {
     pub state: VruState,
     pub width_m: f64,
     pub length_m: f64,
+    /// The path was planned around the VRU's predicted occupancy (after a replan). Then the
+    /// check uses the bare box, as the planner did, and the following margins do not apply:
+    /// they keep the ego back on a path that ignores the VRU, and would otherwise stop a
+    /// planned pass alongside the VRU.
+    pub planned_around: bool,
 }
 
 /// What the builder did this step (recorded per step).
@@ -135,11 +149,20 @@ impl ReferenceBuilder {
         speed_max_mps: f64,
     ) -> Result<Self, Vec<SettingError>> {
         let mut v = Validator::new();
-        v.extend_prefixed("speed_profile", profile.validate().err().unwrap_or_default());
+        v.extend_prefixed(
+            "speed_profile",
+            profile.validate().err().unwrap_or_default(),
+        );
         v.extend_prefixed("following", following.validate().err().unwrap_or_default());
         v.finish()?;
         let cruise_mps = kmh_to_mps(profile.cruise_speed_kmh).min(speed_max_mps);
-        Ok(Self { profile, following, cruise_mps, progress_hint_m: None, latched_stop_m: None })
+        Ok(Self {
+            profile,
+            following,
+            cruise_mps,
+            progress_hint_m: None,
+            latched_stop_m: None,
+        })
     }
 
     /// Forgets progress and the stop latch (after a new path).
@@ -165,7 +188,9 @@ impl ReferenceBuilder {
         let path_end_m = path.length_m();
 
         let conflict = match vru {
-            Some(vru) if self.following.enabled => self.first_conflict(path, s0, v0, model, vru, dt_s),
+            Some(vru) if self.following.enabled => {
+                self.first_conflict(path, s0, v0, model, vru, dt_s)
+            }
             _ => None,
         };
         match conflict {
@@ -175,17 +200,28 @@ impl ReferenceBuilder {
             }
             None => self.latched_stop_m = None,
         }
-        let stop_at_m = self.latched_stop_m.map_or(path_end_m, |s| s.min(path_end_m));
+        let stop_at_m = self
+            .latched_stop_m
+            .map_or(path_end_m, |s| s.min(path_end_m));
 
         let (mut s, mut v) = (s0, v0);
         for point in out.iter_mut() {
             v = self.next_speed(v, stop_at_m - s, dt_s);
-            s = if s < stop_at_m { (s + v * dt_s).min(stop_at_m) } else { s };
+            s = if s < stop_at_m {
+                (s + v * dt_s).min(stop_at_m)
+            } else {
+                s
+            };
             if s >= stop_at_m {
                 v = 0.0;
             }
             let p = path.sample_at(s);
-            *point = ReferencePoint { x_m: p.x_m, y_m: p.y_m, heading_rad: p.heading_rad, speed_mps: v };
+            *point = ReferencePoint {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                speed_mps: v,
+            };
         }
         ReferenceInfo {
             progress_m: s0,
@@ -200,7 +236,9 @@ impl ReferenceBuilder {
     /// stopping within `room_m` at the planned deceleration.
     fn next_speed(&self, v_mps: f64, room_m: f64, dt_s: f64) -> f64 {
         let stoppable = (2.0 * self.profile.decel_mps2 * room_m.max(0.0)).sqrt();
-        (v_mps + self.profile.accel_mps2 * dt_s).min(self.cruise_mps).min(stoppable)
+        (v_mps + self.profile.accel_mps2 * dt_s)
+            .min(self.cruise_mps)
+            .min(stoppable)
     }
 
     /// The first time step of the nominal (uncut) profile at which the ego would be in
@@ -222,11 +260,17 @@ impl ReferenceBuilder {
             s = (s + v * dt_s).min(path_end_m);
             let t_ahead_s = k as f64 * dt_s;
             let p = path.sample_at(s);
-            let ego = VehicleState { x_m: p.x_m, y_m: p.y_m, heading_rad: p.heading_rad, speed_mps: v };
+            let ego = VehicleState {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                speed_mps: v,
+            };
             let vru_then = vru.state.predicted(t_ahead_s);
             // Only a VRU ahead of the ego is one it could run into; one beside or behind is
             // left to the planner.
-            let ahead_m = (vru_then.pose.position() - ego.pose().position()).dot(&ego.pose().forward());
+            let ahead_m =
+                (vru_then.pose.position() - ego.pose().position()).dot(&ego.pose().forward());
             if ahead_m <= 0.0 {
                 continue;
             }
@@ -244,12 +288,18 @@ impl ReferenceBuilder {
     }
 }
 
-/// The VRU's box at `state`, grown by the following margins.
+/// The VRU's box at `state`, grown by the following margins unless the path was planned
+/// around it.
 fn grown_box(state: &VruState, vru: &VruView, following: &FollowingSettings) -> [Point; 4] {
     let p = &state.pose;
-    let half_w = vru.width_m / 2.0 + following.lateral_margin_m;
-    let back = -following.longitudinal_margin_m;
-    let front = vru.length_m + following.longitudinal_margin_m;
+    let (lateral_m, longitudinal_m) = if vru.planned_around {
+        (0.0, 0.0)
+    } else {
+        (following.lateral_margin_m, following.longitudinal_margin_m)
+    };
+    let half_w = vru.width_m / 2.0 + lateral_m;
+    let back = -longitudinal_m;
+    let front = vru.length_m + longitudinal_m;
     [
         p.pos_in_world(back, -half_w),
         p.pos_in_world(front, -half_w),

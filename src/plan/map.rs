@@ -71,7 +71,12 @@ impl PlanningMap {
             self.drivable_min_x_m,
             self.drivable_max_x_m,
         );
-        check_interval(&mut v, "search_min_y_m", self.search_min_y_m, self.search_max_y_m);
+        check_interval(
+            &mut v,
+            "search_min_y_m",
+            self.search_min_y_m,
+            self.search_max_y_m,
+        );
         for (i, b) in self.non_drivable.iter().enumerate() {
             check_box(&mut v, &format!("non_drivable[{i}]"), b);
         }
@@ -87,11 +92,19 @@ pub const MAX_COORDINATE_M: f64 = 1.0e5;
 
 fn check_interval(v: &mut Validator, key: &str, min: f64, max: f64) {
     v.check_range(key, min, -MAX_COORDINATE_M, MAX_COORDINATE_M);
-    v.check_range(&key.replace("min", "max"), max, -MAX_COORDINATE_M, MAX_COORDINATE_M);
+    v.check_range(
+        &key.replace("min", "max"),
+        max,
+        -MAX_COORDINATE_M,
+        MAX_COORDINATE_M,
+    );
     if min.is_finite() && max.is_finite() && min >= max {
         v.push(
-            SettingError::new(key, format!("{min} is not below {}", key.replace("min", "max")))
-                .with_allowed("min < max"),
+            SettingError::new(
+                key,
+                format!("{min} is not below {}", key.replace("min", "max")),
+            )
+            .with_allowed("min < max"),
         );
     }
 }

@@ -340,11 +340,7 @@ impl Planner {
     /// after the first contributes its spacing; smoothness from the heading changes), with
     /// `start_speed_mps` and `timing` placing moving obstacles. `None` if a sample collides
     /// or, with w4 = inf, intrudes into a traffic-rule region.
-    pub fn evaluate_path(
-        &self,
-        path: &Path,
-        req: &PlanRequest,
-    ) -> Option<CostBreakdown> {
+    pub fn evaluate_path(&self, path: &Path, req: &PlanRequest) -> Option<CostBreakdown> {
         let mut terms = Terms::default();
         let points = path.points();
         for pair in points.windows(2) {
@@ -453,7 +449,10 @@ impl Planner {
             req.start.y_m,
             wrap_angle(req.start.heading_rad),
         );
-        if !self.check_pose(req.map, req.obstacles, &start, 0.0).is_free() {
+        if !self
+            .check_pose(req.map, req.obstacles, &start, 0.0)
+            .is_free()
+        {
             return done(PlanStatus::StartBlocked, None, None, stats);
         }
         let (sin, cos) = start.heading_rad.sin_cos();
@@ -671,10 +670,9 @@ impl Planner {
         }
         self.chain.reverse();
         let root = self.nodes[self.chain[0] as usize];
-        let first_curvature = self
-            .chain
-            .get(1)
-            .map_or(0.0, |&c| self.primitives[self.nodes[c as usize].primitive as usize].curvature_per_m);
+        let first_curvature = self.chain.get(1).map_or(0.0, |&c| {
+            self.primitives[self.nodes[c as usize].primitive as usize].curvature_per_m
+        });
         let mut points = vec![PathPoint {
             x_m: root.x_m,
             y_m: root.y_m,

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::geom::{Aabb, Point, Pose, convex_polygons_overlap, kmh_to_mps};
 use crate::settings::{SettingError, Validator};
 use crate::sim::road::Road;
-use crate::sim::vehicle::{BicycleModel, Input, Saturation, VehicleState};
+use crate::sim::vehicle::{
+    BicycleModel, Input, Saturation, VehicleLimits, VehicleParams, VehicleState,
+};
 use crate::sim::vru::{VruSettings, VruState};
 
 /// The goal: a pose and the region around it where the run may end.
@@ -96,41 +98,47 @@ impl GoalSettings {
     }
 }
 
-/// The ego's initial state.
+/// The ego: its initial state, its geometry and its limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct EgoStart {
-    /// Reference point (rear axle), m.
+pub struct EgoSettings {
+    /// Initial reference point (rear axle), m.
     pub x_m: f64,
     pub y_m: f64,
-    /// Heading, degrees (90 = along +y).
+    /// Initial heading, degrees (90 = along +y).
     pub heading_deg: f64,
-    /// Speed, km/h. Paper: 5.
+    /// Initial speed, km/h. Paper: 5.
     pub speed_kmh: f64,
+    pub vehicle: VehicleParams,
+    pub limits: VehicleLimits,
 }
 
-impl Default for EgoStart {
+impl Default for EgoSettings {
     fn default() -> Self {
         Self {
             x_m: 2.0,
             y_m: -22.0,
             heading_deg: 90.0,
             speed_kmh: 5.0,
+            vehicle: VehicleParams::default(),
+            limits: VehicleLimits::default(),
         }
     }
 }
 
-impl EgoStart {
+impl EgoSettings {
     pub fn validate(&self) -> Result<(), Vec<SettingError>> {
         let mut v = Validator::new();
         v.check_range("x_m", self.x_m, -1e5, 1e5);
         v.check_range("y_m", self.y_m, -1e5, 1e5);
         v.check_range("heading_deg", self.heading_deg, -360.0, 360.0);
         v.check_range("speed_kmh", self.speed_kmh, -50.0, 200.0);
+        v.extend_prefixed("vehicle", self.vehicle.validate().err().unwrap_or_default());
+        v.extend_prefixed("limits", self.limits.validate().err().unwrap_or_default());
         v.finish()
     }
 
-    pub fn state(&self) -> VehicleState {
+    pub fn initial_state(&self) -> VehicleState {
         VehicleState {
             x_m: self.x_m,
             y_m: self.y_m,
@@ -219,7 +227,6 @@ impl World {
 mod tests {
     use super::*;
     use crate::sim::road::RoadSettings;
-    use crate::sim::vehicle::{VehicleLimits, VehicleParams};
 
     fn paper_world() -> World {
         let model = BicycleModel::new(VehicleParams::default(), VehicleLimits::default())
@@ -227,7 +234,7 @@ mod tests {
         World::new(
             Road::new(RoadSettings::default()),
             model,
-            EgoStart::default().state(),
+            EgoSettings::default().initial_state(),
             &VruSettings::default(),
             0.1,
         )

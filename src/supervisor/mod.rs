@@ -2,5 +2,6 @@
 //! -> record explanations. Synchronous, deterministic, no I/O, no clock.
 
 pub mod records;
+pub mod scenario;
 pub mod signals;
 pub mod trigger;

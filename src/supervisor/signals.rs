@@ -93,7 +93,7 @@ mod tests {
     use crate::sim::road::{Road, RoadSettings};
     use crate::sim::vehicle::{BicycleModel, VehicleLimits, VehicleParams};
     use crate::sim::vru::VruSettings;
-    use crate::sim::world::EgoStart;
+    use crate::sim::world::EgoSettings;
 
     fn paper_world() -> World {
         let model = BicycleModel::new(VehicleParams::default(), VehicleLimits::default())
@@ -101,7 +101,7 @@ mod tests {
         World::new(
             Road::new(RoadSettings::default()),
             model,
-            EgoStart::default().state(),
+            EgoSettings::default().initial_state(),
             &VruSettings::default(),
             0.1,
         )

@@ -1,0 +1,230 @@
+//! Scenario files (TOML): the whole experiment in one document — road, ego, VRU, goal, time,
+//! planner, tracker and supervision settings. Every section and key has a documented
+//! default (the paper's experiment), so a file states only what it changes; the committed
+//! `scenarios/cyclist_overtake.toml` states every number anyway.
+//!
+//! Parsing reports every problem at once as [`Diagnostic`]s (the DSL's type, so the CLI and
+//! the server show scenario and stakeholder errors alike): a TOML syntax error or an unknown
+//! key with its line and column, and every out-of-range value with its dotted key, what is
+//! wrong and what is allowed, pointed at the value in the file.
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::MpcSettings;
+use crate::control::reference::{FollowingSettings, SpeedProfileSettings};
+use crate::geom::Aabb;
+use crate::plan::{GoalRegion, PlannerSettings, PlanningMap, VehicleShape};
+use crate::settings::{SettingError, Validator};
+use crate::sim::road::{Road, RoadSettings};
+use crate::sim::vehicle::VehicleParams;
+use crate::sim::vru::VruSettings;
+use crate::sim::world::{EgoSettings, GoalSettings};
+use crate::supervisor::trigger::ReplanPolicy;
+
+/// Name and purpose of the scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioInfo {
+    pub name: String,
+    pub description: String,
+}
+
+impl Default for ScenarioInfo {
+    fn default() -> Self {
+        Self {
+            name: "unnamed".to_owned(),
+            description: String::new(),
+        }
+    }
+}
+
+/// Simulation time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSettings {
+    /// Control and simulation step, s. Paper: 0.1.
+    pub dt_s: f64,
+    /// The run stops (end reason `time_limit`) at this simulated time, s.
+    pub limit_s: f64,
+}
+
+impl Default for TimeSettings {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.1,
+            limit_s: 60.0,
+        }
+    }
+}
+
+impl TimeSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_range("dt_s", self.dt_s, 0.001, 1.0);
+        v.check_range("limit_s", self.limit_s, 0.1, 3600.0);
+        v.finish()
+    }
+
+    /// The number of steps the time limit allows.
+    pub fn max_steps(&self) -> u64 {
+        (self.limit_s / self.dt_s).round() as u64
+    }
+}
+
+/// The human reasons-based supervision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionSettings {
+    /// Whether a score below its threshold triggers a replan. Off = the paper's baseline
+    /// controller (scores are still evaluated and recorded). `reasonable run --baseline`
+    /// turns it off whatever the file says.
+    pub enabled: bool,
+    /// Stakeholder files, relative to the scenario file.
+    pub stakeholders: Vec<String>,
+    /// On a replan the VRU's predicted occupancy becomes an obstacle for the planner.
+    pub vru_obstacle_on_replan: bool,
+    /// Anti-thrashing policy.
+    pub policy: ReplanPolicy,
+}
+
+impl Default for SupervisionSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            stakeholders: vec![
+                "../stakeholders/policymaker.reasons".to_owned(),
+                "../stakeholders/cyclist.reasons".to_owned(),
+                "../stakeholders/driver.reasons".to_owned(),
+            ],
+            vru_obstacle_on_replan: true,
+            policy: ReplanPolicy::default(),
+        }
+    }
+}
+
+/// A whole scenario. `Scenario::default()` is the paper's experiment.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub scenario: ScenarioInfo,
+    pub time: TimeSettings,
+    pub road: RoadSettings,
+    pub ego: EgoSettings,
+    pub vru: VruSettings,
+    pub goal: GoalSettings,
+    pub planner: PlannerSettings,
+    pub speed_profile: SpeedProfileSettings,
+    pub following: FollowingSettings,
+    pub mpc: MpcSettings,
+    pub supervision: SupervisionSettings,
+}
+
+/// Diagnostic codes of scenario files (the DSL uses `E0xxx`).
+pub const CODE_SYNTAX: &str = "S0001";
+pub const CODE_SCHEMA: &str = "S0002";
+pub const CODE_RANGE: &str = "S0003";
+
+impl Scenario {
+    /// Every invalid setting, with its dotted key (`mpc.weights.heading`).
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        let mut section = |name: &str, r: Result<(), Vec<SettingError>>| {
+            if let Err(errors) = r {
+                v.extend_prefixed(name, errors);
+            }
+        };
+        section("time", self.time.validate());
+        section("road", self.road.validate());
+        section("ego", self.ego.validate());
+        section("vru", self.vru.validate());
+        section("goal", self.goal.validate());
+        section("planner", self.planner.validate());
+        section("speed_profile", self.speed_profile.validate());
+        section("following", self.following.validate());
+        section("mpc", self.mpc.validate());
+        section("supervision.policy", self.supervision.policy.validate());
+        if self.ego.vehicle.reference_ahead_of_rear_axle_m != 0.0 {
+            // The planner's paths, the collision model and the signals are all defined at the
+            // rear axle (the paper's reference point).
+            v.push(
+                SettingError::new(
+                    "ego.vehicle.reference_ahead_of_rear_axle_m",
+                    "a scenario's reference point must be the rear axle",
+                )
+                .with_allowed("0"),
+            );
+        }
+        v.finish()
+    }
+
+    pub fn road(&self) -> Road {
+        Road::new(self.road.clone())
+    }
+
+    /// The planner's view of the road: drivable carriageway, pavements, the oncoming lanes as
+    /// the traffic-rule region, and search bounds covering the start, the road and the goal.
+    pub fn planning_map(&self) -> PlanningMap {
+        let road = self.road();
+        let (min_x, max_x) = road.drivable_x_m();
+        let (road_min_y, road_max_y) = road.y_range_m();
+        let goal = self.goal.region_bounds();
+        let margin_m = 10.0;
+        let min_y = road_min_y.min(self.ego.y_m).min(goal.min_y_m) - margin_m;
+        let max_y = road_max_y.max(self.ego.y_m).max(goal.max_y_m) + margin_m;
+        let clip = |b: Aabb| Aabb {
+            min_y_m: min_y,
+            max_y_m: max_y,
+            ..b
+        };
+        PlanningMap {
+            drivable_min_x_m: min_x,
+            drivable_max_x_m: max_x,
+            search_min_y_m: min_y,
+            search_max_y_m: max_y,
+            non_drivable: road.pavements().into_iter().map(clip).collect(),
+            traffic_rule_regions: vec![clip(road.oncoming_lanes())],
+        }
+    }
+
+    pub fn goal_region(&self) -> GoalRegion {
+        GoalRegion {
+            area: self.goal.region_bounds(),
+            heading_rad: self.goal.pose().heading_rad,
+            heading_tolerance_rad: self.goal.heading_tolerance_rad(),
+        }
+    }
+
+    /// The planner's view of the ego's geometry.
+    pub fn vehicle_shape(&self) -> VehicleShape {
+        vehicle_shape(&self.ego.vehicle)
+    }
+}
+
+fn vehicle_shape(p: &VehicleParams) -> VehicleShape {
+    VehicleShape {
+        wheelbase_m: p.wheelbase_m,
+        circle_offsets_m: p.collision_circle_offsets_m.clone(),
+        circle_radius_m: p.collision_circle_radius_m,
+        body_width_m: p.width_m,
+        body_length_m: p.length_m,
+        body_centre_ahead_m: p.body_centre_ahead_of_rear_axle_m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_file_is_the_paper_experiment() {
+        let s: Scenario = toml::from_str("").expect("defaults parse");
+        s.validate().expect("defaults are valid");
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.time.max_steps(), 600);
+        let map = s.planning_map();
+        assert_eq!((map.drivable_min_x_m, map.drivable_max_x_m), (-4.0, 4.0));
+        assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
+        let goal = s.goal_region();
+        assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+    }
+}

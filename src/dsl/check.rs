@@ -55,6 +55,7 @@ pub(crate) fn check_stakeholder(
 ) -> Option<IrStakeholder> {
     let errors_before = sink.out.iter().filter(|d| d.is_error()).count();
     let mut c = Checker {
+        errors_at_start: errors_before,
         vocab,
         sink,
         stakeholder: decl.name.name.clone(),
@@ -76,6 +77,8 @@ pub(crate) fn check_stakeholder(
 }
 
 struct Checker<'c, 's, 'a> {
+    /// Errors in the file before this stakeholder was checked.
+    errors_at_start: usize,
     vocab: &'c Vocabulary,
     sink: &'s mut DiagSink<'a>,
     stakeholder: String,
@@ -450,8 +453,13 @@ impl Checker<'_, '_, '_> {
         // Pass 6: the score.
         let (rule, weights) = self.score_line(score, &terms, decl);
 
-        // Pass 7: never-used declarations.
+        // Pass 7: never-used declarations (not worth saying while there are errors: the
+        // use may be in the part that failed).
+        let errors_now = self.sink.out.iter().filter(|d| d.is_error()).count();
         for (name, &(d, span)) in sorted_decls(&self.decls) {
+            if errors_now > self.errors_at_start {
+                break;
+            }
             if matches!(d, Decl::Term(_)) || self.used.contains(&d) {
                 continue;
             }

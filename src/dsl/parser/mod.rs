@@ -168,10 +168,21 @@ fn syntax_error(
             // the useful alternatives, so operators go last.
             names.sort_by_key(|n| matches!(*n, "an operator" | "a comparison" | "a unit"));
             let list = join_expected(&names);
-            (
-                format!("syntax error: expected {list}, found {found}"),
-                format!("expected {list}"),
-            )
+            let is_cmp = matches!(
+                found.as_str(),
+                "`<`" | "`>`" | "`<=`" | "`>=`" | "`==`" | "`!=`"
+            );
+            if is_cmp && !names.contains(&"a comparison") {
+                (
+                    "syntax error: comparisons cannot be chained".to_string(),
+                    "a second comparison".to_string(),
+                )
+            } else {
+                (
+                    format!("syntax error: expected {list}, found {found}"),
+                    format!("expected {list}"),
+                )
+            }
         }
         ErrorVariant::CustomError { message } => (
             format!("syntax error: {message}"),
@@ -199,13 +210,19 @@ fn syntax_hint(
             "the block opened with `{{` at {l}:{c} is never closed; add `}}` at its end"
         ));
     }
+    let word = found.trim_matches('`');
+    if is_keyword(word) && expected.contains("a name") {
+        return Some(format!(
+            "`{word}` is a keyword and cannot be used as a name"
+        ));
+    }
     Some(
         match found {
             "`&&`" | "`&`" => "write `and` for a logical and",
             "`||`" | "`|`" => "write `or` for a logical or",
             "`!`" => "write `not` to negate a condition",
             "`<`" | "`>`" | "`<=`" | "`>=`" | "`==`" | "`!=`" => {
-                "comparisons cannot be chained: write `a < b and b < c`"
+                "to test a range write `a < b and b < c`"
             }
             "`=`" => "to compare two values write `==`",
             "`if`" => "an `if` inside an operation needs parentheses: `1 + (if c then a else b)`",
@@ -213,7 +230,6 @@ fn syntax_hint(
                 "write `if cond then a else b`; blocks in braces are only for stakeholders"
             }
             _ => {
-                let word = found.trim_matches('`');
                 let before = text[..at].trim_end();
                 if expected == "expected a number" && before.ends_with("threshold") {
                     return Some(
@@ -221,11 +237,6 @@ fn syntax_hint(
                          `threshold` line it is 0.7"
                             .to_string(),
                     );
-                }
-                if is_keyword(word) && expected.contains("a name") {
-                    return Some(format!(
-                        "`{word}` is a keyword and cannot be used as a name"
-                    ));
                 }
                 return None;
             }

@@ -121,7 +121,11 @@ fn initial_plan_is_the_straight_path_along_the_own_lane() {
     assert_eq!(path.segments().len(), 9);
     assert!((path.length_m() - 42.25).abs() < 1e-9);
     for p in path.points() {
-        assert!((p.x_m - 2.0).abs() < 1e-9, "lateral deviation at s = {}", p.s_m);
+        assert!(
+            (p.x_m - 2.0).abs() < 1e-9,
+            "lateral deviation at s = {}",
+            p.s_m
+        );
         assert!((p.heading_rad - FRAC_PI_2).abs() < 1e-12);
         assert_eq!(p.curvature_per_m, 0.0);
     }
@@ -159,7 +163,10 @@ fn replan_overtakes_the_cyclist_through_the_oncoming_lane() {
         .iter()
         .map(|p| shape.intrusion_depth_m(&Pose::new(p.x_m, p.y_m, p.heading_rad), &lane))
         .fold(0.0, f64::max);
-    assert!(max_intrusion > 0.5, "enters the oncoming lane: {max_intrusion}");
+    assert!(
+        max_intrusion > 0.5,
+        "enters the oncoming lane: {max_intrusion}"
+    );
 
     let mut passed = false;
     for p in path.points() {
@@ -273,7 +280,10 @@ fn pavements_are_not_drivable() {
         .plan(&replan_request(&map, &obstacles, replan_weights()))
         .expect("valid request");
     assert_eq!(blocked.status, PlanStatus::NoPath);
-    assert!(blocked.stats.expanded > 1, "the search did look for a way round");
+    assert!(
+        blocked.stats.expanded > 1,
+        "the search did look for a way round"
+    );
 
     let mut no_pavements = map.clone();
     no_pavements.non_drivable.clear();
@@ -315,7 +325,10 @@ fn bad_requests_are_errors_naming_the_field() {
     req.weights.traffic_rule = -1.0;
     let err = planner.plan(&req).expect_err("invalid request");
     let text = err.to_string();
-    assert!(text.contains("start.x_m") && text.contains("weights.traffic_rule"), "{text}");
+    assert!(
+        text.contains("start.x_m") && text.contains("weights.traffic_rule"),
+        "{text}"
+    );
     let obstacles = [cyclist(Point::new(2.0, 4.1))];
     let mut req = replan_request(&map, &obstacles, replan_weights());
     req.start_speed_mps = 0.0;
@@ -335,14 +348,18 @@ fn plans_are_deterministic() {
     let again = planner_a.plan(&req).expect("valid");
     let fresh = planner().plan(&req).expect("valid");
     let bytes = |o: &PlanOutcome| {
-        serde_json::to_string(&(&o.status, &o.path, &o.cost, o.stats.expanded, o.stats.generated))
-            .expect("serialize")
+        serde_json::to_string(&(
+            &o.status,
+            &o.path,
+            &o.cost,
+            o.stats.expanded,
+            o.stats.generated,
+        ))
+        .expect("serialize")
     };
     assert_eq!(bytes(&first), bytes(&again));
     assert_eq!(bytes(&first), bytes(&fresh));
     // A different search in between does not change the result either.
-    planner_a
-        .plan(&initial_request(&map, &[]))
-        .expect("valid");
+    planner_a.plan(&initial_request(&map, &[])).expect("valid");
     assert_eq!(bytes(&first), bytes(&planner_a.plan(&req).expect("valid")));
 }

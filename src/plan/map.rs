@@ -2,6 +2,8 @@
 //! regions, search bounds), obstacles (static, or moving with constant-velocity prediction),
 //! the goal region, and the collision check of one pose against them.
 
+use std::cmp::Ordering;
+
 use serde::{Deserialize, Serialize};
 
 use crate::geom::{Aabb, Point, Pose, Vec2, angle_diff};
@@ -71,7 +73,12 @@ impl PlanningMap {
             self.drivable_min_x_m,
             self.drivable_max_x_m,
         );
-        check_interval(&mut v, "search_min_y_m", self.search_min_y_m, self.search_max_y_m);
+        check_interval(
+            &mut v,
+            "search_min_y_m",
+            self.search_min_y_m,
+            self.search_max_y_m,
+        );
         for (i, b) in self.non_drivable.iter().enumerate() {
             check_box(&mut v, &format!("non_drivable[{i}]"), b);
         }
@@ -87,11 +94,19 @@ pub const MAX_COORDINATE_M: f64 = 1.0e5;
 
 fn check_interval(v: &mut Validator, key: &str, min: f64, max: f64) {
     v.check_range(key, min, -MAX_COORDINATE_M, MAX_COORDINATE_M);
-    v.check_range(&key.replace("min", "max"), max, -MAX_COORDINATE_M, MAX_COORDINATE_M);
+    v.check_range(
+        &key.replace("min", "max"),
+        max,
+        -MAX_COORDINATE_M,
+        MAX_COORDINATE_M,
+    );
     if min.is_finite() && max.is_finite() && min >= max {
         v.push(
-            SettingError::new(key, format!("{min} is not below {}", key.replace("min", "max")))
-                .with_allowed("min < max"),
+            SettingError::new(
+                key,
+                format!("{min} is not below {}", key.replace("min", "max")),
+            )
+            .with_allowed("min < max"),
         );
     }
 }
@@ -132,7 +147,7 @@ impl Obstacle {
             } => {
                 let t0 = t_from_s.max(0.0);
                 let t1 = t_to_s.min(*horizon_s);
-                if !(t0 <= t1) {
+                if !matches!(t0.partial_cmp(&t1), Some(Ordering::Less | Ordering::Equal)) {
                     return None;
                 }
                 let (dx0, dx1) = (velocity_mps.x * t0, velocity_mps.x * t1);
@@ -280,7 +295,7 @@ pub(crate) fn check_pose_with(
             return PoseCheck::OffRoad;
         }
         for (index, area) in map.non_drivable.iter().enumerate() {
-            if area.distance_to(c) < r {
+            if distance_sq(area, c) < r * r {
                 return PoseCheck::NonDrivable { index };
             }
         }
@@ -293,14 +308,23 @@ pub(crate) fn check_pose_with(
         };
         for offset in &shape.circle_offsets_m {
             let c = Point::new(x_m + cos * offset, y_m + sin * offset);
-            let gap = occupied.distance_to(c) - r;
-            if gap < 0.0 {
+            let d2 = distance_sq(&occupied, c);
+            if d2 < r * r {
                 return PoseCheck::Obstacle { index };
             }
-            clearance_m = clearance_m.min(gap);
+            clearance_m = clearance_m.min(d2.sqrt() - r);
         }
     }
     PoseCheck::Free { clearance_m }
+}
+
+/// Squared distance from `p` to the box (0 inside): comparing squares against r² spares the
+/// hot path a `hypot` per circle and area.
+#[inline]
+fn distance_sq(b: &Aabb, p: Point) -> f64 {
+    let dx = (b.min_x_m - p.x).max(0.0).max(p.x - b.max_x_m);
+    let dy = (b.min_y_m - p.y).max(0.0).max(p.y - b.max_y_m);
+    dx * dx + dy * dy
 }
 
 #[cfg(test)]

@@ -78,8 +78,7 @@ impl Path {
         }
         let d = to - from;
         let length_m = d.norm();
-        if !(length_m.is_finite() && length_m > 0.0) || !from.x.is_finite() || !from.y.is_finite()
-        {
+        if !(length_m.is_finite() && length_m > 0.0 && from.x.is_finite() && from.y.is_finite()) {
             return Err(PathError::DegenerateStraight);
         }
         let n = (length_m / spacing_m).ceil();
@@ -170,7 +169,9 @@ impl Path {
         let (lo, hi) = match hint_s_m {
             Some(h) if h.is_finite() => {
                 // From the last point before `h - behind` to the first at or after `h + ahead`.
-                let lo = self.points.partition_point(|p| p.s_m < h - PROJECT_BEHIND_M);
+                let lo = self
+                    .points
+                    .partition_point(|p| p.s_m < h - PROJECT_BEHIND_M);
                 let hi = self.points.partition_point(|p| p.s_m < h + PROJECT_AHEAD_M);
                 (lo.saturating_sub(1), hi.min(self.points.len() - 1))
             }
@@ -320,7 +321,11 @@ mod tests {
         let phi: f64 = 0.6;
         let pr = c.project(Point::new(11.0 * phi.cos(), 11.0 * phi.sin()), Some(5.0));
         assert!((pr.s_m - 6.0).abs() < 0.02, "{}", pr.s_m);
-        assert!((pr.lateral_error_m + 1.0).abs() < 0.01, "{}", pr.lateral_error_m);
+        assert!(
+            (pr.lateral_error_m + 1.0).abs() < 0.01,
+            "{}",
+            pr.lateral_error_m
+        );
     }
 
     #[test]

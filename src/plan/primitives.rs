@@ -132,7 +132,10 @@ mod tests {
         // Radii 1/κ = L / tan δ for δ = 0.1 .. 0.4 rad, L = 2.86 m: 28.5 / 14.1 / 9.25 / 6.77 m.
         for (delta, radius) in [(0.1, 28.5), (0.2, 14.1), (0.3, 9.25), (0.4, 6.77)] {
             let p = Primitive::new(delta, 2.86, 5.0, 0.25);
-            assert!((1.0 / p.curvature_per_m - radius).abs() < 0.01 * radius, "{delta}");
+            assert!(
+                (1.0 / p.curvature_per_m - radius).abs() < 0.01 * radius,
+                "{delta}"
+            );
         }
     }
 

@@ -340,11 +340,7 @@ impl Planner {
     /// after the first contributes its spacing; smoothness from the heading changes), with
     /// `start_speed_mps` and `timing` placing moving obstacles. `None` if a sample collides
     /// or, with w4 = inf, intrudes into a traffic-rule region.
-    pub fn evaluate_path(
-        &self,
-        path: &Path,
-        req: &PlanRequest,
-    ) -> Option<CostBreakdown> {
+    pub fn evaluate_path(&self, path: &Path, req: &PlanRequest) -> Option<CostBreakdown> {
         let mut terms = Terms::default();
         let points = path.points();
         for pair in points.windows(2) {
@@ -453,7 +449,10 @@ impl Planner {
             req.start.y_m,
             wrap_angle(req.start.heading_rad),
         );
-        if !self.check_pose(req.map, req.obstacles, &start, 0.0).is_free() {
+        if !self
+            .check_pose(req.map, req.obstacles, &start, 0.0)
+            .is_free()
+        {
             return done(PlanStatus::StartBlocked, None, None, stats);
         }
         let (sin, cos) = start.heading_rad.sin_cos();
@@ -625,7 +624,11 @@ impl Planner {
         let ny = ((map.search_max_y_m - map.search_min_y_m) / res).ceil() + 1.0;
         let bins = self.settings.heading_bins;
         let cells = nx * ny * bins as f64;
-        if !(cells <= MAX_GRID_CELLS as f64) {
+        let allowed = MAX_GRID_CELLS as f64;
+        if !matches!(
+            cells.partial_cmp(&allowed),
+            Some(Ordering::Less | Ordering::Equal)
+        ) {
             return Err(PlanError::InvalidRequest(vec![
                 SettingError::new(
                     "map",
@@ -671,10 +674,9 @@ impl Planner {
         }
         self.chain.reverse();
         let root = self.nodes[self.chain[0] as usize];
-        let first_curvature = self
-            .chain
-            .get(1)
-            .map_or(0.0, |&c| self.primitives[self.nodes[c as usize].primitive as usize].curvature_per_m);
+        let first_curvature = self.chain.get(1).map_or(0.0, |&c| {
+            self.primitives[self.nodes[c as usize].primitive as usize].curvature_per_m
+        });
         let mut points = vec![PathPoint {
             x_m: root.x_m,
             y_m: root.y_m,
@@ -739,5 +741,175 @@ fn breakdown(j: &Terms, w: &CostWeights) -> CostBreakdown {
         clearance: j.clearance,
         traffic_rule_m2: j.traffic_rule_m2,
         total: j.cost(w),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    fn planner() -> Planner {
+        Planner::new(PlannerSettings::default(), VehicleShape::default()).expect("valid defaults")
+    }
+
+    #[test]
+    fn heuristic_reference_values() {
+        let goal = GoalRegion::paper_goal();
+        let w = CostWeights::default();
+        // Straight below the goal: distance to y = 20.25.
+        let h = heuristic(&Pose::new(2.0, -22.0, FRAC_PI_2), &goal, &w);
+        assert!((h - 42.25).abs() < 1e-12);
+        // Inside the goal area, heading off by 0.5 rad: only the turn beyond π/16 counts.
+        let h = heuristic(&Pose::new(2.0, 21.0, FRAC_PI_2 + 0.5), &goal, &w);
+        assert!((h - 5.0 * (0.5 - PI / 16.0)).abs() < 1e-12);
+        assert_eq!(heuristic(&Pose::new(2.0, 21.0, FRAC_PI_2), &goal, &w), 0.0);
+        // With w2 = 0 the turn is free; w4 = inf never enters h.
+        let w0 = CostWeights {
+            smoothness: 0.0,
+            ..w
+        };
+        assert_eq!(
+            heuristic(&Pose::new(2.0, 21.0, -FRAC_PI_2), &goal, &w0),
+            0.0
+        );
+    }
+
+    #[test]
+    fn weighted_inf_times_zero_is_zero() {
+        assert_eq!(weighted(f64::INFINITY, 0.0), 0.0);
+        assert_eq!(weighted(2.0, 3.0), 6.0);
+    }
+
+    #[test]
+    fn open_set_pops_smallest_f_then_smallest_h_then_oldest() {
+        let mut heap = BinaryHeap::new();
+        for (f, h, node) in [(5.0, 1.0, 0), (4.0, 2.0, 1), (4.0, 1.0, 3), (4.0, 1.0, 2)] {
+            heap.push(OpenEntry { f, h, node });
+        }
+        let order: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|e| e.node)).collect();
+        assert_eq!(order, [2, 3, 1, 0]);
+    }
+
+    #[test]
+    fn grid_cells_separate_position_and_heading() {
+        let grid = Grid {
+            min_x_m: -4.0,
+            min_y_m: -30.0,
+            inv_res: 2.0,
+            nx: 17,
+            ny: 121,
+            bins: 72,
+        };
+        let a = grid.index(2.0, 0.0, FRAC_PI_2);
+        assert_eq!(a, grid.index(2.2, 0.2, FRAC_PI_2 + 0.05));
+        assert_ne!(a, grid.index(2.6, 0.0, FRAC_PI_2));
+        assert_ne!(a, grid.index(2.0, 0.6, FRAC_PI_2));
+        assert_ne!(a, grid.index(2.0, 0.0, FRAC_PI_2 + 0.1));
+        // Headings a full turn apart share a cell; out-of-grid positions are clamped.
+        assert_eq!(grid.index(2.0, 0.0, -0.1), grid.index(2.0, 0.0, TAU - 0.1));
+        assert!(grid.index(1e3, 1e3, 0.0) < 17 * 121 * 72);
+    }
+
+    #[test]
+    fn stale_cells_from_an_earlier_search_are_ignored() {
+        // Two different searches on one planner, then the first again: same result as a
+        // fresh planner (closed cells of the second search must not leak).
+        let map = PlanningMap::paper_road();
+        let req = PlanRequest {
+            start: Pose::new(2.0, -22.0, FRAC_PI_2),
+            start_speed_mps: 1.4,
+            goal: GoalRegion::paper_goal(),
+            map: &map,
+            obstacles: &[],
+            weights: CostWeights::default(),
+            timing: TimingModel::default(),
+        };
+        let other = PlanRequest {
+            start: Pose::new(1.5, -10.0, FRAC_PI_2 + 0.3),
+            weights: PlannerSettings::default().replan_weights(),
+            ..req
+        };
+        let mut p = planner();
+        let first = p.plan(&req).expect("valid");
+        p.plan(&other).expect("valid");
+        let again = p.plan(&req).expect("valid");
+        assert_eq!(first.path, again.path);
+        assert_eq!(first.stats.expanded, again.stats.expanded);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Along any chain of primitives from any state, h(start) <= cost so far + h(here);
+        /// where the chain enters the goal region, h(start) <= its cost (admissibility). The
+        /// chain's cost counts only length and smoothness: the other terms only add.
+        #[test]
+        fn heuristic_never_overestimates_along_primitive_chains(
+            x in -3.0..3.0f64,
+            y in -25.0..25.0f64,
+            heading in -PI..PI,
+            chain in proptest::collection::vec(0usize..9, 1..10),
+        ) {
+            let planner = planner();
+            let goal = GoalRegion::paper_goal();
+            let w = PlannerSettings::default().replan_weights();
+            let start = Pose::new(x, y, heading);
+            let h0 = heuristic(&start, &goal, &w);
+            let mut pose = start;
+            let mut cost = 0.0;
+            'chain: for p in chain {
+                let prim = &planner.primitives()[p];
+                for ls in &prim.samples[1..] {
+                    let here = prim.pose_at(&pose, ls);
+                    let so_far = cost
+                        + w.length * ls.s_m
+                        + w.smoothness * ls.heading_change_rad.abs();
+                    prop_assert!(h0 <= so_far + heuristic(&here, &goal, &w) + 1e-9);
+                    if goal.contains(&here) {
+                        prop_assert!(h0 <= so_far + 1e-9, "h {} > cost {}", h0, so_far);
+                        break 'chain;
+                    }
+                }
+                cost += w.length * prim.length_m
+                    + w.smoothness * (prim.curvature_per_m * prim.length_m).abs();
+                pose = prim.end_pose(&pose);
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(40))]
+
+        /// From random states on the paper's road, the cost A* finds is never below h(start).
+        #[test]
+        fn heuristic_never_exceeds_the_found_cost(
+            x in -2.5..2.5f64,
+            y in -25.0..15.0f64,
+            heading_offset in -1.0..1.0f64,
+        ) {
+            let settings = PlannerSettings {
+                max_expansions: 3_000,
+                ..PlannerSettings::default()
+            };
+            let mut planner =
+                Planner::new(settings, VehicleShape::default()).expect("valid settings");
+            let map = PlanningMap::paper_road();
+            let req = PlanRequest {
+                start: Pose::new(x, y, FRAC_PI_2 + heading_offset),
+                start_speed_mps: 1.4,
+                goal: GoalRegion::paper_goal(),
+                map: &map,
+                obstacles: &[],
+                weights: PlannerSettings::default().replan_weights(),
+                timing: TimingModel::default(),
+            };
+            let outcome = planner.plan(&req).expect("valid request");
+            if let Some(cost) = outcome.cost {
+                let h = heuristic(&req.start, &req.goal, &req.weights);
+                prop_assert!(h <= cost.total + 1e-9, "h {} > cost {}", h, cost.total);
+            }
+        }
     }
 }

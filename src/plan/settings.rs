@@ -119,7 +119,10 @@ impl PlannerSettings {
         v.check_count("heading_bins", self.heading_bins, 4, 3600);
         v.check_count("max_expansions", self.max_expansions, 1, 100_000_000);
         v.extend_prefixed("weights", self.weights.validate().err().unwrap_or_default());
-        v.check_non_negative("replan_traffic_rule_weight", self.replan_traffic_rule_weight);
+        v.check_non_negative(
+            "replan_traffic_rule_weight",
+            self.replan_traffic_rule_weight,
+        );
         v.check_range("clearance_floor_m", self.clearance_floor_m, 1e-4, 10.0);
         v.check_range("time_margin_s", self.time_margin_s, 0.0, 60.0);
         v.extend_prefixed("timing", self.timing.validate().err().unwrap_or_default());

@@ -212,7 +212,10 @@ mod tests {
         let shape = VehicleShape::default();
         let lane = oncoming_lane();
         // Rear axle at x = 2: left edge at x = 1, no intrusion.
-        assert_eq!(shape.intrusion_depth_m(&Pose::new(2.0, 0.0, FRAC_PI_2), &lane), 0.0);
+        assert_eq!(
+            shape.intrusion_depth_m(&Pose::new(2.0, 0.0, FRAC_PI_2), &lane),
+            0.0
+        );
         // Left edge touching the centre line: no intrusion.
         assert!(shape.intrusion_depth_m(&Pose::new(1.0, 0.0, FRAC_PI_2), &lane) < 1e-12);
         // Left edge 0.6 m over the centre line.

@@ -188,6 +188,8 @@ fn replan_overtakes_the_cyclist_through_the_oncoming_lane() {
         }
     }
     assert!(passed, "the ego gets ahead of the cyclist");
+    // Every sample lies within the cyclist's prediction horizon, so all were checked.
+    assert!(timing.time_at(req.start_speed_mps, path.length_m()) < CYCLIST_HORIZON_S);
 
     // Back in the own lane at the end, inside the goal region.
     let end = path.end();
@@ -362,4 +364,99 @@ fn plans_are_deterministic() {
     // A different search in between does not change the result either.
     planner_a.plan(&initial_request(&map, &[])).expect("valid");
     assert_eq!(bytes(&first), bytes(&planner_a.plan(&req).expect("valid")));
+}
+
+/// The smallest gap between the collision circles and the cyclist along a path.
+fn min_clearance_m(planner: &Planner, req: &PlanRequest, path: &Path) -> f64 {
+    path.points()
+        .iter()
+        .map(|p| {
+            let t_s = req.timing.time_at(req.start_speed_mps, p.s_m);
+            match planner.check_pose(
+                req.map,
+                req.obstacles,
+                &Pose::new(p.x_m, p.y_m, p.heading_rad),
+                t_s,
+            ) {
+                reasonable::plan::PoseCheck::Free { clearance_m } => clearance_m,
+                other => panic!("path sample not free: {other:?}"),
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn cost_weights_trade_clearance_and_intrusion() {
+    let map = PlanningMap::paper_road();
+    let obstacles = [cyclist(Point::new(2.0, 4.1))];
+    let mut planner = planner();
+    let plan_with = |planner: &mut Planner, weights: CostWeights| {
+        let req = replan_request(&map, &obstacles, weights);
+        let outcome = planner.plan(&req).expect("valid request");
+        let path = found_path(&outcome).clone();
+        let cost = outcome.cost.expect("cost");
+        (min_clearance_m(planner, &req, &path), cost)
+    };
+    // A heavier clearance weight passes the cyclist with more room.
+    let (tight, _) = plan_with(&mut planner, replan_weights());
+    let (wide, _) = plan_with(
+        &mut planner,
+        CostWeights {
+            clearance: 1.0,
+            ..replan_weights()
+        },
+    );
+    assert!(wide > tight + 0.2, "clearance {tight} -> {wide}");
+    // A heavier traffic-rule weight never buys more intrusion.
+    let mut previous = f64::INFINITY;
+    for w4 in [0.5, 2.0, 8.0, 32.0] {
+        let (_, cost) = plan_with(
+            &mut planner,
+            CostWeights {
+                traffic_rule: w4,
+                ..replan_weights()
+            },
+        );
+        assert!(cost.traffic_rule_m2 <= previous + 1e-9, "w4 {w4}: {cost:?}");
+        previous = cost.traffic_rule_m2;
+    }
+}
+
+#[test]
+fn replan_from_close_behind_the_cyclist() {
+    // Stop-and-go leaves the ego a few metres behind the cyclist when a replan comes. With
+    // the cyclist's rear wheel 5 m ahead of the rear axle (the front circle 1.4 m clear of
+    // the inflated cyclist) a pass is found from standstill up to 2.5 m/s: the time margin
+    // starts at 0, so the first metres are not checked against where the cyclist was.
+    let map = PlanningMap::paper_road();
+    let obstacles = [cyclist(Point::new(2.0, -0.5))];
+    let mut planner = planner();
+    for speed_mps in [0.0, 0.7, 1.4, 2.5] {
+        let req = PlanRequest {
+            start_speed_mps: speed_mps,
+            ..replan_request(&map, &obstacles, replan_weights())
+        };
+        let outcome = planner.plan(&req).expect("valid request");
+        assert_eq!(outcome.status, PlanStatus::Found, "at {speed_mps} m/s");
+    }
+    // With the full 0.5 s margin from the first metre, the 2.5 m/s ego would have to clear
+    // where the cyclist was half a second earlier, and finds nothing.
+    let settings = PlannerSettings {
+        time_margin_per_s: 10.0,
+        ..PlannerSettings::default()
+    };
+    let mut flat_margin = Planner::new(settings, VehicleShape::default()).expect("valid");
+    let req = PlanRequest {
+        start_speed_mps: 2.5,
+        ..replan_request(&map, &obstacles, replan_weights())
+    };
+    let outcome = flat_margin.plan(&req).expect("valid request");
+    assert_eq!(outcome.status, PlanStatus::NoPath);
+    // 4 m behind at 1.4 m/s the front circle is 0.4 m from the inflated cyclist and closing
+    // faster than any primitive can swerve: no path.
+    let obstacles = [cyclist(Point::new(2.0, -1.5))];
+    let outcome = planner
+        .plan(&replan_request(&map, &obstacles, replan_weights()))
+        .expect("valid request");
+    assert_eq!(outcome.status, PlanStatus::NoPath);
 }

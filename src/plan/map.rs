@@ -123,8 +123,12 @@ pub enum Obstacle {
     Static(Aabb),
     /// A box moving at constant velocity: at time t (seconds after the request's start) it
     /// is `box_at_t0` translated by `velocity_mps * t`. The prediction is known only for
-    /// t in [0, horizon_s]; beyond it the obstacle is unknown and is not checked (the
-    /// supervisor replans from a fresh prediction long before the ego gets there).
+    /// t in [0, horizon_s]. Beyond it the obstacle is unknown, and a sample whose time window
+    /// lies wholly past the horizon is not checked against it. That is optimistic, but the
+    /// alternatives are worse: holding the obstacle at its last predicted box blocks its lane
+    /// for good, and sweeping it on to infinity blocks the lane ahead of it entirely. Use a
+    /// horizon that covers the plan: the paper's 7 s covers its replan, which reaches the
+    /// goal about 6 s after the start.
     Moving {
         box_at_t0: Aabb,
         velocity_mps: Vec2,

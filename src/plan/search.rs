@@ -318,7 +318,7 @@ impl Planner {
     }
 
     /// The planner's collision check of one pose at time `time_s` (seconds from the request's
-    /// start), with the settings' time margin.
+    /// start), with the settings' time margin at that time.
     pub fn check_pose(
         &self,
         map: &PlanningMap,
@@ -332,7 +332,7 @@ impl Planner {
             obstacles,
             pose,
             time_s,
-            self.settings.time_margin_s,
+            self.settings.time_margin_at(time_s),
         )
     }
 
@@ -396,7 +396,7 @@ impl Planner {
             cos,
             sin,
             time_s,
-            self.settings.time_margin_s,
+            self.settings.time_margin_at(time_s),
         ) {
             PoseCheck::Free { clearance_m } => clearance_m,
             _ => return None,

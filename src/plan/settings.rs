@@ -38,8 +38,15 @@ pub struct PlannerSettings {
     /// finite when a collision circle touches an inflated obstacle. Default 0.1.
     pub clearance_floor_m: f64,
     /// A path sample at estimated time t is checked against a moving obstacle's predicted
-    /// box over [t - margin, t + margin], seconds. Default 0.5.
+    /// box over [t - margin, t + margin] with `margin = min(time_margin_s,
+    /// time_margin_per_s * t)`: the arrival-time estimate is exact at the start and grows
+    /// uncertain with time. Cap, seconds. Default 0.5.
     pub time_margin_s: f64,
+    /// Growth of the time margin per second of estimated time (dimensionless). Default 0.25,
+    /// so the margin reaches its 0.5 s cap 2 s ahead. Without the growth an ego close behind
+    /// the cyclist would collide with where the cyclist was half a second ago on its first
+    /// metre and could never plan a pass.
+    pub time_margin_per_s: f64,
     /// The timing model of the initial plan; replans pass theirs in the request.
     pub timing: TimingModel,
 }
@@ -57,6 +64,7 @@ impl Default for PlannerSettings {
             replan_traffic_rule_weight: 2.0,
             clearance_floor_m: 0.1,
             time_margin_s: 0.5,
+            time_margin_per_s: 0.25,
             timing: TimingModel::default(),
         }
     }
@@ -125,8 +133,14 @@ impl PlannerSettings {
         );
         v.check_range("clearance_floor_m", self.clearance_floor_m, 1e-4, 10.0);
         v.check_range("time_margin_s", self.time_margin_s, 0.0, 60.0);
+        v.check_range("time_margin_per_s", self.time_margin_per_s, 0.0, 10.0);
         v.extend_prefixed("timing", self.timing.validate().err().unwrap_or_default());
         v.finish()
+    }
+
+    /// The time margin (seconds) around an estimated arrival time `time_s`.
+    pub fn time_margin_at(&self, time_s: f64) -> f64 {
+        (self.time_margin_per_s * time_s.max(0.0)).min(self.time_margin_s)
     }
 
     /// The weights of a replan: the initial weights with w4 lowered to
@@ -312,6 +326,16 @@ mod tests {
         assert!(s.weights.traffic_rule_forbidden());
         assert_eq!(s.replan_weights().traffic_rule, 2.0);
         assert_eq!(s.replan_weights().length, s.weights.length);
+    }
+
+    #[test]
+    fn time_margin_grows_to_its_cap() {
+        let s = PlannerSettings::default();
+        assert_eq!(s.time_margin_at(0.0), 0.0);
+        assert!((s.time_margin_at(1.0) - 0.25).abs() < 1e-15);
+        assert_eq!(s.time_margin_at(2.0), 0.5);
+        assert_eq!(s.time_margin_at(30.0), 0.5);
+        assert_eq!(s.time_margin_at(f64::INFINITY), 0.5);
     }
 
     #[test]

@@ -23,6 +23,12 @@
 //! part by at most the edge's |Δψ|), so h is also consistent: the first expansion of a cell
 //! is by its cheapest node (up to the closed set's discretisation).
 //!
+//! # Moving obstacles
+//! A sample at arc length s is reached at `t = timing.time_at(start_speed, s)` and checked
+//! against each moving obstacle's predicted box over `[t - m, t + m]`,
+//! `m = min(time_margin_s, time_margin_per_s · t)` (see [`PlannerSettings`]); beyond an
+//! obstacle's prediction horizon it is not checked (see [`Obstacle::Moving`]).
+//!
 //! # Determinism
 //! The open set orders by f, then smaller h (deeper first), then creation order; children
 //! are generated in the settings' primitive order. No hash map is used at all.
@@ -259,8 +265,9 @@ struct Edge {
 }
 
 /// The A* planner. Holds the primitives and reusable search buffers, so repeated plans do not
-/// allocate once the buffers have grown.
-#[derive(Debug)]
+/// allocate once the buffers have grown (hence `plan(&mut self)`; clone it for another
+/// thread).
+#[derive(Debug, Clone)]
 pub struct Planner {
     settings: PlannerSettings,
     shape: VehicleShape,
@@ -837,6 +844,28 @@ mod tests {
         let again = p.plan(&req).expect("valid");
         assert_eq!(first.path, again.path);
         assert_eq!(first.stats.expanded, again.stats.expanded);
+    }
+
+    #[test]
+    fn start_inside_the_goal_is_a_found_empty_path() {
+        let map = PlanningMap::paper_road();
+        let req = PlanRequest {
+            start: Pose::new(2.0, 21.0, FRAC_PI_2 + 0.1),
+            start_speed_mps: 0.0,
+            goal: GoalRegion::paper_goal(),
+            map: &map,
+            obstacles: &[],
+            weights: CostWeights::default(),
+            timing: TimingModel::default(),
+        };
+        let outcome = planner().plan(&req).expect("valid");
+        assert_eq!(outcome.status, PlanStatus::Found);
+        let path = outcome.path.expect("path");
+        assert_eq!(path.points().len(), 1);
+        assert_eq!(path.length_m(), 0.0);
+        assert!(path.segments().is_empty());
+        assert_eq!(outcome.cost.map(|c| c.total), Some(0.0));
+        assert_eq!(outcome.stats.expanded, 0);
     }
 
     proptest! {

@@ -2,6 +2,8 @@
 //! regions, search bounds), obstacles (static, or moving with constant-velocity prediction),
 //! the goal region, and the collision check of one pose against them.
 
+use std::cmp::Ordering;
+
 use serde::{Deserialize, Serialize};
 
 use crate::geom::{Aabb, Point, Pose, Vec2, angle_diff};
@@ -121,8 +123,12 @@ pub enum Obstacle {
     Static(Aabb),
     /// A box moving at constant velocity: at time t (seconds after the request's start) it
     /// is `box_at_t0` translated by `velocity_mps * t`. The prediction is known only for
-    /// t in [0, horizon_s]; beyond it the obstacle is unknown and is not checked (the
-    /// supervisor replans from a fresh prediction long before the ego gets there).
+    /// t in [0, horizon_s]. Beyond it the obstacle is unknown, and a sample whose time window
+    /// lies wholly past the horizon is not checked against it. That is optimistic, but the
+    /// alternatives are worse: holding the obstacle at its last predicted box blocks its lane
+    /// for good, and sweeping it on to infinity blocks the lane ahead of it entirely. Use a
+    /// horizon that covers the plan: the paper's 7 s covers its replan, which reaches the
+    /// goal about 6 s after the start.
     Moving {
         box_at_t0: Aabb,
         velocity_mps: Vec2,
@@ -145,7 +151,7 @@ impl Obstacle {
             } => {
                 let t0 = t_from_s.max(0.0);
                 let t1 = t_to_s.min(*horizon_s);
-                if !(t0 <= t1) {
+                if !matches!(t0.partial_cmp(&t1), Some(Ordering::Less | Ordering::Equal)) {
                     return None;
                 }
                 let (dx0, dx1) = (velocity_mps.x * t0, velocity_mps.x * t1);
@@ -293,7 +299,7 @@ pub(crate) fn check_pose_with(
             return PoseCheck::OffRoad;
         }
         for (index, area) in map.non_drivable.iter().enumerate() {
-            if area.distance_to(c) < r {
+            if distance_sq(area, c) < r * r {
                 return PoseCheck::NonDrivable { index };
             }
         }
@@ -306,14 +312,23 @@ pub(crate) fn check_pose_with(
         };
         for offset in &shape.circle_offsets_m {
             let c = Point::new(x_m + cos * offset, y_m + sin * offset);
-            let gap = occupied.distance_to(c) - r;
-            if gap < 0.0 {
+            let d2 = distance_sq(&occupied, c);
+            if d2 < r * r {
                 return PoseCheck::Obstacle { index };
             }
-            clearance_m = clearance_m.min(gap);
+            clearance_m = clearance_m.min(d2.sqrt() - r);
         }
     }
     PoseCheck::Free { clearance_m }
+}
+
+/// Squared distance from `p` to the box (0 inside): comparing squares against r² spares the
+/// hot path a `hypot` per circle and area.
+#[inline]
+fn distance_sq(b: &Aabb, p: Point) -> f64 {
+    let dx = (b.min_x_m - p.x).max(0.0).max(p.x - b.max_x_m);
+    let dy = (b.min_y_m - p.y).max(0.0).max(p.y - b.max_y_m);
+    dx * dx + dy * dy
 }
 
 #[cfg(test)]

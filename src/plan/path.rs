@@ -78,7 +78,7 @@ impl Path {
         }
         let d = to - from;
         let length_m = d.norm();
-        if !(length_m.is_finite() && length_m > 0.0) || !from.x.is_finite() || !from.y.is_finite() {
+        if !(length_m.is_finite() && length_m > 0.0 && from.x.is_finite() && from.y.is_finite()) {
             return Err(PathError::DegenerateStraight);
         }
         let n = (length_m / spacing_m).ceil();

@@ -23,6 +23,12 @@
 //! part by at most the edge's |Δψ|), so h is also consistent: the first expansion of a cell
 //! is by its cheapest node (up to the closed set's discretisation).
 //!
+//! # Moving obstacles
+//! A sample at arc length s is reached at `t = timing.time_at(start_speed, s)` and checked
+//! against each moving obstacle's predicted box over `[t - m, t + m]`,
+//! `m = min(time_margin_s, time_margin_per_s · t)` (see [`PlannerSettings`]); beyond an
+//! obstacle's prediction horizon it is not checked (see [`Obstacle::Moving`]).
+//!
 //! # Determinism
 //! The open set orders by f, then smaller h (deeper first), then creation order; children
 //! are generated in the settings' primitive order. No hash map is used at all.
@@ -259,8 +265,9 @@ struct Edge {
 }
 
 /// The A* planner. Holds the primitives and reusable search buffers, so repeated plans do not
-/// allocate once the buffers have grown.
-#[derive(Debug)]
+/// allocate once the buffers have grown (hence `plan(&mut self)`; clone it for another
+/// thread).
+#[derive(Debug, Clone)]
 pub struct Planner {
     settings: PlannerSettings,
     shape: VehicleShape,
@@ -318,7 +325,7 @@ impl Planner {
     }
 
     /// The planner's collision check of one pose at time `time_s` (seconds from the request's
-    /// start), with the settings' time margin.
+    /// start), with the settings' time margin at that time.
     pub fn check_pose(
         &self,
         map: &PlanningMap,
@@ -332,7 +339,7 @@ impl Planner {
             obstacles,
             pose,
             time_s,
-            self.settings.time_margin_s,
+            self.settings.time_margin_at(time_s),
         )
     }
 
@@ -396,7 +403,7 @@ impl Planner {
             cos,
             sin,
             time_s,
-            self.settings.time_margin_s,
+            self.settings.time_margin_at(time_s),
         ) {
             PoseCheck::Free { clearance_m } => clearance_m,
             _ => return None,
@@ -624,7 +631,11 @@ impl Planner {
         let ny = ((map.search_max_y_m - map.search_min_y_m) / res).ceil() + 1.0;
         let bins = self.settings.heading_bins;
         let cells = nx * ny * bins as f64;
-        if !(cells <= MAX_GRID_CELLS as f64) {
+        let allowed = MAX_GRID_CELLS as f64;
+        if !matches!(
+            cells.partial_cmp(&allowed),
+            Some(Ordering::Less | Ordering::Equal)
+        ) {
             return Err(PlanError::InvalidRequest(vec![
                 SettingError::new(
                     "map",
@@ -737,5 +748,197 @@ fn breakdown(j: &Terms, w: &CostWeights) -> CostBreakdown {
         clearance: j.clearance,
         traffic_rule_m2: j.traffic_rule_m2,
         total: j.cost(w),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    fn planner() -> Planner {
+        Planner::new(PlannerSettings::default(), VehicleShape::default()).expect("valid defaults")
+    }
+
+    #[test]
+    fn heuristic_reference_values() {
+        let goal = GoalRegion::paper_goal();
+        let w = CostWeights::default();
+        // Straight below the goal: distance to y = 20.25.
+        let h = heuristic(&Pose::new(2.0, -22.0, FRAC_PI_2), &goal, &w);
+        assert!((h - 42.25).abs() < 1e-12);
+        // Inside the goal area, heading off by 0.5 rad: only the turn beyond π/16 counts.
+        let h = heuristic(&Pose::new(2.0, 21.0, FRAC_PI_2 + 0.5), &goal, &w);
+        assert!((h - 5.0 * (0.5 - PI / 16.0)).abs() < 1e-12);
+        assert_eq!(heuristic(&Pose::new(2.0, 21.0, FRAC_PI_2), &goal, &w), 0.0);
+        // With w2 = 0 the turn is free; w4 = inf never enters h.
+        let w0 = CostWeights {
+            smoothness: 0.0,
+            ..w
+        };
+        assert_eq!(
+            heuristic(&Pose::new(2.0, 21.0, -FRAC_PI_2), &goal, &w0),
+            0.0
+        );
+    }
+
+    #[test]
+    fn weighted_inf_times_zero_is_zero() {
+        assert_eq!(weighted(f64::INFINITY, 0.0), 0.0);
+        assert_eq!(weighted(2.0, 3.0), 6.0);
+    }
+
+    #[test]
+    fn open_set_pops_smallest_f_then_smallest_h_then_oldest() {
+        let mut heap = BinaryHeap::new();
+        for (f, h, node) in [(5.0, 1.0, 0), (4.0, 2.0, 1), (4.0, 1.0, 3), (4.0, 1.0, 2)] {
+            heap.push(OpenEntry { f, h, node });
+        }
+        let order: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|e| e.node)).collect();
+        assert_eq!(order, [2, 3, 1, 0]);
+    }
+
+    #[test]
+    fn grid_cells_separate_position_and_heading() {
+        let grid = Grid {
+            min_x_m: -4.0,
+            min_y_m: -30.0,
+            inv_res: 2.0,
+            nx: 17,
+            ny: 121,
+            bins: 72,
+        };
+        let a = grid.index(2.0, 0.0, FRAC_PI_2);
+        assert_eq!(a, grid.index(2.2, 0.2, FRAC_PI_2 + 0.05));
+        assert_ne!(a, grid.index(2.6, 0.0, FRAC_PI_2));
+        assert_ne!(a, grid.index(2.0, 0.6, FRAC_PI_2));
+        assert_ne!(a, grid.index(2.0, 0.0, FRAC_PI_2 + 0.1));
+        // Headings a full turn apart share a cell; out-of-grid positions are clamped.
+        assert_eq!(grid.index(2.0, 0.0, -0.1), grid.index(2.0, 0.0, TAU - 0.1));
+        assert!(grid.index(1e3, 1e3, 0.0) < 17 * 121 * 72);
+    }
+
+    #[test]
+    fn stale_cells_from_an_earlier_search_are_ignored() {
+        // Two different searches on one planner, then the first again: same result as a
+        // fresh planner (closed cells of the second search must not leak).
+        let map = PlanningMap::paper_road();
+        let req = PlanRequest {
+            start: Pose::new(2.0, -22.0, FRAC_PI_2),
+            start_speed_mps: 1.4,
+            goal: GoalRegion::paper_goal(),
+            map: &map,
+            obstacles: &[],
+            weights: CostWeights::default(),
+            timing: TimingModel::default(),
+        };
+        let other = PlanRequest {
+            start: Pose::new(1.5, -10.0, FRAC_PI_2 + 0.3),
+            weights: PlannerSettings::default().replan_weights(),
+            ..req
+        };
+        let mut p = planner();
+        let first = p.plan(&req).expect("valid");
+        p.plan(&other).expect("valid");
+        let again = p.plan(&req).expect("valid");
+        assert_eq!(first.path, again.path);
+        assert_eq!(first.stats.expanded, again.stats.expanded);
+    }
+
+    #[test]
+    fn start_inside_the_goal_is_a_found_empty_path() {
+        let map = PlanningMap::paper_road();
+        let req = PlanRequest {
+            start: Pose::new(2.0, 21.0, FRAC_PI_2 + 0.1),
+            start_speed_mps: 0.0,
+            goal: GoalRegion::paper_goal(),
+            map: &map,
+            obstacles: &[],
+            weights: CostWeights::default(),
+            timing: TimingModel::default(),
+        };
+        let outcome = planner().plan(&req).expect("valid");
+        assert_eq!(outcome.status, PlanStatus::Found);
+        let path = outcome.path.expect("path");
+        assert_eq!(path.points().len(), 1);
+        assert_eq!(path.length_m(), 0.0);
+        assert!(path.segments().is_empty());
+        assert_eq!(outcome.cost.map(|c| c.total), Some(0.0));
+        assert_eq!(outcome.stats.expanded, 0);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Along any chain of primitives from any state, h(start) <= cost so far + h(here);
+        /// where the chain enters the goal region, h(start) <= its cost (admissibility). The
+        /// chain's cost counts only length and smoothness: the other terms only add.
+        #[test]
+        fn heuristic_never_overestimates_along_primitive_chains(
+            x in -3.0..3.0f64,
+            y in -25.0..25.0f64,
+            heading in -PI..PI,
+            chain in proptest::collection::vec(0usize..9, 1..10),
+        ) {
+            let planner = planner();
+            let goal = GoalRegion::paper_goal();
+            let w = PlannerSettings::default().replan_weights();
+            let start = Pose::new(x, y, heading);
+            let h0 = heuristic(&start, &goal, &w);
+            let mut pose = start;
+            let mut cost = 0.0;
+            'chain: for p in chain {
+                let prim = &planner.primitives()[p];
+                for ls in &prim.samples[1..] {
+                    let here = prim.pose_at(&pose, ls);
+                    let so_far = cost
+                        + w.length * ls.s_m
+                        + w.smoothness * ls.heading_change_rad.abs();
+                    prop_assert!(h0 <= so_far + heuristic(&here, &goal, &w) + 1e-9);
+                    if goal.contains(&here) {
+                        prop_assert!(h0 <= so_far + 1e-9, "h {} > cost {}", h0, so_far);
+                        break 'chain;
+                    }
+                }
+                cost += w.length * prim.length_m
+                    + w.smoothness * (prim.curvature_per_m * prim.length_m).abs();
+                pose = prim.end_pose(&pose);
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(40))]
+
+        /// From random states on the paper's road, the cost A* finds is never below h(start).
+        #[test]
+        fn heuristic_never_exceeds_the_found_cost(
+            x in -2.5..2.5f64,
+            y in -25.0..15.0f64,
+            heading_offset in -1.0..1.0f64,
+        ) {
+            let settings = PlannerSettings {
+                max_expansions: 3_000,
+                ..PlannerSettings::default()
+            };
+            let mut planner =
+                Planner::new(settings, VehicleShape::default()).expect("valid settings");
+            let map = PlanningMap::paper_road();
+            let req = PlanRequest {
+                start: Pose::new(x, y, FRAC_PI_2 + heading_offset),
+                start_speed_mps: 1.4,
+                goal: GoalRegion::paper_goal(),
+                map: &map,
+                obstacles: &[],
+                weights: PlannerSettings::default().replan_weights(),
+                timing: TimingModel::default(),
+            };
+            let outcome = planner.plan(&req).expect("valid request");
+            if let Some(cost) = outcome.cost {
+                let h = heuristic(&req.start, &req.goal, &req.weights);
+                prop_assert!(h <= cost.total + 1e-9, "h {} > cost {}", h, cost.total);
+            }
+        }
     }
 }

@@ -4,14 +4,13 @@
 //! # The problem solved at each step
 //!
 //! Decision variables (state order `[x, y, v, θ]`, as the paper's `A_d` columns):
-//! predicted states `x_1 ..= x_N`, inputs `u_0 .. u_{N-1}` (`[a, δ]`) and one speed slack
-//! `s_k >= 0` per predicted state. With `r_k` the reference for state `k`:
+//! predicted states `x_1 ..= x_N` and inputs `u_0 .. u_{N-1}` (`[a, δ]`). With `r_k` the
+//! reference for state `k`:
 //!
 //! ```text
 //! J = Σ_{k=1}^{N-1} [ w⊥ e⊥_k² + w∥ e∥_k² + w_θ (θ_k − θr_k)² + w_v (v_k − vr_k)² ]
 //!   + Σ_{k=0}^{N-1} [ w_a a_k² + w_δ δ_k² + w_Δa (a_k − a_{k−1})² + w_Δδ (δ_k − δ_{k−1})² ]
 //!   + w_fp ‖p_N − pr_N‖² + w_fθ (θ_N − θr_N)² + w_fv (v_N − vr_N)²
-//!   + Σ_{k=1}^{N} (ρ₁ s_k + ρ₂ s_k²)
 //! ```
 //!
 //! `e⊥`, `e∥` are the position error perpendicular / parallel to the reference heading at that
@@ -22,10 +21,16 @@
 //!
 //! Constraints: `x_{k+1} = A_k x_k + B_k u_k + d_k` (the paper's `A_d`, `B_d`, `d_d` at stage
 //! k's own linearisation point), `a_min <= a_k <= a_max`, `|δ_k| <= δ_max`,
-//! `|δ_k − δ_{k−1}| <= δ̇_max Ts`, and the speed bounds `v_min − s_k <= v_k <= v_max + s_k`.
-//! The speed bounds are soft (exact linear penalty ρ₁ plus a quadratic ρ₂), so the QP is
-//! feasible whatever the measured speed; all the other constraints are satisfiable from any
-//! state because the applied steering is first clamped into `|δ| <= δ_max`.
+//! `|δ_k − δ_{k−1}| <= δ̇_max Ts`, and the speed bounds `lo_k <= v_k <= hi_k` on predicted
+//! states. The speed obeys `v_{k+1} = v_k + Ts a_k` exactly (in the model and in every
+//! linearisation), so the bounds are made feasible from any measured speed `v_0` by relaxing
+//! them along the fastest recovery: `lo_k = min(v_min, v_0 + k Ts a_max − ε)`,
+//! `hi_k = max(v_max, v_0 + k Ts a_min + ε)`, ε = [`SPEED_BOUND_MARGIN_MPS`]. Inside the
+//! bounds they are the plain `[v_min, v_max]`; outside, the relaxed bound still forces the
+//! fastest return, and ε keeps the feasible set's interior non-empty (an interior-point
+//! method needs it). The other constraints are satisfiable from any state because the
+//! applied steering is first clamped into `|δ| <= δ_max`. (This replaces a penalised
+//! slack: hard bounds need no extra variables and no penalty weight to tune.)
 //!
 //! # Linearisation
 //!
@@ -70,6 +75,10 @@ const NU: usize = 2;
 /// Input indices.
 const IA: usize = 0;
 const ID: usize = 1;
+
+/// How far the speed bounds are relaxed beyond the fastest recovery from an out-of-bounds
+/// measured speed, m/s (see the module docs).
+pub const SPEED_BOUND_MARGIN_MPS: f64 = 1e-3;
 
 /// Entries of `A_d` that can be non-zero (the rest of the 4x4 is always 0).
 const A_PATTERN: [(usize, usize); 9] = [
@@ -154,7 +163,7 @@ impl MpcWeights {
     }
 }
 
-/// MPC settings: horizon, weights, the speed-slack penalty, the fallback and the solver's
+/// MPC settings: horizon, weights, the fallback and the solver's
 /// stopping criteria.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -162,11 +171,6 @@ pub struct MpcSettings {
     /// Prediction horizon N, steps of the control period. Default 13 (1.3 s at 0.1 s).
     pub horizon_steps: usize,
     pub weights: MpcWeights,
-    /// Linear penalty on a speed-bound violation, per m/s per predicted state. Large enough
-    /// to make the soft bound exact whenever it can be met. Default 1e4.
-    pub speed_slack_linear_weight: f64,
-    /// Quadratic penalty on a speed-bound violation, per (m/s)². Default 1e4.
-    pub speed_slack_quadratic_weight: f64,
     /// Deceleration of the fallback applied when a solve fails, m/s² (positive; a firm but
     /// comfortable stop, clamped to the vehicle's limits and never past standstill).
     /// Default 3.
@@ -180,6 +184,11 @@ pub struct MpcSettings {
     pub tol_gap: f64,
     /// Clarabel's primal/dual feasibility tolerance. Default 1e-8.
     pub tol_feas: f64,
+    /// Clarabel's iterative refinement of every KKT solve. Default off: on this small,
+    /// well-conditioned QP it leaves the iteration count unchanged and u_0 within 2e-4 of the
+    /// refined solution (7e-3 m/s² in a degenerate case at the speed limit; 750 closed-loop
+    /// steps compared), while costing a third of the solve time.
+    pub iterative_refinement: bool,
 }
 
 impl Default for MpcSettings {
@@ -187,13 +196,12 @@ impl Default for MpcSettings {
         Self {
             horizon_steps: 13,
             weights: MpcWeights::default(),
-            speed_slack_linear_weight: 1e4,
-            speed_slack_quadratic_weight: 1e4,
             fallback_decel_mps2: 3.0,
             max_iterations: 100,
             time_limit_s: None,
             tol_gap: 1e-8,
             tol_feas: 1e-8,
+            iterative_refinement: false,
         }
     }
 }
@@ -204,18 +212,6 @@ impl MpcSettings {
         let mut v = Validator::new();
         v.check_count("horizon_steps", self.horizon_steps, 1, 200);
         self.weights.validate_into(&mut v);
-        v.check_range(
-            "speed_slack_linear_weight",
-            self.speed_slack_linear_weight,
-            1e-6,
-            1e10,
-        );
-        v.check_range(
-            "speed_slack_quadratic_weight",
-            self.speed_slack_quadratic_weight,
-            0.0,
-            1e10,
-        );
         v.check_range("fallback_decel_mps2", self.fallback_decel_mps2, 0.1, 100.0);
         v.check_count("max_iterations", self.max_iterations as usize, 1, 10_000);
         if let Some(limit) = self.time_limit_s {
@@ -305,7 +301,7 @@ pub struct MpcOutcome {
     pub fallback_used: bool,
     /// Clarabel's iteration count (0 when no solve was attempted).
     pub iterations: u32,
-    /// Clarabel's own `info.solve_time`, s (0 when no solve was attempted).
+    /// Clarabel's own `info.solve_time` for this solve, s (0 when no solve was attempted).
     pub solve_time_s: f64,
     /// The QP's objective `J` at its solution, including the constant terms (so it is the
     /// paper's cost without the constant `k = 0` stage term); NaN on failure.
@@ -389,8 +385,9 @@ struct Layout {
     b_slots: Vec<[Slot; 4]>,
     /// Per predicted state k = 1 ..= N: P's slots of (x,x), (x,y), (y,y).
     pos_slots: Vec<[Slot; 3]>,
-    /// First rows of the inequality blocks.
+    /// First rows of the steering-step and speed inequality blocks.
     row_rate: usize,
+    row_speed: usize,
 }
 
 impl Layout {
@@ -401,18 +398,15 @@ impl Layout {
     fn u_col(&self, k: usize, j: usize) -> usize {
         NX * self.n + NU * k + j
     }
-    fn s_col(&self, k: usize) -> usize {
-        (NX + NU) * self.n + k - 1
-    }
     fn n_vars(&self) -> usize {
-        (NX + NU + 1) * self.n
+        (NX + NU) * self.n
     }
     fn n_eq(&self) -> usize {
         NX * self.n
     }
     fn n_ineq(&self) -> usize {
-        // inputs 4, steering step 2, speed 3 per stage
-        9 * self.n
+        // inputs 4, steering step 2, speed 2 per stage
+        8 * self.n
     }
 }
 
@@ -451,7 +445,6 @@ pub struct Mpc {
     layout: Layout,
     c: Constants,
     w: MpcWeights,
-    slack_lin: f64,
     model: BicycleModel,
     buf: Buffers,
     solver: DefaultSolver<f64>,
@@ -501,7 +494,7 @@ impl Mpc {
             fallback_decel: settings.fallback_decel_mps2,
         };
         let n = settings.horizon_steps;
-        let (layout, p_mat, a_mat) = build_pattern(n, &settings.weights, settings);
+        let (layout, p_mat, a_mat) = build_pattern(n, &settings.weights);
         let mut buf = Buffers {
             p_nz: p_mat.nzval.clone(),
             q: vec![0.0; layout.n_vars()],
@@ -540,15 +533,7 @@ impl Mpc {
             .collect();
         let w = settings.weights.clone();
         linearisation_trajectory(&c, &start, held, None, &mut buf);
-        fill_step_data(
-            &layout,
-            &c,
-            &w,
-            settings.speed_slack_linear_weight,
-            held,
-            &reference,
-            &mut buf,
-        );
+        fill_step_data(&layout, &c, &w, held, &reference, &mut buf);
 
         let mut p_setup = p_mat;
         p_setup.nzval.copy_from_slice(&buf.p_nz);
@@ -556,19 +541,20 @@ impl Mpc {
         a_setup.nzval.copy_from_slice(&buf.a_nz);
         let cones: [SupportedConeT<f64>; 2] =
             [ZeroConeT(layout.n_eq()), NonnegativeConeT(layout.n_ineq())];
-        let mut clarabel_settings = DefaultSettings::<f64> {
+        let clarabel_settings = DefaultSettings::<f64> {
             verbose: false,
             max_iter: settings.max_iterations,
             time_limit: settings.time_limit_s.unwrap_or(f64::INFINITY),
             tol_gap_abs: settings.tol_gap,
             tol_gap_rel: settings.tol_gap,
             tol_feas: settings.tol_feas,
+            iterative_refinement_enable: settings.iterative_refinement,
             presolve_enable: false,
             input_sparse_dropzeros: false,
             ..DefaultSettings::default()
         };
-        // Clarabel's own `tol_ktratio` etc. keep their defaults.
-        clarabel_settings.equilibrate_enable = true;
+        // Clarabel's other settings (infeasibility tolerances, regularisation) keep their
+        // defaults.
         let solver = DefaultSolver::new(
             &p_setup,
             &buf.q,
@@ -594,7 +580,6 @@ impl Mpc {
             layout,
             c,
             w,
-            slack_lin: settings.speed_slack_linear_weight,
             model: model.clone(),
             buf,
             solver,
@@ -651,7 +636,6 @@ impl Mpc {
             &self.layout,
             &c,
             &self.w,
-            self.slack_lin,
             previous,
             reference,
             &mut self.buf,
@@ -665,6 +649,15 @@ impl Mpc {
             .and_then(|()| self.solver.update_b(&self.buf.b));
         if updated.is_err() {
             return self.fail(state, applied, MpcStatus::UpdateRejected, 0, 0.0);
+        }
+        // Clarabel 0.11 reports as `info.solve_time` the sum of its root timers, of which only
+        // "solve" restarts with each solve: "setup" (the construction) and "post-process"
+        // (accumulating over every solve so far) inflate it without bound on a reused solver,
+        // and the time limit compares against that sum (oxfordcontrol/Clarabel.rs#233).
+        // Zeroing both makes `solve_time` this solve's time and the limit a per-solve limit.
+        if let Some(timers) = self.solver.timers.as_mut() {
+            timers.reset_timer("setup");
+            timers.reset_timer("post-process");
         }
         self.solver.solve();
         let status = MpcStatus::from_clarabel(self.solver.solution.status);
@@ -793,17 +786,14 @@ impl Mpc {
 }
 
 /// Builds the layout and the two matrix patterns, with every constant entry already set.
-fn build_pattern(
-    n: usize,
-    w: &MpcWeights,
-    settings: &MpcSettings,
-) -> (Layout, CscMatrix<f64>, CscMatrix<f64>) {
+fn build_pattern(n: usize, w: &MpcWeights) -> (Layout, CscMatrix<f64>, CscMatrix<f64>) {
     let mut layout = Layout {
         n,
         a_slots: Vec::with_capacity(n.saturating_sub(1)),
         b_slots: Vec::with_capacity(n),
         pos_slots: Vec::with_capacity(n),
         row_rate: 0,
+        row_speed: 0,
     };
     let nv = layout.n_vars();
 
@@ -820,11 +810,6 @@ fn build_pattern(
         };
         p.add(layout.x_col(k, ITH), layout.x_col(k, ITH), 2.0 * w_th);
         p.add(layout.x_col(k, IV), layout.x_col(k, IV), 2.0 * w_v);
-        p.add(
-            layout.s_col(k),
-            layout.s_col(k),
-            2.0 * settings.speed_slack_quadratic_weight,
-        );
     }
     for k in 0..n {
         for (j, (w_u, w_du)) in [(w.accel, w.accel_rate), (w.steer, w.steer_rate)]
@@ -887,14 +872,11 @@ fn build_pattern(
             a.add(r + 1, layout.u_col(k - 1, ID), 1.0);
         }
     }
-    let row_speed = layout.row_rate + 2 * n;
+    layout.row_speed = layout.row_rate + 2 * n;
     for k in 1..=n {
-        let r = row_speed + 3 * (k - 1);
+        let r = layout.row_speed + 2 * (k - 1);
         a.add(r, layout.x_col(k, IV), 1.0);
-        a.add(r, layout.s_col(k), -1.0);
         a.add(r + 1, layout.x_col(k, IV), -1.0);
-        a.add(r + 1, layout.s_col(k), -1.0);
-        a.add(r + 2, layout.s_col(k), -1.0);
     }
     let (a_mat, a_slots) = a.build();
     layout.a_slots = a_ids
@@ -908,7 +890,8 @@ fn build_pattern(
     (layout, p_mat, a_mat)
 }
 
-/// The right-hand sides that never change: input bounds and speed bounds.
+/// The right-hand sides that never change: the input bounds and the steering step of
+/// u_1 .. u_{N-1}.
 fn fill_constant_b(layout: &Layout, c: &Constants, b: &mut [f64]) {
     let row_inputs = layout.n_eq();
     for k in 0..layout.n {
@@ -922,13 +905,6 @@ fn fill_constant_b(layout: &Layout, c: &Constants, b: &mut [f64]) {
         let r = layout.row_rate + 2 * k;
         b[r] = c.steer_step;
         b[r + 1] = c.steer_step;
-    }
-    let row_speed = layout.row_rate + 2 * layout.n;
-    for k in 1..=layout.n {
-        let r = row_speed + 3 * (k - 1);
-        b[r] = c.speed_max;
-        b[r + 1] = -c.speed_min;
-        b[r + 2] = 0.0;
     }
 }
 
@@ -965,7 +941,6 @@ fn fill_step_data(
     layout: &Layout,
     c: &Constants,
     w: &MpcWeights,
-    slack_lin: f64,
     previous: Input,
     reference: &[ReferencePoint],
     buf: &mut Buffers,
@@ -995,6 +970,20 @@ fn fill_step_data(
     // Steering step of u_0 relative to the applied steering.
     buf.b[layout.row_rate] = c.steer_step + previous.steer_rad;
     buf.b[layout.row_rate + 1] = c.steer_step - previous.steer_rad;
+    // Speed bounds, relaxed along the fastest recovery if v_0 is outside them.
+    let v0 = buf.lin_x[0][IV];
+    for k in 1..=n {
+        let reach_s = k as f64 * c.dt_s;
+        let lo = c
+            .speed_min
+            .min(v0 + reach_s * c.accel_max - SPEED_BOUND_MARGIN_MPS);
+        let hi = c
+            .speed_max
+            .max(v0 + reach_s * c.accel_min + SPEED_BOUND_MARGIN_MPS);
+        let r = layout.row_speed + 2 * (k - 1);
+        buf.b[r] = hi;
+        buf.b[r + 1] = -lo;
+    }
 
     // Objective.
     buf.q.iter_mut().for_each(|q| *q = 0.0);
@@ -1032,7 +1021,6 @@ fn fill_step_data(
         buf.q[layout.x_col(k, IY)] = -2.0 * (mxy * r.x_m + myy * r.y_m);
         buf.q[layout.x_col(k, ITH)] = -2.0 * w_th * th_ref;
         buf.q[layout.x_col(k, IV)] = -2.0 * w_v * r.speed_mps;
-        buf.q[layout.s_col(k)] = slack_lin;
         constant += mxx * r.x_m * r.x_m
             + 2.0 * mxy * r.x_m * r.y_m
             + myy * r.y_m * r.y_m
@@ -1206,8 +1194,8 @@ mod tests {
     fn the_problem_has_the_stated_shape_and_accepts_updates() {
         let mpc = Mpc::new(&MpcSettings::default(), &model(), 0.1).unwrap();
         let n = 13;
-        assert_eq!(mpc.layout.n_vars(), 7 * n);
-        assert_eq!(mpc.buf.b.len(), 13 * n);
+        assert_eq!(mpc.layout.n_vars(), 6 * n);
+        assert_eq!(mpc.buf.b.len(), 12 * n);
         assert!(mpc.solver.is_data_update_allowed());
         // The pattern keeps entries that vanish at θ = π/2, δ = 0, v = 0.
         assert_eq!(mpc.buf.a_nz.len(), mpc.solver.data.A.nzval.len());
@@ -1216,7 +1204,7 @@ mod tests {
     }
 
     /// The reported objective is the cost J evaluated independently at the predicted
-    /// trajectory (which satisfies the speed bounds here, so the slack costs nothing).
+    /// trajectory.
     #[test]
     fn objective_is_the_papers_cost_at_the_solution() {
         let mut mpc = Mpc::new(&MpcSettings::default(), &model(), 0.1).unwrap();

@@ -79,10 +79,10 @@ impl Default for FollowingSettings {
     fn default() -> Self {
         Self {
             enabled: true,
-            lookahead_s: 3.0,
-            longitudinal_margin_m: 2.0,
-            lateral_margin_m: 0.3,
-            cut_margin_m: 3.0,
+            lookahead_s: 2.0,
+            longitudinal_margin_m: 6.0,
+            lateral_margin_m: 0.0,
+            cut_margin_m: 0.5,
         }
     }
 }

@@ -49,7 +49,7 @@ mod vocab;
 
 pub use ast::AccumulatorKind;
 pub use check::DEFAULT_THRESHOLD;
-pub use diag::{Diagnostic, Severity, did_you_mean, render_all};
+pub use diag::{Diagnostic, Severity, did_you_mean, line_col, render_all};
 pub use eval::{
     AccumulatorInfo, EvalError, Evaluation, Evaluator, InputInfo, InputKind, InputValue, ParamInfo,
     Program, StakeholderInfo, TermInfo, UsedSignal,
@@ -122,7 +122,7 @@ pub fn compile(sources: &[Source], vocabulary: &Vocabulary) -> Compilation {
         for decl in &file.stakeholders {
             let name = &decl.name.name;
             let here = {
-                let (l, c) = diag::line_col(&src.text, decl.name.span.start);
+                let (l, c) = line_col(&src.text, decl.name.span.start);
                 format!("{}:{l}:{c}", src.name)
             };
             let duplicate = match seen.get(name) {

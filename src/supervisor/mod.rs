@@ -1,6 +1,8 @@
 //! The supervisor: signals from the world -> evaluate every stakeholder -> trigger -> replan
 //! -> record explanations. Synchronous, deterministic, no I/O, no clock.
 
+pub mod episode;
+pub mod reasons;
 pub mod records;
 pub mod scenario;
 pub mod signals;

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::MpcSettings;
 use crate::control::reference::{FollowingSettings, SpeedProfileSettings};
+use crate::dsl::{Diagnostic, Severity, line_col};
 use crate::geom::Aabb;
 use crate::plan::{GoalRegion, PlannerSettings, PlanningMap, VehicleShape};
 use crate::settings::{SettingError, Validator};
@@ -125,6 +126,53 @@ pub const CODE_SCHEMA: &str = "S0002";
 pub const CODE_RANGE: &str = "S0003";
 
 impl Scenario {
+    /// Parses and validates a scenario file; `file` is the name shown in diagnostics.
+    pub fn parse(file: &str, text: &str) -> Result<Scenario, Vec<Diagnostic>> {
+        let scenario: Scenario = match toml::from_str(text) {
+            Ok(s) => s,
+            Err(e) => {
+                let span = e.span().unwrap_or(0..0);
+                let code = if toml::de::DeTable::parse(text).is_ok() {
+                    CODE_SCHEMA
+                } else {
+                    CODE_SYNTAX
+                };
+                return Err(vec![diagnostic(
+                    file,
+                    text,
+                    code,
+                    span,
+                    e.message().to_owned(),
+                    None,
+                )]);
+            }
+        };
+        match scenario.validate() {
+            Ok(()) => Ok(scenario),
+            Err(errors) => {
+                let table = toml::de::DeTable::parse(text).ok();
+                Err(errors
+                    .into_iter()
+                    .map(|e| {
+                        let span = table
+                            .as_ref()
+                            .and_then(|t| span_of_key(t.get_ref(), &e.key))
+                            .unwrap_or(0..0);
+                        let hint = e.allowed.as_ref().map(|a| format!("allowed: {a}"));
+                        diagnostic(
+                            file,
+                            text,
+                            CODE_RANGE,
+                            span,
+                            format!("`{}`: {}", e.key, e.message),
+                            hint,
+                        )
+                    })
+                    .collect())
+            }
+        }
+    }
+
     /// Every invalid setting, with its dotted key (`mpc.weights.heading`).
     pub fn validate(&self) -> Result<(), Vec<SettingError>> {
         let mut v = Validator::new();
@@ -211,14 +259,52 @@ fn vehicle_shape(p: &VehicleParams) -> VehicleShape {
     }
 }
 
+fn diagnostic(
+    file: &str,
+    text: &str,
+    code: &str,
+    span: std::ops::Range<usize>,
+    message: String,
+    hint: Option<String>,
+) -> Diagnostic {
+    let (line, column) = line_col(text, span.start);
+    Diagnostic {
+        severity: Severity::Error,
+        code: code.to_owned(),
+        message,
+        file: file.to_owned(),
+        line,
+        column,
+        span,
+        label: String::new(),
+        hint,
+    }
+}
+
+/// The span of the value at a dotted key (`mpc.weights.heading`, `vehicle.offsets[1]`), or
+/// of the nearest enclosing table that is written in the file.
+fn span_of_key(table: &toml::de::DeTable<'_>, key: &str) -> Option<std::ops::Range<usize>> {
+    let mut current = table;
+    let mut found = None;
+    for part in key.split('.') {
+        let name = part.split('[').next().unwrap_or(part);
+        let (_, value) = current.iter().find(|(k, _)| k.get_ref().as_ref() == name)?;
+        found = Some(value.span());
+        match value.get_ref() {
+            toml::de::DeValue::Table(t) => current = t,
+            _ => break,
+        }
+    }
+    found
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn an_empty_file_is_the_paper_experiment() {
-        let s: Scenario = toml::from_str("").expect("defaults parse");
-        s.validate().expect("defaults are valid");
+        let s = Scenario::parse("empty.toml", "").expect("defaults are valid");
         assert_eq!(s, Scenario::default());
         assert_eq!(s.time.max_steps(), 600);
         let map = s.planning_map();
@@ -226,5 +312,33 @@ mod tests {
         assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
         let goal = s.goal_region();
         assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+    }
+
+    #[test]
+    fn syntax_and_unknown_keys_point_at_the_line() {
+        let errors = Scenario::parse("bad.toml", "[time]\ndt_s = = 0.1\n").unwrap_err();
+        assert_eq!(errors.len(), 1);
+        assert_eq!((errors[0].line, errors[0].code.as_str()), (2, CODE_SYNTAX));
+        let errors = Scenario::parse("bad.toml", "[road]\nlane_widht_m = 3.5\n").unwrap_err();
+        assert_eq!(
+            (errors[0].line, errors[0].column, errors[0].code.as_str()),
+            (2, 1, CODE_SCHEMA)
+        );
+        assert!(
+            errors[0].message.contains("lane_widht_m"),
+            "{}",
+            errors[0].message
+        );
+    }
+
+    #[test]
+    fn every_range_error_is_reported_at_its_value() {
+        let text =
+            "[time]\ndt_s = 0.0\n\n[mpc]\nhorizon_steps = 0\n[mpc.weights]\nheading = -1.0\n";
+        let errors = Scenario::parse("bad.toml", text).unwrap_err();
+        let found: Vec<_> = errors.iter().map(|e| (e.line, e.column)).collect();
+        assert_eq!(found, [(2, 8), (5, 17), (7, 11)], "{errors:#?}");
+        assert!(errors[0].message.starts_with("`time.dt_s`"));
+        assert_eq!(errors[0].hint.as_deref(), Some("allowed: 0.001 ..= 1"));
     }
 }

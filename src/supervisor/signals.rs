@@ -64,6 +64,32 @@ impl Signals {
         }
     }
 
+    /// The signal names, in the order of [`Self::named`].
+    pub fn names() -> [&'static str; 15] {
+        Signals::of_nothing().named().map(|(n, _)| n)
+    }
+
+    /// Every signal at NaN ("not provided").
+    fn of_nothing() -> Self {
+        Signals {
+            t: f64::NAN,
+            ego_x: f64::NAN,
+            ego_y: f64::NAN,
+            ego_speed: f64::NAN,
+            ego_accel: f64::NAN,
+            ego_steer: f64::NAN,
+            ego_heading: f64::NAN,
+            lateral_offset: f64::NAN,
+            in_oncoming_lane: false,
+            vru_distance: f64::NAN,
+            vru_gap: f64::NAN,
+            vru_lateral_distance: f64::NAN,
+            behind_vru: false,
+            vru_speed: f64::NAN,
+            goal_distance: f64::NAN,
+        }
+    }
+
     /// `(name, value)` for every signal, in vocabulary order, booleans as 0/1.
     pub fn named(&self) -> [(&'static str, f64); 15] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };

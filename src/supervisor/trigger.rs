@@ -48,6 +48,8 @@ pub enum HeldBack {
     TooSoon,
     /// `max_replans` reached.
     MaxReplans,
+    /// The run is a baseline: supervision never replans.
+    SupervisionOff,
 }
 
 /// The trigger's decision for one step.

@@ -42,7 +42,7 @@ impl Default for SpeedProfileSettings {
     fn default() -> Self {
         Self {
             cruise_speed_kmh: 30.0,
-            accel_mps2: 2.0,
+            accel_mps2: 1.5,
             decel_mps2: 3.0,
         }
     }

@@ -47,8 +47,6 @@ pub struct PlannerSettings {
     /// the cyclist would collide with where the cyclist was half a second ago on its first
     /// metre and could never plan a pass.
     pub time_margin_per_s: f64,
-    /// The timing model of the initial plan; replans pass theirs in the request.
-    pub timing: TimingModel,
 }
 
 impl Default for PlannerSettings {
@@ -65,7 +63,6 @@ impl Default for PlannerSettings {
             clearance_floor_m: 0.1,
             time_margin_s: 0.5,
             time_margin_per_s: 0.25,
-            timing: TimingModel::default(),
         }
     }
 }
@@ -134,7 +131,6 @@ impl PlannerSettings {
         v.check_range("clearance_floor_m", self.clearance_floor_m, 1e-4, 10.0);
         v.check_range("time_margin_s", self.time_margin_s, 0.0, 60.0);
         v.check_range("time_margin_per_s", self.time_margin_per_s, 0.0, 10.0);
-        v.extend_prefixed("timing", self.timing.validate().err().unwrap_or_default());
         v.finish()
     }
 
@@ -349,10 +345,6 @@ mod tests {
                 traffic_rule: f64::NAN,
                 ..CostWeights::default()
             },
-            timing: TimingModel {
-                cruise_speed_mps: 0.0,
-                ..TimingModel::default()
-            },
             ..PlannerSettings::default()
         };
         let keys: Vec<String> = s
@@ -369,7 +361,6 @@ mod tests {
             "heading_bins",
             "weights.length",
             "weights.traffic_rule",
-            "timing.cruise_speed_mps",
         ] {
             assert!(keys.iter().any(|k| k == key), "missing {key} in {keys:?}");
         }

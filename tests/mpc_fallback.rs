@@ -154,13 +154,15 @@ fn recovers_after_a_failure() {
     assert!(out.input.accel_mps2.abs() < 0.5 * STEERING.accel_mps2);
 }
 
-/// Measured speeds slightly (or far) outside [-5, 30] km/h: the soft speed bound keeps the
-/// QP feasible, and the MPC brings the speed back (braking above the maximum, accelerating
-/// below the minimum).
+/// Measured speeds slightly (or far) outside [-5, 30] km/h: the QP stays feasible (its speed
+/// bounds are relaxed along the fastest recovery, plus 1e-3 m/s), and the MPC brings the
+/// speed back: far outside, at the full deceleration (-10 m/s²) or acceleration (+2 m/s²);
+/// once the recovery could have ended, the predicted speeds are back within the bounds.
 #[test]
 fn speeds_outside_the_bounds_are_still_solved() {
     let vmax = 30.0 / 3.6;
     let vmin = -5.0 / 3.6;
+    let margin = 1e-3 + 1e-7;
     for (speed_mps, target_mps) in [
         (vmax + 0.01, vmax),
         (vmax + 3.0, vmax),
@@ -183,6 +185,19 @@ fn speeds_outside_the_bounds_are_still_solved() {
                 out.input.accel_mps2 > 0.0,
                 "v = {speed_mps}: {:?}",
                 out.input
+            );
+        }
+        if speed_mps == vmax + 3.0 {
+            assert!(out.input.accel_mps2 <= -9.99 + 1e-7, "{:?}", out.input);
+        }
+        if speed_mps == vmin - 2.0 {
+            assert!(out.input.accel_mps2 >= 1.99 - 1e-7, "{:?}", out.input);
+        }
+        // 3 steps at -10 m/s² remove 3 m/s; 10 steps at +2 m/s² add 2 m/s.
+        for (k, p) in m.predicted_states().iter().enumerate().skip(10) {
+            assert!(
+                p.speed_mps <= vmax + margin && p.speed_mps >= vmin - margin,
+                "k = {k}: {p:?}"
             );
         }
     }

@@ -26,7 +26,7 @@
 //! linearisation), so the bounds are made feasible from any measured speed `v_0` by relaxing
 //! them along the fastest recovery: `lo_k = min(v_min, v_0 + k Ts a_max − ε)`,
 //! `hi_k = max(v_max, v_0 + k Ts a_min + ε)`, ε = [`SPEED_BOUND_MARGIN_MPS`]. Inside the
-//! bounds they are the plain `[v_min, v_max]`; outside, the relaxed bound still forces the
+//! bounds they are the plain `[v_min, v_max]` (up to ε); outside, the relaxed bound still forces the
 //! fastest return, and ε keeps the feasible set's interior non-empty (an interior-point
 //! method needs it). The other constraints are satisfiable from any state because the
 //! applied steering is first clamped into `|δ| <= δ_max`. (This replaces a penalised
@@ -49,7 +49,8 @@
 //! rows or zero-dropping has changed the pattern (chordal decomposition only exists with the
 //! `sdp` feature, which we do not enable), so both are switched off. Clarabel equilibrates the
 //! data once, at setup, and re-applies that scaling to updates; the setup data is therefore a
-//! representative tracking situation rather than zeros.
+//! representative tracking situation rather than zeros. Presolve off is also what keeps the
+//! per-step work allocation-free on our side; Clarabel's own timers allocate once per solve.
 
 use std::fmt;
 
@@ -757,8 +758,9 @@ impl Mpc {
     }
 
     /// The last prediction, `N + 1` states starting with the measured one (so index k is the
-    /// state `reference[k - 1]` targets); after a fallback, the rollout of the fallback
-    /// input. Empty before the first step and after [`reset`](Self::reset).
+    /// state `reference[k - 1]` targets), from the QP's linear model; headings continue from
+    /// the measured one without wrapping. After a fallback, the vehicle model's rollout of
+    /// the fallback input. Empty before the first step and after [`reset`](Self::reset).
     pub fn predicted_states(&self) -> &[VehicleState] {
         if self.has_prediction {
             &self.pred_states
@@ -1133,11 +1135,11 @@ mod tests {
                 );
             }
         }
-        for i in 0..4 {
+        for (i, f_i) in f.iter().enumerate() {
             let at_point: f64 = (0..4).map(|j| lin.a[i][j] * s[j]).sum::<f64>()
                 + (0..2).map(|j| lin.b[i][j] * u[j]).sum::<f64>()
                 + lin.d[i];
-            assert!((at_point - f[i]).abs() < 1e-12);
+            assert!((at_point - f_i).abs() < 1e-12);
         }
         // Every non-zero lies inside the fixed pattern.
         for i in 0..4 {

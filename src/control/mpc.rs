@@ -47,9 +47,10 @@
 //! stay in the pattern as explicit zeros) and updated in place with Clarabel's `update_P`,
 //! `update_q`, `update_A` and `update_b`. Those updates are refused once presolve has removed
 //! rows or zero-dropping has changed the pattern (chordal decomposition only exists with the
-//! `sdp` feature, which we do not enable), so both are switched off. Clarabel equilibrates the
-//! data once, at setup, and re-applies that scaling to updates; the setup data is therefore a
-//! representative tracking situation rather than zeros. Presolve off is also what keeps the
+//! `sdp` feature, which we do not enable), so both are switched off. Clarabel would equilibrate
+//! the data once, at setup, and re-apply that scaling to updates; that is off by default (see
+//! [`MpcSettings::equilibrate`]), and the setup data is a representative tracking situation
+//! rather than zeros so that it gives a sensible scaling when it is switched on. Presolve off is also what keeps the
 //! per-step work allocation-free on our side; Clarabel's own timers allocate once per solve.
 
 use std::fmt;
@@ -190,6 +191,11 @@ pub struct MpcSettings {
     /// refined solution (7e-3 m/s² in a degenerate case at the speed limit; 750 closed-loop
     /// steps compared), while costing a third of the solve time.
     pub iterative_refinement: bool,
+    /// Clarabel's (Ruiz) equilibration of the problem data. Default off: the data are O(1) in
+    /// SI units, and a scaling computed once at setup (Clarabel re-applies it to every
+    /// update) cost iterations here (8.5 on average over 750 closed-loop steps, 7.4 without,
+    /// same inputs within 1e-3). Turn it on if the weights span many orders of magnitude.
+    pub equilibrate: bool,
 }
 
 impl Default for MpcSettings {
@@ -203,6 +209,7 @@ impl Default for MpcSettings {
             tol_gap: 1e-8,
             tol_feas: 1e-8,
             iterative_refinement: false,
+            equilibrate: false,
         }
     }
 }
@@ -508,7 +515,7 @@ impl Mpc {
         fill_constant_b(&layout, &c, &mut buf.b);
 
         // Representative setup data (mid-range speed, diagonal heading, some steering) so that
-        // Clarabel's one-off equilibration sees every entry at a typical magnitude.
+        // Clarabel's one-off equilibration (if enabled) sees every entry at a typical magnitude.
         let v0 = 0.5 * c.speed_max;
         let th0 = std::f64::consts::FRAC_PI_4;
         let start = VehicleState {
@@ -550,6 +557,7 @@ impl Mpc {
             tol_gap_rel: settings.tol_gap,
             tol_feas: settings.tol_feas,
             iterative_refinement_enable: settings.iterative_refinement,
+            equilibrate_enable: settings.equilibrate,
             presolve_enable: false,
             input_sparse_dropzeros: false,
             ..DefaultSettings::default()

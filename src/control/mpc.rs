@@ -50,8 +50,10 @@
 //! `sdp` feature, which we do not enable), so both are switched off. Clarabel would equilibrate
 //! the data once, at setup, and re-apply that scaling to updates; that is off by default (see
 //! [`MpcSettings::equilibrate`]), and the setup data is a representative tracking situation
-//! rather than zeros so that it gives a sensible scaling when it is switched on. Presolve off is also what keeps the
-//! per-step work allocation-free on our side; Clarabel's own timers allocate once per solve.
+//! rather than zeros so that it gives a sensible scaling when it is switched on.
+//!
+//! A step allocates nothing on our side (all buffers are sized in `new`); Clarabel's own
+//! timers allocate once per solve (valgrind: one heap allocation per step).
 
 use std::fmt;
 

@@ -26,7 +26,7 @@
 //! linearisation), so the bounds are made feasible from any measured speed `v_0` by relaxing
 //! them along the fastest recovery: `lo_k = min(v_min, v_0 + k Ts a_max − ε)`,
 //! `hi_k = max(v_max, v_0 + k Ts a_min + ε)`, ε = [`SPEED_BOUND_MARGIN_MPS`]. Inside the
-//! bounds they are the plain `[v_min, v_max]`; outside, the relaxed bound still forces the
+//! bounds they are the plain `[v_min, v_max]` (up to ε); outside, the relaxed bound still forces the
 //! fastest return, and ε keeps the feasible set's interior non-empty (an interior-point
 //! method needs it). The other constraints are satisfiable from any state because the
 //! applied steering is first clamped into `|δ| <= δ_max`. (This replaces a penalised
@@ -47,9 +47,13 @@
 //! stay in the pattern as explicit zeros) and updated in place with Clarabel's `update_P`,
 //! `update_q`, `update_A` and `update_b`. Those updates are refused once presolve has removed
 //! rows or zero-dropping has changed the pattern (chordal decomposition only exists with the
-//! `sdp` feature, which we do not enable), so both are switched off. Clarabel equilibrates the
-//! data once, at setup, and re-applies that scaling to updates; the setup data is therefore a
-//! representative tracking situation rather than zeros.
+//! `sdp` feature, which we do not enable), so both are switched off. Clarabel would equilibrate
+//! the data once, at setup, and re-apply that scaling to updates; that is off by default (see
+//! [`MpcSettings::equilibrate`]), and the setup data is a representative tracking situation
+//! rather than zeros so that it gives a sensible scaling when it is switched on.
+//!
+//! A step allocates nothing on our side (all buffers are sized in `new`); Clarabel's own
+//! timers allocate once per solve (valgrind: one heap allocation per step).
 
 use std::fmt;
 
@@ -189,6 +193,11 @@ pub struct MpcSettings {
     /// refined solution (7e-3 m/s² in a degenerate case at the speed limit; 750 closed-loop
     /// steps compared), while costing a third of the solve time.
     pub iterative_refinement: bool,
+    /// Clarabel's (Ruiz) equilibration of the problem data. Default off: the data are O(1) in
+    /// SI units, and a scaling computed once at setup (Clarabel re-applies it to every
+    /// update) cost iterations here (8.5 on average over 750 closed-loop steps, 7.4 without,
+    /// same inputs within 1e-3). Turn it on if the weights span many orders of magnitude.
+    pub equilibrate: bool,
 }
 
 impl Default for MpcSettings {
@@ -202,6 +211,7 @@ impl Default for MpcSettings {
             tol_gap: 1e-8,
             tol_feas: 1e-8,
             iterative_refinement: false,
+            equilibrate: false,
         }
     }
 }
@@ -507,7 +517,7 @@ impl Mpc {
         fill_constant_b(&layout, &c, &mut buf.b);
 
         // Representative setup data (mid-range speed, diagonal heading, some steering) so that
-        // Clarabel's one-off equilibration sees every entry at a typical magnitude.
+        // Clarabel's one-off equilibration (if enabled) sees every entry at a typical magnitude.
         let v0 = 0.5 * c.speed_max;
         let th0 = std::f64::consts::FRAC_PI_4;
         let start = VehicleState {
@@ -549,6 +559,7 @@ impl Mpc {
             tol_gap_rel: settings.tol_gap,
             tol_feas: settings.tol_feas,
             iterative_refinement_enable: settings.iterative_refinement,
+            equilibrate_enable: settings.equilibrate,
             presolve_enable: false,
             input_sparse_dropzeros: false,
             ..DefaultSettings::default()
@@ -757,8 +768,9 @@ impl Mpc {
     }
 
     /// The last prediction, `N + 1` states starting with the measured one (so index k is the
-    /// state `reference[k - 1]` targets); after a fallback, the rollout of the fallback
-    /// input. Empty before the first step and after [`reset`](Self::reset).
+    /// state `reference[k - 1]` targets), from the QP's linear model; headings continue from
+    /// the measured one without wrapping. After a fallback, the vehicle model's rollout of
+    /// the fallback input. Empty before the first step and after [`reset`](Self::reset).
     pub fn predicted_states(&self) -> &[VehicleState] {
         if self.has_prediction {
             &self.pred_states
@@ -1133,11 +1145,11 @@ mod tests {
                 );
             }
         }
-        for i in 0..4 {
+        for (i, f_i) in f.iter().enumerate() {
             let at_point: f64 = (0..4).map(|j| lin.a[i][j] * s[j]).sum::<f64>()
                 + (0..2).map(|j| lin.b[i][j] * u[j]).sum::<f64>()
                 + lin.d[i];
-            assert!((at_point - f[i]).abs() < 1e-12);
+            assert!((at_point - f_i).abs() < 1e-12);
         }
         // Every non-zero lies inside the fixed pattern.
         for i in 0..4 {

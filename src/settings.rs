@@ -125,7 +125,7 @@ mod tests {
         v.check_range("horizon_s", 12.0, 0.0, 10.0);
         v.check_positive("dt_s", 0.0);
         v.check_positive("speed_mps", f64::NAN);
-        let errors = v.finish().unwrap_err();
+        let errors = v.finish().expect_err("three invalid settings");
         assert_eq!(errors.len(), 3);
         let nested: Vec<_> = errors.into_iter().map(|e| e.prefixed("mpc")).collect();
         assert_eq!(nested[0].key, "mpc.horizon_s");

@@ -1,11 +1,244 @@
-//! `reasonable run` (lands with its layer).
+//! `reasonable run [SCENARIO]`: one closed-loop run, written to files.
 
+use std::fs;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
-pub struct Args {}
+use crate::cli::check::{Loaded, compile_and_report, load_sources};
+use crate::dsl::{Source, Vocabulary, render_all};
+use crate::supervisor::defaults;
+use crate::supervisor::episode::{Episode, Mode, StepOutcome};
+use crate::supervisor::records::{ReplanRecord, StepRecord, StepTiming, Summary, steps_csv};
+use crate::supervisor::scenario::Scenario;
 
-pub fn run(_args: Args) -> ExitCode {
-    eprintln!("reasonable run: not available in this build yet");
-    ExitCode::from(2)
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The scenario file (TOML). Without it, the paper's experiment built into the binary.
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: Option<PathBuf>,
+    /// Run the baseline controller: scores are recorded but never trigger a replan.
+    #[arg(long)]
+    pub baseline: bool,
+    /// Stakeholder files or directories of `*.reasons` files, instead of the scenario's.
+    #[arg(long, num_args = 1.., value_name = "DIR|FILE")]
+    pub stakeholders: Vec<PathBuf>,
+    /// Where to write steps.csv, steps.jsonl, replans.jsonl, summary.json and timings.csv.
+    /// Default: `out/<scenario>-<supervised|baseline>`.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn run(args: Args) -> ExitCode {
+    match run_inner(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            if !message.is_empty() {
+                eprintln!("error: {message}");
+            }
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run_inner(args: &Args) -> Result<(), String> {
+    let (scenario, scenario_dir) = load_scenario(args.scenario.as_deref())?;
+    let mode = if args.baseline || !scenario.supervision.enabled {
+        Mode::Baseline
+    } else {
+        Mode::Supervised
+    };
+    let loaded = stakeholder_files(args, &scenario, scenario_dir.as_deref())?;
+    let (compilation, ok) = compile_and_report(&loaded, &Vocabulary::standard());
+    let Some(program) = compilation.program.filter(|_| ok) else {
+        return Err("the stakeholder files have errors (see above)".to_owned());
+    };
+    let name = scenario.scenario.name.clone();
+    let vru_kind = scenario.vru.kind.clone();
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-{}", mode.as_str())));
+    let max_steps = scenario.time.max_steps();
+    let mut episode = Episode::new(scenario, Some(program), mode).map_err(|errors| {
+        let lines: Vec<String> = errors.iter().map(ToString::to_string).collect();
+        format!("invalid scenario:\n  {}", lines.join("\n  "))
+    })?;
+
+    let progress = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(max_steps);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} steps")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let mut steps: Vec<StepRecord> = Vec::new();
+    let mut timings: Vec<StepTiming> = Vec::new();
+    let mut replans: Vec<ReplanRecord> = Vec::new();
+    let summary = episode.run(|o: &StepOutcome| {
+        steps.push(o.record.clone());
+        timings.push(o.timing);
+        if let Some(r) = &o.replan {
+            replans.push(r.clone());
+        }
+        if let Some(bar) = &progress {
+            bar.set_position(o.record.step + 1);
+            bar.set_message(format!("t = {:5.1} s", o.record.t_s));
+        }
+    });
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    let summary = summary.ok_or("the run ended without a summary")?;
+    write_outputs(&out_dir, &steps, &replans, &summary, &timings)?;
+    if !args.quiet {
+        print_summary(&summary, &replans, &vru_kind, &out_dir);
+    }
+    Ok(())
+}
+
+/// The scenario and the directory its relative paths are resolved against (`None` for the
+/// embedded one).
+fn load_scenario(path: Option<&Path>) -> Result<(Scenario, Option<PathBuf>), String> {
+    let Some(path) = path else {
+        let scenario = defaults::scenario().map_err(|d| {
+            let sources = [Source::new(
+                defaults::SCENARIO_NAME,
+                defaults::SCENARIO_TOML,
+            )];
+            eprint!("{}", render_all(&d, &sources));
+            String::new()
+        })?;
+        return Ok((scenario, None));
+    };
+    let name = path.display().to_string();
+    let text = fs::read_to_string(path).map_err(|e| format!("cannot read `{name}`: {e}"))?;
+    let scenario = Scenario::parse(&name, &text).map_err(|d| {
+        eprint!(
+            "{}",
+            render_all(&d, &[Source::new(name.clone(), text.clone())])
+        );
+        format!(
+            "`{name}` has {} error{}",
+            d.len(),
+            if d.len() == 1 { "" } else { "s" }
+        )
+    })?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    Ok((scenario, Some(dir)))
+}
+
+/// `--stakeholders` if given; else the scenario's files (relative to it); for the embedded
+/// scenario, the embedded files.
+fn stakeholder_files(
+    args: &Args,
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+) -> Result<Loaded, String> {
+    let loaded = if !args.stakeholders.is_empty() {
+        load_sources(&args.stakeholders)
+    } else if let Some(dir) = scenario_dir {
+        let paths: Vec<PathBuf> = scenario
+            .supervision
+            .stakeholders
+            .iter()
+            .map(|p| dir.join(p))
+            .collect();
+        load_sources(&paths)
+    } else {
+        Loaded {
+            sources: defaults::stakeholder_sources(),
+            ..Loaded::default()
+        }
+    };
+    if loaded.file_count() == 0 && loaded.io_errors.is_empty() {
+        return Err(
+            "no stakeholder files: list them in `supervision.stakeholders` or pass --stakeholders"
+                .to_owned(),
+        );
+    }
+    Ok(loaded)
+}
+
+fn write_outputs(
+    dir: &Path,
+    steps: &[StepRecord],
+    replans: &[ReplanRecord],
+    summary: &Summary,
+    timings: &[StepTiming],
+) -> Result<(), String> {
+    fs::create_dir_all(dir).map_err(|e| format!("cannot create `{}`: {e}", dir.display()))?;
+    let write = |file: &str, bytes: &[u8]| {
+        let path = dir.join(file);
+        fs::File::create(&path)
+            .and_then(|mut f| f.write_all(bytes))
+            .map_err(|e| format!("cannot write `{}`: {e}", path.display()))
+    };
+    write("steps.csv", steps_csv(steps).as_bytes())?;
+    write("steps.jsonl", &json_lines(steps)?)?;
+    write("replans.jsonl", &json_lines(replans)?)?;
+    let mut summary_json = serde_json::to_vec_pretty(summary).map_err(|e| e.to_string())?;
+    summary_json.push(b'\n');
+    write("summary.json", &summary_json)?;
+    // Wall-clock times differ from run to run: apart, so the files above are reproducible.
+    let mut timing_csv = String::from("step,mpc_solve_s,plan_s\n");
+    for t in timings {
+        let plan = t.plan_s.map(|p| p.to_string()).unwrap_or_default();
+        timing_csv.push_str(&format!("{},{},{plan}\n", t.step, t.mpc_solve_s));
+    }
+    write("timings.csv", timing_csv.as_bytes())
+}
+
+fn json_lines<T: serde::Serialize>(items: &[T]) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    for item in items {
+        serde_json::to_writer(&mut out, item).map_err(|e| e.to_string())?;
+        out.push(b'\n');
+    }
+    Ok(out)
+}
+
+fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, dir: &Path) {
+    let outcome = match (summary.reached_goal, summary.time_to_goal_s) {
+        (true, Some(t)) => format!("reached the goal at {t:.1} s"),
+        _ => format!(
+            "ended at {:.1} s without reaching the goal ({:?})",
+            summary.simulated_s, summary.end
+        ),
+    };
+    let collision = if summary.collision {
+        "COLLISION"
+    } else {
+        "no collision"
+    };
+    println!(
+        "{} ({}): {outcome}, {collision}",
+        summary.scenario, summary.mode
+    );
+    if replans.is_empty() {
+        println!("  no replan");
+    }
+    for r in replans {
+        println!("  replan {}: {}", r.index, r.sentence);
+    }
+    let lowest: Vec<String> = summary
+        .min_score
+        .iter()
+        .map(|(name, v)| format!("{name} {v:.2}"))
+        .collect();
+    if !lowest.is_empty() {
+        println!("  lowest scores: {}", lowest.join(", "));
+    }
+    println!(
+        "  deepest into the oncoming lane {:.2} m, closest to the {vru_kind} {:.2} m",
+        summary.max_oncoming_intrusion_m, summary.min_distance_to_vru_m
+    );
+    println!(
+        "  wrote {}/{{steps.csv, steps.jsonl, replans.jsonl, summary.json, timings.csv}}",
+        dir.display()
+    );
 }

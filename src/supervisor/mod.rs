@@ -1,6 +1,7 @@
 //! The supervisor: signals from the world -> evaluate every stakeholder -> trigger -> replan
 //! -> record explanations. Synchronous, deterministic, no I/O, no clock.
 
+pub mod defaults;
 pub mod episode;
 pub mod reasons;
 pub mod records;

@@ -233,7 +233,7 @@ pub struct Blame {
 }
 
 /// The reason part of a replan's explanation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Explanation {
     pub stakeholder: String,
     pub stakeholder_title: String,

@@ -5,6 +5,10 @@
 
 use serde::Serialize;
 
+use crate::geom::Point;
+use crate::sim::road::Road;
+use crate::sim::vehicle::{Input, VehicleState};
+use crate::sim::vru::VruState;
 use crate::sim::world::{GoalSettings, World};
 
 /// Every standard signal at one instant, SI units. Booleans are kept as `bool` here and
@@ -31,27 +35,46 @@ pub struct Signals {
 }
 
 impl Signals {
-    /// The signals of `world` now. The road runs along +y, so "longitudinal" is y.
+    /// The signals of `world` now.
     pub fn of(world: &World, goal: &GoalSettings) -> Self {
-        let ego = &world.ego;
-        let vru = &world.vru;
+        Self::from_state(
+            world.time_s(),
+            &world.ego,
+            world.applied,
+            &world.ego_corners(),
+            &world.vru,
+            &world.road,
+            goal,
+        )
+    }
+
+    /// The signals of one instant given explicitly (for trajectories from elsewhere).
+    /// `ego_corners` is the ego's body box. The road runs along +y, so "longitudinal" is y.
+    pub fn from_state(
+        t_s: f64,
+        ego: &VehicleState,
+        applied: Input,
+        ego_corners: &[Point; 4],
+        vru: &VruState,
+        road: &Road,
+        goal: &GoalSettings,
+    ) -> Self {
         // The body's lowest x is its edge nearest the centre line whatever the heading.
-        let min_body_x = world
-            .ego_corners()
+        let min_body_x = ego_corners
             .iter()
             .map(|c| c.x)
             .fold(f64::INFINITY, f64::min);
-        let lateral_offset = world.road.offset_from_centre_m(min_body_x);
+        let lateral_offset = road.offset_from_centre_m(min_body_x);
         let ego_pos = ego.pose().position();
         let vru_pos = vru.pose.position();
         let vru_gap = vru_pos.y - ego_pos.y;
         Signals {
-            t: world.time_s(),
+            t: t_s,
             ego_x: ego.x_m,
             ego_y: ego.y_m,
             ego_speed: ego.speed_mps,
-            ego_accel: world.applied.accel_mps2,
-            ego_steer: world.applied.steer_rad,
+            ego_accel: applied.accel_mps2,
+            ego_steer: applied.steer_rad,
             ego_heading: ego.heading_rad,
             lateral_offset,
             in_oncoming_lane: lateral_offset < 0.0,
@@ -116,7 +139,7 @@ impl Signals {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::road::{Road, RoadSettings};
+    use crate::sim::road::RoadSettings;
     use crate::sim::vehicle::{BicycleModel, VehicleLimits, VehicleParams};
     use crate::sim::vru::VruSettings;
     use crate::sim::world::EgoSettings;

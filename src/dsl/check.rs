@@ -745,7 +745,7 @@ impl Checker<'_, '_, '_> {
                 Decl::Term(_) => {
                     self.sink
                         .error(
-                            "E0209",
+                            "E0208",
                             span,
                             format!("`{n}` is a reason term and cannot be used in an expression"),
                         )

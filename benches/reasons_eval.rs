@@ -49,7 +49,11 @@ fn bench(c: &mut Criterion) {
     c.bench_function("reasons_eval/paper_step", |b| {
         b.iter(|| {
             k += 1;
-            let frame = if k % 2 == 0 { &following } else { &passing };
+            let frame = if k.is_multiple_of(2) {
+                &following
+            } else {
+                &passing
+            };
             let e = ev.step(black_box(frame), black_box(0.1));
             black_box(e.score(0) + e.score(1) + e.score(2))
         })

@@ -332,3 +332,16 @@ fn evaluation_is_deterministic_and_clones_are_independent() {
     assert_eq!(a.evaluation().steps(), 0);
     assert!(a.evaluation().accumulators(2).all(|(_, v)| v == 0.0));
 }
+
+#[test]
+fn program_and_evaluator_can_cross_threads() {
+    fn shareable<T: Clone + Send + Sync + 'static>() {}
+    shareable::<Program>();
+    shareable::<Evaluator>();
+    let (p, vocab) = program();
+    let handle = std::thread::spawn(move || {
+        let mut ev = p.evaluator();
+        ev.step(&SignalFrame::new(&vocab), 0.1).steps()
+    });
+    assert_eq!(handle.join().expect("thread"), 1);
+}

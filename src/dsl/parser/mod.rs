@@ -224,13 +224,45 @@ fn syntax_hint(
             "`<`" | "`>`" | "`<=`" | "`>=`" | "`==`" | "`!=`" => {
                 "to test a range write `a < b and b < c`"
             }
-            "`=`" => "to compare two values write `==`",
+            "`=`" if expected.contains("a comparison") => "to compare two values write `==`",
             "`if`" => "an `if` inside an operation needs parentheses: `1 + (if c then a else b)`",
             "`{`" if text[..at].trim_end().ends_with(')') => {
                 "write `if cond then a else b`; blocks in braces are only for stakeholders"
             }
             _ => {
                 let before = text[..at].trim_end();
+                let prev_word = before
+                    .rsplit(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                    .next()
+                    .unwrap_or("");
+                let kw_before = before[..before.len() - prev_word.len()]
+                    .trim_end()
+                    .rsplit(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                    .next()
+                    .unwrap_or("");
+                if expected == "expected a string in double quotes" {
+                    match kw_before {
+                        "reason" => {
+                            return Some(format!(
+                                "a term needs a title in quotes: `reason {prev_word} \"what it \
+                                 measures\" = ...`"
+                            ));
+                        }
+                        "stakeholder" => {
+                            return Some(format!(
+                                "a stakeholder needs a title in quotes: `stakeholder \
+                                 {prev_word} \"the driver\" {{ ... }}`"
+                            ));
+                        }
+                        _ => {}
+                    }
+                }
+                if expected.contains("`:`") && matches!(prev_word, "above" | "below" | "rate") {
+                    return Some(format!(
+                        "named arguments take a colon: `{prev_word}: ...`, e.g. \
+                         `decay(vru_distance, below: 8 m, rate: 0.2 /m)`"
+                    ));
+                }
                 if expected == "expected a number" && before.ends_with("threshold") {
                     return Some(
                         "give the threshold a value in [0, 1], e.g. `threshold 0.7`; without a \

@@ -345,3 +345,12 @@ fn program_and_evaluator_can_cross_threads() {
     });
     assert_eq!(handle.join().expect("thread"), 1);
 }
+
+#[test]
+fn constants_are_folded_into_a_short_program() {
+    let (p, _) = program();
+    // policymaker: max, neg, decay; cyclist: lt, and, accumulate, 2 decays, select;
+    // driver: lt, and, accumulate, decay, select. Parameters and literals are slots, not
+    // instructions.
+    assert_eq!(p.instruction_count(), 3 + 6 + 5);
+}

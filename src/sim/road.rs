@@ -158,7 +158,7 @@ mod tests {
             length_m: f64::NAN,
             ..Default::default()
         };
-        let errors = bad.validate().unwrap_err();
+        let errors = bad.validate().expect_err("two invalid settings");
         let keys: Vec<_> = errors.iter().map(|e| e.key.as_str()).collect();
         assert_eq!(keys, ["lane_width_m", "length_m"]);
     }

@@ -47,8 +47,10 @@ mod tests {
     #[test]
     fn the_embedded_experiment_is_valid_and_is_the_default() {
         let scenario = scenario().expect("the embedded scenario parses");
-        let mut expected = Scenario::default();
-        expected.scenario = scenario.scenario.clone();
+        let expected = Scenario {
+            scenario: scenario.scenario.clone(),
+            ..Scenario::default()
+        };
         assert_eq!(
             scenario, expected,
             "the committed scenario states the documented defaults"

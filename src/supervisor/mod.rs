@@ -3,6 +3,7 @@
 
 pub mod defaults;
 pub mod episode;
+pub mod explain;
 pub mod offline;
 pub mod reasons;
 pub mod records;

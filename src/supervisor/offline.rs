@@ -128,15 +128,15 @@ pub fn evaluate_trajectory(
         );
         reasons.step(&signals, dt_s);
         let decision = trigger.update(p.t_s, reasons.scores_and_thresholds());
-        if decision == Decision::Replan {
-            if let Some(blame) = reasons.blame() {
-                let explanation = reasons.explain(blame, p.t_s);
-                replans.push(WouldReplan {
-                    step: i as u64,
-                    t_s: p.t_s,
-                    explanation,
-                });
-            }
+        if decision == Decision::Replan
+            && let Some(blame) = reasons.blame()
+        {
+            let explanation = reasons.explain(blame, p.t_s);
+            replans.push(WouldReplan {
+                step: i as u64,
+                t_s: p.t_s,
+                explanation,
+            });
         }
         steps.push(EvaluatedStep {
             step: i as u64,

@@ -316,10 +316,12 @@ mod tests {
 
     #[test]
     fn syntax_and_unknown_keys_point_at_the_line() {
-        let errors = Scenario::parse("bad.toml", "[time]\ndt_s = = 0.1\n").unwrap_err();
+        let errors =
+            Scenario::parse("bad.toml", "[time]\ndt_s = = 0.1\n").expect_err("invalid scenario");
         assert_eq!(errors.len(), 1);
         assert_eq!((errors[0].line, errors[0].code.as_str()), (2, CODE_SYNTAX));
-        let errors = Scenario::parse("bad.toml", "[road]\nlane_widht_m = 3.5\n").unwrap_err();
+        let errors = Scenario::parse("bad.toml", "[road]\nlane_widht_m = 3.5\n")
+            .expect_err("invalid scenario");
         assert_eq!(
             (errors[0].line, errors[0].column, errors[0].code.as_str()),
             (2, 1, CODE_SCHEMA)
@@ -335,7 +337,7 @@ mod tests {
     fn every_range_error_is_reported_at_its_value() {
         let text =
             "[time]\ndt_s = 0.0\n\n[mpc]\nhorizon_steps = 0\n[mpc.weights]\nheading = -1.0\n";
-        let errors = Scenario::parse("bad.toml", text).unwrap_err();
+        let errors = Scenario::parse("bad.toml", text).expect_err("invalid scenario");
         let found: Vec<_> = errors.iter().map(|e| (e.line, e.column)).collect();
         assert_eq!(found, [(2, 8), (5, 17), (7, 11)], "{errors:#?}");
         assert!(errors[0].message.starts_with("`time.dt_s`"));

@@ -118,12 +118,12 @@ impl Trigger {
                 because: HeldBack::MaxReplans,
             };
         }
-        if let Some(last) = self.last_replan_t_s {
-            if t_s - last < self.policy.min_interval_s {
-                return Decision::Held {
-                    because: HeldBack::TooSoon,
-                };
-            }
+        if let Some(last) = self.last_replan_t_s
+            && t_s - last < self.policy.min_interval_s
+        {
+            return Decision::Held {
+                because: HeldBack::TooSoon,
+            };
         }
         self.armed = false;
         self.last_replan_t_s = Some(t_s);

@@ -17,8 +17,9 @@ pub mod extract;
 mod runs;
 pub mod wire;
 
+use std::collections::HashMap;
 use std::future::Future;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
@@ -32,6 +33,7 @@ use utoipa_axum::routes;
 
 pub use error::{ApiError, PROBLEMS, Problem, ProblemType};
 
+use crate::dsl::{Program, Vocabulary, compile};
 use crate::runtime::Runtime;
 use crate::settings::{SettingError, Validator};
 use crate::store::{RunId, RunRow, Store, StoreError};
@@ -90,7 +92,12 @@ struct Inner {
     runtime: Runtime,
     settings: ServerSettings,
     shutdown: watch::Sender<bool>,
+    /// Compiled stakeholders of recently explained runs.
+    programs: Mutex<HashMap<RunId, Arc<Program>>>,
 }
+
+/// Programs kept for `explain`; the cache is emptied when full (compiling takes a few ms).
+const PROGRAM_CACHE: usize = 64;
 
 /// What every handler shares. Cheap to clone.
 #[derive(Debug, Clone)]
@@ -107,6 +114,7 @@ impl AppState {
                 runtime,
                 settings,
                 shutdown,
+                programs: Mutex::new(HashMap::new()),
             }),
         })
     }
@@ -152,6 +160,36 @@ impl AppState {
             .ok_or_else(|| ApiError::run_not_found(id))
     }
 
+    /// The run's compiled stakeholders (from the files stored with it).
+    async fn program(&self, id: RunId) -> Result<Arc<Program>, ApiError> {
+        if let Some(p) = self.programs().get(&id) {
+            return Ok(p.clone());
+        }
+        let sources = self
+            .db(move |s| s.sources(id))
+            .await?
+            .ok_or_else(|| ApiError::run_not_found(id))?;
+        let compiled = self
+            .compute(move || compile(&sources.stakeholders, &Vocabulary::standard()).program)
+            .await?;
+        let program = Arc::new(compiled.ok_or_else(|| {
+            ApiError::internal(format!("the stored stakeholder files of run {id} do not compile"))
+        })?);
+        let mut cache = self.programs();
+        if cache.len() >= PROGRAM_CACHE {
+            cache.clear();
+        }
+        cache.insert(id, program.clone());
+        Ok(program)
+    }
+
+    fn programs(&self) -> MutexGuard<'_, HashMap<RunId, Arc<Program>>> {
+        self.inner
+            .programs
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
     /// Resolves (to `true`) once the server is shutting down: long-lived streams end.
     fn shutdown_signal(&self) -> watch::Receiver<bool> {
         self.inner.shutdown.subscribe()
@@ -195,7 +233,9 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(events::run_events))
         .routes(routes!(runs::run_replans))
         .routes(routes!(runs::run_replan))
+        .routes(routes!(analysis::explain_run))
         .routes(routes!(analysis::check_stakeholders))
+        .routes(routes!(analysis::evaluate))
         .routes(routes!(docs::healthz))
         .routes(routes!(docs::openapi_json))
         .routes(routes!(docs::docs_page))

@@ -11,6 +11,8 @@ use utoipa::ToSchema;
 use crate::dsl::{Diagnostic, Program, Severity};
 use crate::settings::SettingError;
 use crate::store::{RunEnd, RunRow, RunStatus};
+use crate::supervisor::explain::Explain;
+use crate::supervisor::offline::{EgoSample, Evaluated, TrajectoryPoint, VruSample, WouldReplan};
 use crate::supervisor::records::{
     NamedValues, ReplanRecord, StakeholderScore, StepRecord, Summary, decision_name,
 };
@@ -755,6 +757,276 @@ pub fn stakeholder_views(program: &Program) -> Vec<StakeholderView> {
             terms: s.terms.iter().map(|t| t.name.clone()).collect(),
         })
         .collect()
+}
+
+// ---------------------------------------------------------------- explain
+
+/// One stakeholder at the explained step.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct StakeholderStateView {
+    pub name: String,
+    pub title: String,
+    pub score: f64,
+    pub threshold: f64,
+    /// `score - threshold`: above (positive) or below (negative) the threshold.
+    pub margin: f64,
+    pub below: bool,
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub terms: Numbers,
+    /// Timers, s.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub accumulators: Numbers,
+    /// If the signals stayed as they are: when the score would first drop below its
+    /// threshold, s (`null`: not within the horizon, or already below).
+    pub would_cross_at_s: Option<f64>,
+}
+
+/// Why no replan happened although the run went on: the stakeholder nearest its threshold.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct WhyNotView {
+    pub nearest: String,
+    pub margin: f64,
+    pub would_cross_at_s: Option<f64>,
+}
+
+/// The explanation of a run at one time.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ExplainView {
+    pub run: u64,
+    /// The time asked about, s.
+    pub requested_t_s: f64,
+    /// The recorded step nearest to it.
+    pub step: u64,
+    pub t_s: f64,
+    /// The trigger's decision then (as in the step records).
+    pub decision: String,
+    pub stakeholders: Vec<StakeholderStateView>,
+    /// Present when every score was at or above its threshold.
+    pub why_not: Option<WhyNotView>,
+    /// How far ahead crossings were projected, s.
+    pub horizon_s: f64,
+    /// One plain-language sentence.
+    pub sentence: String,
+    /// The replan made at this step, if one was.
+    pub replan: Option<ReplanView>,
+}
+
+impl ExplainView {
+    pub fn new(
+        run: u64,
+        requested_t_s: f64,
+        e: &Explain,
+        replan: Option<&ReplanRecord>,
+    ) -> ExplainView {
+        ExplainView {
+            run,
+            requested_t_s,
+            step: e.step,
+            t_s: e.t_s,
+            decision: decision_name(&e.decision).to_owned(),
+            stakeholders: e
+                .stakeholders
+                .iter()
+                .map(|s| StakeholderStateView {
+                    name: s.name.clone(),
+                    title: s.title.clone(),
+                    score: s.score,
+                    threshold: s.threshold,
+                    margin: s.margin,
+                    below: s.below,
+                    terms: (&s.terms).into(),
+                    accumulators: (&s.accumulators).into(),
+                    would_cross_at_s: s.would_cross_at_s,
+                })
+                .collect(),
+            why_not: e.why_not.as_ref().map(|w| WhyNotView {
+                nearest: w.nearest.clone(),
+                margin: w.margin,
+                would_cross_at_s: w.would_cross_at_s,
+            }),
+            horizon_s: e.horizon_s,
+            sentence: e.sentence.clone(),
+            replan: replan.map(ReplanView::from),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- evaluate
+
+/// The ego at one instant (reference point: the rear axle).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EgoSampleWire {
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Counter-clockwise from +x.
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+    /// Default 0.
+    #[serde(default)]
+    pub accel_mps2: f64,
+    /// Default 0.
+    #[serde(default)]
+    pub steer_rad: f64,
+}
+
+/// The VRU at one instant (reference point: a cyclist's rear wheel).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VruSampleWire {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
+/// One instant of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryPointWire {
+    /// Time since the start, s; strictly increasing.
+    pub t_s: f64,
+    pub ego: EgoSampleWire,
+    pub vru: VruSampleWire,
+}
+
+impl From<&TrajectoryPointWire> for TrajectoryPoint {
+    fn from(p: &TrajectoryPointWire) -> TrajectoryPoint {
+        TrajectoryPoint {
+            t_s: p.t_s,
+            ego: EgoSample {
+                x_m: p.ego.x_m,
+                y_m: p.ego.y_m,
+                heading_rad: p.ego.heading_rad,
+                speed_mps: p.ego.speed_mps,
+                accel_mps2: p.ego.accel_mps2,
+                steer_rad: p.ego.steer_rad,
+            },
+            vru: VruSample {
+                x_m: p.vru.x_m,
+                y_m: p.vru.y_m,
+                heading_rad: p.vru.heading_rad,
+                speed_mps: p.vru.speed_mps,
+            },
+        }
+    }
+}
+
+/// Score a trajectory from any planner.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluateRequest {
+    /// The scenario (TOML) for the road, the ego's body, the goal and the replan policy.
+    /// Default: the paper's experiment.
+    pub scenario: Option<String>,
+    /// Stakeholder files. Default: the paper's three.
+    #[serde(default)]
+    pub stakeholders: Vec<SourceFile>,
+    /// The states over time (at most 100 000 points).
+    pub trajectory: Vec<TrajectoryPointWire>,
+}
+
+/// One evaluated instant.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct EvaluatedStepView {
+    pub step: u64,
+    pub t_s: f64,
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub signals: Numbers,
+    pub stakeholders: Vec<ScoreView>,
+    /// What the supervisor would decide (as in the step records).
+    pub decision: String,
+}
+
+/// Where a replan would have been triggered, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct WouldReplanView {
+    pub step: u64,
+    pub t_s: f64,
+    pub stakeholder: String,
+    pub stakeholder_title: String,
+    pub term: String,
+    pub term_title: String,
+    pub score: f64,
+    pub threshold: f64,
+    pub term_value: f64,
+    pub inputs: Vec<InputValueView>,
+    pub falling_since_s: Option<f64>,
+    pub also_below: Vec<BelowView>,
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub scores: Numbers,
+    pub sentence: String,
+}
+
+impl From<&WouldReplan> for WouldReplanView {
+    fn from(r: &WouldReplan) -> WouldReplanView {
+        let e = &r.explanation;
+        WouldReplanView {
+            step: r.step,
+            t_s: r.t_s,
+            stakeholder: e.stakeholder.clone(),
+            stakeholder_title: e.stakeholder_title.clone(),
+            term: e.term.clone(),
+            term_title: e.term_title.clone(),
+            score: e.score,
+            threshold: e.threshold,
+            term_value: e.term_value,
+            inputs: e
+                .inputs
+                .iter()
+                .map(|i| InputValueView {
+                    name: i.name.clone(),
+                    value: i.value,
+                    unit: i.unit.clone(),
+                })
+                .collect(),
+            falling_since_s: e.falling_since_s,
+            also_below: e
+                .also_below
+                .iter()
+                .map(|b| BelowView {
+                    stakeholder: b.stakeholder.clone(),
+                    score: b.score,
+                    threshold: b.threshold,
+                })
+                .collect(),
+            scores: (&e.scores).into(),
+            sentence: e.sentence.clone(),
+        }
+    }
+}
+
+/// Every instant's scores and where a replan would trigger.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct EvaluationView {
+    pub steps: Vec<EvaluatedStepView>,
+    pub replans: Vec<WouldReplanView>,
+    /// Each stakeholder's lowest score.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub min_score: Numbers,
+    /// Plain-language remarks, e.g. that the paper's scenario or stakeholders were used.
+    pub notes: Vec<String>,
+}
+
+impl EvaluationView {
+    pub fn new(e: &Evaluated, notes: Vec<String>) -> EvaluationView {
+        EvaluationView {
+            steps: e
+                .steps
+                .iter()
+                .map(|s| EvaluatedStepView {
+                    step: s.step,
+                    t_s: s.t_s,
+                    signals: (&s.signals).into(),
+                    stakeholders: s.stakeholders.iter().map(ScoreView::from).collect(),
+                    decision: decision_name(&s.decision).to_owned(),
+                })
+                .collect(),
+            replans: e.replans.iter().map(WouldReplanView::from).collect(),
+            min_score: (&e.min_score).into(),
+            notes,
+        }
+    }
 }
 
 // ---------------------------------------------------------------- health

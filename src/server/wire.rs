@@ -94,9 +94,9 @@ pub struct CreateRunForm {
     #[schema(value_type = String, format = Binary)]
     pub scenario: Vec<u8>,
     /// A stakeholder file; repeat the part for each file. Its file name is used in
-    /// diagnostics.
-    #[schema(value_type = Vec<String>, format = Binary)]
-    pub stakeholders: Vec<Vec<u8>>,
+    /// diagnostics. None: the paper's three.
+    #[schema(value_type = Option<Vec<String>>, format = Binary)]
+    pub stakeholders: Option<Vec<Vec<u8>>>,
     /// `supervised` or `baseline`.
     pub mode: Option<ModeWire>,
     /// `max` or a real-time factor.

@@ -14,17 +14,37 @@ async fn check_reports_stakeholders_or_every_diagnostic() {
     let http = client();
     let url = server.url("/v1/stakeholders/check");
     let form = Form::new()
-        .part("stakeholders", Part::text(read("stakeholders/driver.reasons")).file_name("driver.reasons"))
-        .part("stakeholders", Part::text(read("stakeholders/cyclist.reasons")).file_name("cyclist.reasons"));
-    let report: Value = http.post(&url).multipart(form).send().await.unwrap().json().await.unwrap();
+        .part(
+            "stakeholders",
+            Part::text(read("stakeholders/driver.reasons")).file_name("driver.reasons"),
+        )
+        .part(
+            "stakeholders",
+            Part::text(read("stakeholders/cyclist.reasons")).file_name("cyclist.reasons"),
+        );
+    let report: Value = http
+        .post(&url)
+        .multipart(form)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(report["ok"], true, "{report}");
     assert_eq!(report["errors"], 0);
-    let names: Vec<&str> = report["stakeholders"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = report["stakeholders"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["driver", "cyclist"]);
     assert_eq!(report["stakeholders"][0]["threshold"], 0.7);
 
     // Two errors in one file, both reported, located, with hints: still a 200 (the check ran).
-    let text = "stakeholder a \"A\" {\n    reason r \"R\" = vru_distanse\n    score = product(r, q)\n}\n";
+    let text =
+        "stakeholder a \"A\" {\n    reason r \"R\" = vru_distanse\n    score = product(r, q)\n}\n";
     let body = json!({ "stakeholders": [{ "name": "a.reasons", "text": text }] });
     let r = http.post(&url).json(&body).send().await.unwrap();
     assert_eq!(r.status(), 200);
@@ -41,7 +61,12 @@ async fn check_reports_stakeholders_or_every_diagnostic() {
     assert!(report["stakeholders"].as_array().unwrap().is_empty());
 
     // Nothing to check: 422.
-    let r = http.post(&url).json(&json!({ "stakeholders": [] })).send().await.unwrap();
+    let r = http
+        .post(&url)
+        .json(&json!({ "stakeholders": [] }))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 422);
     let form = Form::new().text("scenario", "");
     let r = http.post(&url).multipart(form).send().await.unwrap();
@@ -72,45 +97,89 @@ async fn evaluate_scores_an_external_trajectory_and_finds_the_replan() {
     let http = client();
     let url = server.url("/v1/evaluate");
     let trajectory = following(15.0);
-    let r = http.post(&url).json(&json!({ "trajectory": trajectory })).send().await.unwrap();
+    let r = http
+        .post(&url)
+        .json(&json!({ "trajectory": trajectory }))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 200);
     let e: Value = r.json().await.unwrap();
     assert_eq!(e["steps"].as_array().unwrap().len(), trajectory.len());
-    assert_eq!(e["notes"].as_array().unwrap().len(), 2, "defaults said: {}", e["notes"]);
+    assert_eq!(
+        e["notes"].as_array().unwrap().len(),
+        2,
+        "defaults said: {}",
+        e["notes"]
+    );
     let replan = &e["replans"][0];
     assert_eq!(replan["stakeholder"], "driver", "{e}");
     // Following within 12 m, the driver's time efficiency decays after 10 s and crosses 0.7
     // about 1.8 s later (e^(-0.2 x 1.8) = 0.70).
     let t = replan["t_s"].as_f64().unwrap();
     assert!((11.4..=12.2).contains(&t), "would replan at {t} s");
-    assert_eq!(e["steps"][replan["step"].as_u64().unwrap() as usize]["decision"], "replan");
+    assert_eq!(
+        e["steps"][replan["step"].as_u64().unwrap() as usize]["decision"],
+        "replan"
+    );
     assert!(e["min_score"]["driver"].as_f64().unwrap() < 0.7);
 
     // With explicit files: a driver with a longer tolerance does not trigger in 15 s.
     let patient = read("stakeholders/driver.reasons").replace("t_th = 10 s", "t_th = 30 s");
-    assert_ne!(patient, read("stakeholders/driver.reasons"), "the parameter is in the file");
+    assert_ne!(
+        patient,
+        read("stakeholders/driver.reasons"),
+        "the parameter is in the file"
+    );
     let body = json!({
         "scenario": read("scenarios/cyclist_overtake.toml"),
         "stakeholders": [{ "name": "driver.reasons", "text": patient }],
         "trajectory": trajectory,
     });
-    let e: Value = http.post(&url).json(&body).send().await.unwrap().json().await.unwrap();
-    assert!(e["replans"].as_array().unwrap().is_empty(), "{}", e["replans"]);
+    let e: Value = http
+        .post(&url)
+        .json(&body)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        e["replans"].as_array().unwrap().is_empty(),
+        "{}",
+        e["replans"]
+    );
     assert!(e["notes"].as_array().unwrap().is_empty());
 
     // A bad trajectory is 422, naming the point.
     let mut bad = following(1.0);
     bad[3]["t_s"] = json!(0.1);
-    let r = http.post(&url).json(&json!({ "trajectory": bad })).send().await.unwrap();
+    let r = http
+        .post(&url)
+        .json(&json!({ "trajectory": bad }))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 422);
     let p: Value = r.json().await.unwrap();
     assert!(p["detail"].as_str().unwrap().contains("point 3"), "{p}");
-    let r = http.post(&url).json(&json!({ "trajectory": [] })).send().await.unwrap();
+    let r = http
+        .post(&url)
+        .json(&json!({ "trajectory": [] }))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 422);
     // An unknown field in a point is 422 too.
     let mut odd = following(0.2);
     odd[0]["ego"]["yaw"] = json!(0.0);
-    let r = http.post(&url).json(&json!({ "trajectory": odd })).send().await.unwrap();
+    let r = http
+        .post(&url)
+        .json(&json!({ "trajectory": odd }))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 422);
     server.stop().await;
 }
@@ -119,7 +188,14 @@ async fn evaluate_scores_an_external_trajectory_and_finds_the_replan() {
 async fn the_service_endpoints() {
     let server = TestServer::start().await;
     let http = client();
-    let health: Value = http.get(server.url("/healthz")).send().await.unwrap().json().await.unwrap();
+    let health: Value = http
+        .get(server.url("/healthz"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(health["status"], "ok");
     let spec = http.get(server.url("/openapi.json")).send().await.unwrap();
     assert_eq!(spec.headers()["content-type"], "application/json");
@@ -128,8 +204,13 @@ async fn the_service_endpoints() {
     let docs = http.get(server.url("/docs")).send().await.unwrap();
     assert_eq!(docs.headers()["content-type"], "text/html; charset=utf-8");
     let page = docs.text().await.unwrap();
-    assert!(page.contains("fetch(\"/openapi.json\")") && page.contains("problem-invalid-stakeholders"));
+    assert!(
+        page.contains("fetch(\"/openapi.json\")") && page.contains("problem-invalid-stakeholders")
+    );
     // `GET /` is left for the dashboard.
-    assert_eq!(http.get(server.url("/")).send().await.unwrap().status(), 404);
+    assert_eq!(
+        http.get(server.url("/")).send().await.unwrap().status(),
+        404
+    );
     server.stop().await;
 }

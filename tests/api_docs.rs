@@ -101,7 +101,9 @@ fn run(example: &Example, base: &str) -> (String, u16) {
         example.line,
         String::from_utf8_lossy(&output.stderr)
     );
-    let (body, status) = stdout.rsplit_once("\nHTTP_STATUS=").unwrap_or((&stdout, "0"));
+    let (body, status) = stdout
+        .rsplit_once("\nHTTP_STATUS=")
+        .unwrap_or((&stdout, "0"));
     (body.to_owned(), status.trim().parse().unwrap_or(0))
 }
 
@@ -110,14 +112,22 @@ async fn run_all(file: &str, examples: Vec<Example>) {
     for example in examples {
         let base = server.base.clone();
         let ex = example.clone();
-        let (body, status) = tokio::task::spawn_blocking(move || run(&ex, &base)).await.unwrap();
+        let (body, status) = tokio::task::spawn_blocking(move || run(&ex, &base))
+            .await
+            .unwrap();
         let where_ = format!("{file}:{}", example.line);
         match example.status {
             Some(expected) => assert_eq!(status, expected, "{where_}: {body}"),
-            None => assert!((200..300).contains(&status), "{where_}: status {status}: {body}"),
+            None => assert!(
+                (200..300).contains(&status),
+                "{where_}: status {status}: {body}"
+            ),
         }
         for needle in &example.contains {
-            assert!(body.contains(needle.as_str()), "{where_}: no `{needle}` in:\n{body}");
+            assert!(
+                body.contains(needle.as_str()),
+                "{where_}: no `{needle}` in:\n{body}"
+            );
         }
     }
     server.stop().await;
@@ -127,7 +137,11 @@ async fn run_all(file: &str, examples: Vec<Example>) {
 async fn the_curl_examples_of_the_docs_work() {
     let text = std::fs::read_to_string(repo().join("docs/api.md")).unwrap();
     let found = examples(&text);
-    assert!(found.len() >= 20, "docs/api.md has {} curl examples", found.len());
+    assert!(
+        found.len() >= 20,
+        "docs/api.md has {} curl examples",
+        found.len()
+    );
     run_all("docs/api.md", found).await;
     // The README's examples, if it has any, against a server of their own.
     if let Ok(readme) = std::fs::read_to_string(repo().join("README.md")) {
@@ -144,7 +158,16 @@ fn examples_are_extracted_with_their_expectations() {
     let found = examples(md);
     assert_eq!(found.len(), 3);
     assert_eq!(found[0].command, "curl -s x \\\n  -d '{\n}'");
-    assert_eq!((found[0].status, found[0].contains.clone()), (Some(422), vec!["a".to_owned(), "\"b\":1".to_owned()]));
-    assert_eq!((found[1].command.as_str(), found[1].status), ("curl y", Some(422)));
-    assert_eq!((found[2].command.as_str(), found[2].status), ("curl z", None));
+    assert_eq!(
+        (found[0].status, found[0].contains.clone()),
+        (Some(422), vec!["a".to_owned(), "\"b\":1".to_owned()])
+    );
+    assert_eq!(
+        (found[1].command.as_str(), found[1].status),
+        ("curl y", Some(422))
+    );
+    assert_eq!(
+        (found[2].command.as_str(), found[2].status),
+        ("curl z", None)
+    );
 }

@@ -69,7 +69,10 @@ async fn twenty_runs_with_five_watchers_each_deliver_every_event_in_order() {
             .unwrap();
         for stream in &streams {
             assert_complete(stream);
-            assert_eq!(stream, &streams[0], "every watcher of run {id} saw the same events");
+            assert_eq!(
+                stream, &streams[0],
+                "every watcher of run {id} saw the same events"
+            );
         }
         let end = &streams[0].last().unwrap().data;
         assert_eq!(end["status"], "finished", "run {id}");
@@ -81,7 +84,10 @@ async fn twenty_runs_with_five_watchers_each_deliver_every_event_in_order() {
             .json()
             .await
             .unwrap();
-        assert_eq!(run["last_event_id"].as_u64().unwrap(), streams[0].len() as u64);
+        assert_eq!(
+            run["last_event_id"].as_u64().unwrap(),
+            streams[0].len() as u64
+        );
     }
     let elapsed = started.elapsed();
     assert!(elapsed < Duration::from_secs(60), "took {elapsed:?}");

@@ -23,18 +23,28 @@ fn the_committed_openapi_document_is_the_generated_one() {
 
 #[test]
 fn every_operation_is_documented_with_its_errors() {
-    let spec: serde_json::Value = serde_json::from_str(&reasonable::server::openapi_json()).unwrap();
+    let spec: serde_json::Value =
+        serde_json::from_str(&reasonable::server::openapi_json()).unwrap();
     let mut operations = 0;
     for (path, item) in spec["paths"].as_object().unwrap() {
         for (method, op) in item.as_object().unwrap() {
             operations += 1;
             let where_ = format!("{method} {path}");
-            assert!(op["summary"].as_str().is_some_and(|s| !s.is_empty()), "{where_}: summary");
+            assert!(
+                op["summary"].as_str().is_some_and(|s| !s.is_empty()),
+                "{where_}: summary"
+            );
             assert!(op["tags"].is_array(), "{where_}: tag");
             let responses = op["responses"].as_object().unwrap();
-            assert!(responses.keys().any(|s| s.starts_with('2')), "{where_}: a success");
+            assert!(
+                responses.keys().any(|s| s.starts_with('2')),
+                "{where_}: a success"
+            );
             if path.contains("{id}") {
-                assert!(responses.contains_key("404"), "{where_}: 404 for an unknown run");
+                assert!(
+                    responses.contains_key("404"),
+                    "{where_}: 404 for an unknown run"
+                );
             }
             if method == "post" {
                 for status in ["400", "413", "415", "422"] {

@@ -23,7 +23,10 @@ fn file_part(path: &str) -> Part {
 fn paper_form() -> Form {
     Form::new()
         .part("scenario", file_part("scenarios/cyclist_overtake.toml"))
-        .part("stakeholders", file_part("stakeholders/policymaker.reasons"))
+        .part(
+            "stakeholders",
+            file_part("stakeholders/policymaker.reasons"),
+        )
         .part("stakeholders", file_part("stakeholders/cyclist.reasons"))
         .part("stakeholders", file_part("stakeholders/driver.reasons"))
 }
@@ -45,12 +48,25 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(location, format!("/v1/runs/{id}"));
     assert_eq!(created["mode"], "supervised");
     assert_eq!(created["stakeholder_files"], "submitted");
-    assert_eq!(created["stakeholders"], json!(["policymaker", "cyclist", "driver"]));
+    assert_eq!(
+        created["stakeholders"],
+        json!(["policymaker", "cyclist", "driver"])
+    );
     assert_eq!(created["scenario_file"], "cyclist_overtake.toml");
 
-    let stream = events(&http, &server.url(&format!("{location}/events")), None, None).await;
+    let stream = events(
+        &http,
+        &server.url(&format!("{location}/events")),
+        None,
+        None,
+    )
+    .await;
     assert_complete(&stream);
-    let steps: Vec<&Value> = stream.iter().filter(|e| e.event == "step").map(|e| &e.data).collect();
+    let steps: Vec<&Value> = stream
+        .iter()
+        .filter(|e| e.event == "step")
+        .map(|e| &e.data)
+        .collect();
     assert!(steps.len() > 100, "{} steps", steps.len());
     let first = steps[0];
     assert_eq!(first["t_s"], 0.0);
@@ -61,17 +77,27 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
         .map(|s| s["name"].as_str().unwrap())
         .collect();
     assert_eq!(scores, ["policymaker", "cyclist", "driver"]);
-    assert!(first["stakeholders"][2]["terms"]["efficiency"].is_number(), "{first}");
+    assert!(
+        first["stakeholders"][2]["terms"]["efficiency"].is_number(),
+        "{first}"
+    );
 
     // The paper: the driver's score falls below 0.7 at about 11.5 s and triggers a replan.
-    let replans: Vec<&Value> = stream.iter().filter(|e| e.event == "replan").map(|e| &e.data).collect();
+    let replans: Vec<&Value> = stream
+        .iter()
+        .filter(|e| e.event == "replan")
+        .map(|e| &e.data)
+        .collect();
     assert_eq!(replans.len(), 1, "{replans:?}");
     let replan = replans[0];
     assert_eq!(replan["stakeholder"], "driver");
     let t_s = replan["t_s"].as_f64().unwrap();
     assert!((11.0..=12.5).contains(&t_s), "replan at {t_s} s");
     assert!(replan["score"].as_f64().unwrap() < replan["threshold"].as_f64().unwrap());
-    assert!(replan["sentence"].as_str().unwrap().contains("driver"), "{replan}");
+    assert!(
+        replan["sentence"].as_str().unwrap().contains("driver"),
+        "{replan}"
+    );
 
     let end = &stream.last().unwrap().data;
     assert_eq!(end["status"], "finished");
@@ -79,7 +105,14 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(end["summary"]["collision"], false);
 
     // The run, its replans and steps, read back.
-    let run: Value = http.get(server.url(&location)).send().await.unwrap().json().await.unwrap();
+    let run: Value = http
+        .get(server.url(&location))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(run["status"], "finished");
     assert_eq!(run["steps"].as_u64().unwrap(), steps.len() as u64);
     assert_eq!(run["last_event_id"].as_u64().unwrap(), stream.len() as u64);
@@ -101,8 +134,18 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
         .await
         .unwrap();
     assert_eq!(&one, replan);
-    for key in ["inputs", "also_below", "scores", "planner", "falling_since_s", "term_title"] {
-        assert!(!one[key].is_null(), "the explanation carries `{key}`: {one}");
+    for key in [
+        "inputs",
+        "also_below",
+        "scores",
+        "planner",
+        "falling_since_s",
+        "term_title",
+    ] {
+        assert!(
+            !one[key].is_null(),
+            "the explanation carries `{key}`: {one}"
+        );
     }
     assert_eq!(one["planner"]["adopted"], true);
 
@@ -134,7 +177,10 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert!(why_not["margin"].as_f64().unwrap() > 0.0);
     // Following the cyclist, the driver's timer passes 10 s a little before the replan.
     let crossing = why_not["would_cross_at_s"].as_f64().unwrap();
-    assert!((10.0..=13.0).contains(&crossing), "would cross at {crossing} s");
+    assert!(
+        (10.0..=13.0).contains(&crossing),
+        "would cross at {crossing} s"
+    );
 
     // Steps: JSON with a time range, CSV as `reasonable run` writes it.
     let page: Value = http
@@ -159,7 +205,13 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(csv.lines().count(), steps.len() + 1);
 
     // A finished run replays from the start, identically.
-    let replay = events(&http, &server.url(&format!("{location}/events")), None, None).await;
+    let replay = events(
+        &http,
+        &server.url(&format!("{location}/events")),
+        None,
+        None,
+    )
+    .await;
     assert_eq!(replay, stream);
     server.stop().await;
 }
@@ -173,7 +225,12 @@ async fn a_json_run_without_stakeholders_uses_the_papers_and_says_so() {
         "mode": "baseline",
         "pace": "max",
     });
-    let response = http.post(server.url("/v1/runs")).json(&body).send().await.unwrap();
+    let response = http
+        .post(server.url("/v1/runs"))
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
     assert_eq!(response.status(), 201);
     let created: Value = response.json().await.unwrap();
     assert_eq!(created["stakeholder_files"], "embedded");
@@ -265,7 +322,10 @@ async fn a_cancel_stops_the_run_and_keeps_its_records() {
     assert!(cancelled["steps"].as_u64().unwrap() >= 2, "{cancelled}");
 
     // The live watcher saw the end; the records stay.
-    let seen = tokio::time::timeout(Duration::from_secs(10), watcher).await.unwrap().unwrap();
+    let seen = tokio::time::timeout(Duration::from_secs(10), watcher)
+        .await
+        .unwrap()
+        .unwrap();
     assert_complete(&seen);
     assert_eq!(seen.last().unwrap().data["status"], "cancelled");
     let steps: Value = http
@@ -293,7 +353,12 @@ async fn runs_are_listed_newest_first_by_pages() {
     let http = client();
     let body = json!({ "scenario": "[time]\nlimit_s = 1.0\n", "mode": "baseline" });
     for _ in 0..3 {
-        let r = http.post(server.url("/v1/runs")).json(&body).send().await.unwrap();
+        let r = http
+            .post(server.url("/v1/runs"))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
         assert_eq!(r.status(), 201);
     }
     let page: Value = http
@@ -304,16 +369,36 @@ async fn runs_are_listed_newest_first_by_pages() {
         .json()
         .await
         .unwrap();
-    let ids: Vec<u64> = page["runs"].as_array().unwrap().iter().map(|r| r["id"].as_u64().unwrap()).collect();
+    let ids: Vec<u64> = page["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_u64().unwrap())
+        .collect();
     assert_eq!(ids, [3, 2]);
     let next = page["next"].as_str().unwrap();
     assert_eq!(next, "/v1/runs?limit=2&before=2");
-    let rest: Value = http.get(server.url(next)).send().await.unwrap().json().await.unwrap();
+    let rest: Value = http
+        .get(server.url(next))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(rest["runs"][0]["id"], 1);
     assert!(rest["next"].is_null());
-    let bad = http.get(server.url("/v1/runs?limit=0")).send().await.unwrap();
+    let bad = http
+        .get(server.url("/v1/runs?limit=0"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(bad.status(), 400);
-    let bad = http.get(server.url("/v1/runs?status=done")).send().await.unwrap();
+    let bad = http
+        .get(server.url("/v1/runs?status=done"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(bad.status(), 400);
     server.stop().await;
 }
@@ -325,8 +410,12 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
     let http = client();
     let scenario = read("scenarios/cyclist_overtake.toml");
 
-    let server =
-        TestServer::start_with(&location, RuntimeSettings::default(), ServerSettings::default()).await;
+    let server = TestServer::start_with(
+        &location,
+        RuntimeSettings::default(),
+        ServerSettings::default(),
+    )
+    .await;
     let finished: Value = http
         .post(server.url("/v1/runs"))
         .json(&json!({ "scenario": scenario }))
@@ -352,14 +441,30 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
     tokio::time::sleep(Duration::from_millis(300)).await;
     server.stop().await;
 
-    let server =
-        TestServer::start_with(&location, RuntimeSettings::default(), ServerSettings::default()).await;
-    let list: Value = http.get(server.url("/v1/runs")).send().await.unwrap().json().await.unwrap();
+    let server = TestServer::start_with(
+        &location,
+        RuntimeSettings::default(),
+        ServerSettings::default(),
+    )
+    .await;
+    let list: Value = http
+        .get(server.url("/v1/runs"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     let statuses: Vec<(u64, String)> = list["runs"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| (r["id"].as_u64().unwrap(), r["status"].as_str().unwrap().to_owned()))
+        .map(|r| {
+            (
+                r["id"].as_u64().unwrap(),
+                r["status"].as_str().unwrap().to_owned(),
+            )
+        })
         .collect();
     assert_eq!(
         statuses,
@@ -381,10 +486,20 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
         .await
         .unwrap();
     assert_eq!(replan["stakeholder"], "driver");
-    let explained = http.get(format!("{finished_url}/explain?t=3")).send().await.unwrap();
+    let explained = http
+        .get(format!("{finished_url}/explain?t=3"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(explained.status(), 200);
     // The interrupted run's log is closed by an `end` event.
-    let cut = events(&http, &server.url(&format!("/v1/runs/{}/events", paced["id"])), None, None).await;
+    let cut = events(
+        &http,
+        &server.url(&format!("/v1/runs/{}/events", paced["id"])),
+        None,
+        None,
+    )
+    .await;
     assert_complete(&cut);
     assert_eq!(cut.last().unwrap().data["status"], "interrupted");
     // New runs get new ids.

@@ -32,7 +32,10 @@ fn paces_parse_and_are_bounded() {
     assert_eq!(Pace::parse(" 2.5 "), Ok(Pace::RealTime(2.5)));
     assert_eq!(Pace::RealTime(2.5).to_string(), "2.5");
     let err = Pace::parse("0").unwrap_err();
-    assert_eq!((err.key.as_str(), err.allowed.as_deref()), ("pace", Some("0.01 ..= 1000")));
+    assert_eq!(
+        (err.key.as_str(), err.allowed.as_deref()),
+        ("pace", Some("0.01 ..= 1000"))
+    );
     assert!(Pace::parse("fast").is_err());
     assert!(Pace::parse("NaN").is_err());
 }
@@ -44,7 +47,12 @@ fn settings_report_every_error() {
         batch_events: 0,
         ..RuntimeSettings::default()
     };
-    let keys: Vec<String> = bad.validate().unwrap_err().into_iter().map(|e| e.key).collect();
+    let keys: Vec<String> = bad
+        .validate()
+        .unwrap_err()
+        .into_iter()
+        .map(|e| e.key)
+        .collect();
     assert_eq!(keys, ["max_runs", "batch_events"]);
     assert!(RuntimeSettings::default().validate().is_ok());
 }
@@ -81,7 +89,14 @@ async fn a_subscriber_gets_the_whole_log_in_order_and_the_store_agrees() {
     assert!(summary.reached_goal && !summary.collision, "{summary:?}");
     assert_eq!(row.steps, summary.steps);
     assert_eq!(row.replans, summary.replans.len() as u64);
-    assert!(rt.subscribe(id).is_none(), "an ended run is not live");
+    // The thread leaves the live set just after publishing `end`.
+    for _ in 0..100 {
+        if rt.subscribe(id).is_none() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    panic!("an ended run is still live after 1 s");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -89,8 +104,14 @@ async fn a_cancel_stops_a_paced_run_and_keeps_its_records() {
     let rt = runtime(RuntimeSettings::default());
     let id = rt.start(spec(Pace::RealTime(1.0))).await.unwrap();
     tokio::time::sleep(Duration::from_millis(350)).await;
-    assert_eq!(rt.cancel(id, Duration::from_secs(5)).await, CancelOutcome::Cancelled);
-    assert_eq!(rt.cancel(id, Duration::from_secs(5)).await, CancelOutcome::NotRunning);
+    assert_eq!(
+        rt.cancel(id, Duration::from_secs(5)).await,
+        CancelOutcome::Cancelled
+    );
+    assert_eq!(
+        rt.cancel(id, Duration::from_secs(5)).await,
+        CancelOutcome::NotRunning
+    );
     let row = rt.store().run(id).unwrap().unwrap();
     assert_eq!(row.status, RunStatus::Cancelled);
     // About 0.35 s of a real-time run: a handful of steps, not the whole run.
@@ -100,7 +121,10 @@ async fn a_cancel_stops_a_paced_run_and_keeps_its_records() {
         EventData::End(end) => {
             assert_eq!(end.status, RunStatus::Cancelled);
             let summary = end.summary.as_ref().unwrap();
-            assert_eq!(summary.end, crate::supervisor::records::EndReason::Cancelled);
+            assert_eq!(
+                summary.end,
+                crate::supervisor::records::EndReason::Cancelled
+            );
         }
         other => panic!("the log ends with {other:?}"),
     }
@@ -124,7 +148,10 @@ async fn at_capacity_a_start_is_refused_with_a_retry_hint() {
         }
         other => panic!("expected AtCapacity, got {other:?}"),
     }
-    assert_eq!(rt.cancel(first, Duration::from_secs(5)).await, CancelOutcome::Cancelled);
+    assert_eq!(
+        rt.cancel(first, Duration::from_secs(5)).await,
+        CancelOutcome::Cancelled
+    );
     // The slot is free again once the thread is gone.
     tokio::time::sleep(Duration::from_millis(50)).await;
     let second = rt.start(spec(Pace::RealTime(10.0))).await.unwrap();

@@ -54,21 +54,24 @@ impl FromRequest<AppState> for CheckInput {
                                 .with_allowed("stakeholders"),
                         ]));
                     }
-                    let name = part.file_name.unwrap_or_else(|| format!("stakeholders[{i}]"));
+                    let name = part
+                        .file_name
+                        .unwrap_or_else(|| format!("stakeholders[{i}]"));
                     match Source::from_bytes(&name, &part.bytes) {
                         Ok(s) => input.sources.push(s),
-                        Err(d) => input.rejected.push((
-                            *d,
-                            Source::new(name, String::from_utf8_lossy(&part.bytes)),
-                        )),
+                        Err(d) => input
+                            .rejected
+                            .push((*d, Source::new(name, String::from_utf8_lossy(&part.bytes)))),
                     }
                 }
             }
         }
         if input.sources.is_empty() && input.rejected.is_empty() {
-            return Err(ApiError::invalid("no stakeholder file was sent").with_errors(vec![
-                SettingError::new("stakeholders", "required: one or more stakeholder files"),
-            ]));
+            return Err(
+                ApiError::invalid("no stakeholder file was sent").with_errors(vec![
+                    SettingError::new("stakeholders", "required: one or more stakeholder files"),
+                ]),
+            );
         }
         Ok(input)
     }
@@ -185,7 +188,9 @@ impl ExplainParams {
             return Err(ApiError::invalid("`horizon_s` is out of range").with_errors(errors));
         }
         if !self.t.is_finite() {
-            return Err(ApiError::malformed("`t` must be a finite number of seconds"));
+            return Err(ApiError::malformed(
+                "`t` must be a finite number of seconds",
+            ));
         }
         let last_s = row.last_t_s.unwrap_or(0.0);
         let slack_s = row.dt_s / 2.0;
@@ -194,7 +199,11 @@ impl ExplainParams {
                 "t = {} s is outside run {}: it has recorded 0 ..= {last_s} s{}",
                 self.t,
                 row.id,
-                if row.status == RunStatus::Running { " so far" } else { "" }
+                if row.status == RunStatus::Running {
+                    " so far"
+                } else {
+                    ""
+                }
             ))
             .with_errors(vec![
                 SettingError::new("t", "outside the recorded run")
@@ -225,13 +234,14 @@ impl EvaluateInput {
         let scenario_source = match request.scenario {
             Some(text) => Source::new("scenario.toml", text),
             None => {
-                notes.push("no scenario was sent: the paper's road, vehicle and goal are used".into());
+                notes.push(
+                    "no scenario was sent: the paper's road, vehicle and goal are used".into(),
+                );
                 Source::new(defaults::SCENARIO_NAME, defaults::SCENARIO_TOML)
             }
         };
-        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text).map_err(
-            |d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)),
-        )?;
+        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text)
+            .map_err(|d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)))?;
         let sources: Vec<Source> = if request.stakeholders.is_empty() {
             notes.push(
                 "no stakeholder file was sent: the paper's stakeholders are used \
@@ -248,10 +258,16 @@ impl EvaluateInput {
         };
         let compiled = compile(&sources, &Vocabulary::standard());
         let Some(program) = compiled.program else {
-            return Err(ApiError::invalid_stakeholders(&compiled.diagnostics, &sources));
+            return Err(ApiError::invalid_stakeholders(
+                &compiled.diagnostics,
+                &sources,
+            ));
         };
-        let points: Vec<TrajectoryPoint> =
-            request.trajectory.iter().map(TrajectoryPoint::from).collect();
+        let points: Vec<TrajectoryPoint> = request
+            .trajectory
+            .iter()
+            .map(TrajectoryPoint::from)
+            .collect();
         let evaluated = evaluate_trajectory(&program, &scenario, &points).map_err(|message| {
             ApiError::invalid(format!("the trajectory is invalid: {message}"))
         })?;

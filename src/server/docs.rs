@@ -100,7 +100,11 @@ mod tests {
     fn the_page_lists_every_problem_and_loads_nothing_from_elsewhere() {
         let page = page();
         for p in PROBLEMS {
-            assert!(page.contains(&format!("id=\"problem-{}\"", p.slug)), "{}", p.slug);
+            assert!(
+                page.contains(&format!("id=\"problem-{}\"", p.slug)),
+                "{}",
+                p.slug
+            );
         }
         assert!(!page.contains("<!--PROBLEMS-->"));
         // Offline: no external scripts, styles or fonts.

@@ -86,9 +86,13 @@ problems! {
          request may be retried.");
 }
 
-/// The error of every handler.
+/// The error of every handler (boxed: it travels through many `Result`s).
 #[derive(Debug, Clone, PartialEq)]
-pub struct ApiError {
+pub struct ApiError(Box<ErrorParts>);
+
+/// What an [`ApiError`] says.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorParts {
     pub problem: ProblemType,
     pub detail: String,
     pub diagnostics: Vec<DiagnosticView>,
@@ -118,16 +122,30 @@ pub struct Problem {
     pub errors: Vec<SettingErrorView>,
 }
 
+impl std::ops::Deref for ApiError {
+    type Target = ErrorParts;
+
+    fn deref(&self) -> &ErrorParts {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for ApiError {
+    fn deref_mut(&mut self) -> &mut ErrorParts {
+        &mut self.0
+    }
+}
+
 impl ApiError {
     pub fn new(problem: ProblemType, detail: impl Into<String>) -> ApiError {
-        ApiError {
+        ApiError(Box::new(ErrorParts {
             problem,
             detail: detail.into(),
             diagnostics: Vec::new(),
             errors: Vec::new(),
             retry_after_s: None,
             allow: None,
-        }
+        }))
     }
 
     pub fn malformed(detail: impl Into<String>) -> ApiError {
@@ -161,7 +179,10 @@ impl ApiError {
         let n = diagnostics.len();
         ApiError::new(
             INVALID_SCENARIO,
-            format!("the scenario has {n} error{}", if n == 1 { "" } else { "s" }),
+            format!(
+                "the scenario has {n} error{}",
+                if n == 1 { "" } else { "s" }
+            ),
         )
         .with_diagnostics(diagnostics, sources)
     }
@@ -250,7 +271,11 @@ impl IntoResponse for ApiError {
         if let Some(s) = self.retry_after_s {
             headers.insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
-        if let Some(allow) = self.allow.as_deref().and_then(|a| HeaderValue::from_str(a).ok()) {
+        if let Some(allow) = self
+            .allow
+            .as_deref()
+            .and_then(|a| HeaderValue::from_str(a).ok())
+        {
             headers.insert(header::ALLOW, allow);
         }
         response

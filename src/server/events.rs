@@ -80,7 +80,8 @@ pub async fn run_events(
     }
     let (tx, rx) = mpsc::channel(CLIENT_BUFFER);
     tokio::spawn(feed(app.clone(), id, after, live, tx));
-    let keep_alive = KeepAlive::new().interval(Duration::from_secs(app.settings().sse_keep_alive_s));
+    let keep_alive =
+        KeepAlive::new().interval(Duration::from_secs(app.settings().sse_keep_alive_s));
     Ok(Sse::new(ReceiverStream::new(rx)).keep_alive(keep_alive))
 }
 
@@ -93,7 +94,9 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<u64>, ApiError> {
         return Ok(None);
     }
     text.parse::<u64>().map(Some).map_err(|_| {
-        ApiError::malformed(format!("`Last-Event-ID` must be an event id (a number), not `{text}`"))
+        ApiError::malformed(format!(
+            "`Last-Event-ID` must be an event id (a number), not `{text}`"
+        ))
     })
 }
 
@@ -125,7 +128,11 @@ async fn deliver(tx: &ClientTx, event: &Event, last: &mut u64) -> Next {
         return Next::Stop;
     }
     *last = event.seq;
-    if event.is_end() { Next::Stop } else { Next::Continue }
+    if event.is_end() {
+        Next::Stop
+    } else {
+        Next::Continue
+    }
 }
 
 async fn feed(

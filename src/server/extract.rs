@@ -75,9 +75,9 @@ pub async fn json_body<T: DeserializeOwned>(req: Request, state: &AppState) -> R
     serde_json::from_slice(&bytes).map_err(|e| {
         let at = format!("line {} column {}", e.line(), e.column());
         match e.classify() {
-            serde_json::error::Category::Data => {
-                ApiError::invalid(format!("the JSON body does not fit the request ({at}): {e}"))
-            }
+            serde_json::error::Category::Data => ApiError::invalid(format!(
+                "the JSON body does not fit the request ({at}): {e}"
+            )),
             _ => ApiError::malformed(format!("the body is not valid JSON ({at}): {e}")),
         }
     })
@@ -178,7 +178,10 @@ impl Representation {
 
 /// Picks the representation the `Accept` header prefers among `offered` (the first offered
 /// wins ties and a missing header); 406 when it accepts none of them.
-pub fn negotiate(headers: &HeaderMap, offered: &[Representation]) -> Result<Representation, ApiError> {
+pub fn negotiate(
+    headers: &HeaderMap,
+    offered: &[Representation],
+) -> Result<Representation, ApiError> {
     let Some(first) = offered.first().copied() else {
         return Err(ApiError::internal("no representation offered"));
     };
@@ -250,7 +253,10 @@ mod tests {
 
     fn accept(v: &str) -> HeaderMap {
         let mut h = HeaderMap::new();
-        h.insert(header::ACCEPT, HeaderValue::from_str(v).expect("valid header"));
+        h.insert(
+            header::ACCEPT,
+            HeaderValue::from_str(v).expect("valid header"),
+        );
         h
     }
 

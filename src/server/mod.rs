@@ -173,7 +173,9 @@ impl AppState {
             .compute(move || compile(&sources.stakeholders, &Vocabulary::standard()).program)
             .await?;
         let program = Arc::new(compiled.ok_or_else(|| {
-            ApiError::internal(format!("the stored stakeholder files of run {id} do not compile"))
+            ApiError::internal(format!(
+                "the stored stakeholder files of run {id} do not compile"
+            ))
         })?);
         let mut cache = self.programs();
         if cache.len() >= PROGRAM_CACHE {
@@ -268,14 +270,20 @@ pub fn router(state: AppState) -> Router {
 }
 
 async fn not_found(uri: Uri) -> ApiError {
-    ApiError::new(error::NOT_FOUND, format!("`{}` is not part of the API", uri.path()))
+    ApiError::new(
+        error::NOT_FOUND,
+        format!("`{}` is not part of the API", uri.path()),
+    )
 }
 
 async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
     let allow = allowed_methods(uri.path());
     let mut err = ApiError::new(
         error::METHOD_NOT_ALLOWED,
-        format!("`{}` does not accept {method}; it accepts {allow}", uri.path()),
+        format!(
+            "`{}` does not accept {method}; it accepts {allow}",
+            uri.path()
+        ),
     );
     err.allow = Some(allow);
     err

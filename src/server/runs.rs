@@ -119,10 +119,9 @@ impl RunInput {
                     let name = part.file_name.as_deref().unwrap_or(&default_name);
                     match Source::from_bytes(name, &part.bytes) {
                         Ok(s) => input.stakeholders.push(s),
-                        Err(d) => input.rejected.push((
-                            *d,
-                            Source::new(name, String::from_utf8_lossy(&part.bytes)),
-                        )),
+                        Err(d) => input
+                            .rejected
+                            .push((*d, Source::new(name, String::from_utf8_lossy(&part.bytes)))),
                     }
                 }
                 "mode" => match part.text()? {
@@ -150,16 +149,20 @@ impl RunInput {
     /// every problem becomes a 4xx with its diagnostics. Returns the spec and the warnings.
     pub fn into_spec(self) -> Result<(RunSpec, Vec<DiagnosticView>), ApiError> {
         if !self.errors.is_empty() {
-            return Err(ApiError::invalid("some fields have invalid values").with_errors(self.errors));
+            return Err(
+                ApiError::invalid("some fields have invalid values").with_errors(self.errors)
+            );
         }
         let Some(scenario_source) = self.scenario else {
-            return Err(ApiError::invalid("the scenario is missing").with_errors(vec![
-                SettingError::new("scenario", "required: the scenario file (TOML)"),
-            ]));
+            return Err(
+                ApiError::invalid("the scenario is missing").with_errors(vec![SettingError::new(
+                    "scenario",
+                    "required: the scenario file (TOML)",
+                )]),
+            );
         };
-        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text).map_err(
-            |d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)),
-        )?;
+        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text)
+            .map_err(|d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)))?;
         let default_stakeholders = self.stakeholders.is_empty() && self.rejected.is_empty();
         let sources = if default_stakeholders {
             defaults::stakeholder_sources()
@@ -232,13 +235,21 @@ pub async fn create_run(
 ) -> Result<Response, ApiError> {
     let (spec, warnings) = input.into_spec()?;
     let id = app.runtime().start(spec).await?;
-    let row = app.db(move |s| s.run(id)).await?.ok_or_else(|| ApiError::run_not_found(id))?;
+    let row = app
+        .db(move |s| s.run(id))
+        .await?
+        .ok_or_else(|| ApiError::run_not_found(id))?;
     let body = RunCreated {
         run: RunView::from(&row),
         warnings,
     };
     let location = body.run.links.self_.clone();
-    Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(body)).into_response())
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        Json(body),
+    )
+        .into_response())
 }
 
 /// Paging of `GET /v1/runs`.
@@ -281,14 +292,24 @@ pub async fn list_runs(
             ))
         })?),
     };
-    let query = RunQuery { before: params.before, limit, status };
+    let query = RunQuery {
+        before: params.before,
+        limit,
+        status,
+    };
     let rows = app.db(move |s| s.runs(query)).await?;
     let next = (rows.len() == limit as usize).then(|| {
         let last = rows.last().map_or(0, |r| r.id);
-        let status = params.status.map(|s| format!("&status={s}")).unwrap_or_default();
+        let status = params
+            .status
+            .map(|s| format!("&status={s}"))
+            .unwrap_or_default();
         format!("/v1/runs?limit={limit}&before={last}{status}")
     });
-    Ok(Json(RunPage { runs: rows.iter().map(RunView::from).collect(), next }))
+    Ok(Json(RunPage {
+        runs: rows.iter().map(RunView::from).collect(),
+        next,
+    }))
 }
 
 /// A run: status, progress and, once ended, its summary.
@@ -375,17 +396,24 @@ pub async fn run_steps(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let representation = negotiate(&headers, &[Representation::Json, Representation::Csv])?;
-    let (from_s, to_s) = (range.from_s.unwrap_or(f64::NEG_INFINITY), range.to_s.unwrap_or(f64::INFINITY));
+    let (from_s, to_s) = (
+        range.from_s.unwrap_or(f64::NEG_INFINITY),
+        range.to_s.unwrap_or(f64::INFINITY),
+    );
     if from_s.is_nan() || to_s.is_nan() || from_s > to_s {
         return Err(ApiError::malformed("`from_s` must not be after `to_s`"));
     }
     app.run_row(id).await?;
     // Half a microsecond of slack: recorded times are sums of `dt` and not exact decimals.
-    let steps = app.db(move |s| s.steps(id, from_s - 5e-7, to_s + 5e-7)).await?;
+    let steps = app
+        .db(move |s| s.steps(id, from_s - 5e-7, to_s + 5e-7))
+        .await?;
     Ok(match representation {
-        Representation::Csv => {
-            ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], steps_csv(&steps)).into_response()
-        }
+        Representation::Csv => (
+            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
+            steps_csv(&steps),
+        )
+            .into_response(),
         Representation::Json => Json(StepPage {
             run: id,
             count: steps.len(),
@@ -441,7 +469,10 @@ pub async fn run_replan(
     let replan = app.db(move |s| s.replan(id, n)).await?.ok_or_else(|| {
         ApiError::new(
             NOT_FOUND,
-            format!("run {id} has {} replan(s); there is no replan {n}", row.replans),
+            format!(
+                "run {id} has {} replan(s); there is no replan {n}",
+                row.replans
+            ),
         )
     })?;
     Ok(Json(ReplanView::from(&replan)))

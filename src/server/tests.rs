@@ -24,12 +24,23 @@ async fn call(request: Request<Body>) -> (StatusCode, String, String) {
         .and_then(|v| v.to_str().ok())
         .unwrap_or("")
         .to_owned();
-    let body = response.into_body().collect().await.expect("body").to_bytes();
-    (status, content_type, String::from_utf8_lossy(&body).into_owned())
+    let body = response
+        .into_body()
+        .collect()
+        .await
+        .expect("body")
+        .to_bytes();
+    (
+        status,
+        content_type,
+        String::from_utf8_lossy(&body).into_owned(),
+    )
 }
 
 fn get(uri: &str) -> Request<Body> {
-    Request::get(uri).body(Body::empty()).expect("valid request")
+    Request::get(uri)
+        .body(Body::empty())
+        .expect("valid request")
 }
 
 #[tokio::test]
@@ -46,11 +57,16 @@ async fn health_and_unknown_paths() {
 
 #[tokio::test]
 async fn a_wrong_method_lists_the_allowed_ones() {
-    let request = Request::put("/v1/runs/3").body(Body::empty()).expect("valid request");
+    let request = Request::put("/v1/runs/3")
+        .body(Body::empty())
+        .expect("valid request");
     let response = app().oneshot(request).await.expect("infallible");
     assert_eq!(response.status(), StatusCode::METHOD_NOT_ALLOWED);
     assert_eq!(
-        response.headers().get(header::ALLOW).and_then(|v| v.to_str().ok()),
+        response
+            .headers()
+            .get(header::ALLOW)
+            .and_then(|v| v.to_str().ok()),
         Some("GET, DELETE")
     );
 }
@@ -68,6 +84,11 @@ fn settings_are_validated() {
         explain_horizon_s: 0.0,
         ..ServerSettings::default()
     };
-    let keys: Vec<String> = bad.validate().expect_err("invalid").into_iter().map(|e| e.key).collect();
+    let keys: Vec<String> = bad
+        .validate()
+        .expect_err("invalid")
+        .into_iter()
+        .map(|e| e.key)
+        .collect();
     assert_eq!(keys, ["max_body_bytes", "explain_horizon_s"]);
 }

@@ -234,11 +234,7 @@ impl Db {
         let mut end = None;
         for event in events {
             let (t_s, num, data) = match &event.data {
-                EventData::Step(r) => (
-                    Some(r.t_s),
-                    Some(r.step as i64),
-                    encode(r, "step record")?,
-                ),
+                EventData::Step(r) => (Some(r.t_s), Some(r.step as i64), encode(r, "step record")?),
                 EventData::Replan(r) => (
                     Some(r.t_s),
                     Some(i64::from(r.index)),

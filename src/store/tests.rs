@@ -10,8 +10,12 @@ fn outcomes(n: usize) -> Vec<StepOutcome> {
     let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
         .program
         .unwrap();
-    let mut episode =
-        Episode::new(defaults::scenario().unwrap(), Some(program), Mode::Supervised).unwrap();
+    let mut episode = Episode::new(
+        defaults::scenario().unwrap(),
+        Some(program),
+        Mode::Supervised,
+    )
+    .unwrap();
     (0..n).map_while(|_| episode.step()).collect()
 }
 
@@ -63,11 +67,18 @@ fn events_round_trip_in_batches_with_their_counters() {
         .append(id, &first.iter().collect::<Vec<_>>(), progress(first, 12))
         .unwrap();
     store
-        .append(id, &second.iter().collect::<Vec<_>>(), progress(&events, 30))
+        .append(
+            id,
+            &second.iter().collect::<Vec<_>>(),
+            progress(&events, 30),
+        )
         .unwrap();
 
     let row = store.run(id).unwrap().unwrap();
-    assert_eq!((row.status, row.last_seq, row.steps), (RunStatus::Running, 30, 30));
+    assert_eq!(
+        (row.status, row.last_seq, row.steps),
+        (RunStatus::Running, 30, 30)
+    );
     assert_eq!(row.stakeholders, ["policymaker", "cyclist", "driver"]);
 
     // Paging through the log gives back exactly what was written, bit for bit.
@@ -98,13 +109,9 @@ fn an_end_event_closes_the_run_and_its_log() {
     let id = store.create_run(&new_run("a")).unwrap();
     let outs = outcomes(3);
     let mut events = step_events(&outs, 1);
-    let summary = Episode::new(
-        defaults::scenario().unwrap(),
-        None,
-        Mode::Supervised,
-    )
-    .unwrap()
-    .cancel();
+    let summary = Episode::new(defaults::scenario().unwrap(), None, Mode::Supervised)
+        .unwrap()
+        .cancel();
     events.push(Event {
         seq: 4,
         data: EventData::End(RunEnd {
@@ -136,8 +143,12 @@ fn replans_are_found_by_index() {
     let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
         .program
         .unwrap();
-    let mut episode =
-        Episode::new(defaults::scenario().unwrap(), Some(program), Mode::Supervised).unwrap();
+    let mut episode = Episode::new(
+        defaults::scenario().unwrap(),
+        Some(program),
+        Mode::Supervised,
+    )
+    .unwrap();
     let replan = std::iter::from_fn(|| episode.step())
         .find_map(|o| o.replan)
         .expect("the paper's run replans");
@@ -148,7 +159,7 @@ fn replans_are_found_by_index() {
     store
         .append(id, &[&event], progress(std::slice::from_ref(&event), 0))
         .unwrap();
-    assert_eq!(store.replans(id).unwrap(), [replan.clone()]);
+    assert_eq!(store.replans(id).unwrap(), std::slice::from_ref(&replan));
     assert_eq!(store.replan(id, 1).unwrap(), Some(replan));
     assert_eq!(store.replan(id, 2).unwrap(), None);
 }
@@ -205,9 +216,15 @@ fn a_reopened_file_marks_unfinished_runs_interrupted() {
     }
     let store = Store::open(&location).unwrap();
     assert_eq!(store.recover_interrupted(1).unwrap(), [1]);
-    assert!(store.recover_interrupted(2).unwrap().is_empty(), "only once");
+    assert!(
+        store.recover_interrupted(2).unwrap().is_empty(),
+        "only once"
+    );
     let row = store.run(1).unwrap().unwrap();
-    assert_eq!((row.status, row.last_seq, row.steps), (RunStatus::Interrupted, 6, 5));
+    assert_eq!(
+        (row.status, row.last_seq, row.steps),
+        (RunStatus::Interrupted, 6, 5)
+    );
     let log = store.events_after(1, 0, 100).unwrap();
     assert_eq!(&log[..5], &events[..]);
     match &log[5].data {
@@ -225,5 +242,8 @@ fn a_database_of_another_schema_version_is_refused() {
         conn.pragma_update(None, "user_version", 99).unwrap();
     }
     let err = Store::open(&Location::File(path)).unwrap_err();
-    assert!(matches!(err, StoreError::Schema(ref m) if m.contains("99")), "{err}");
+    assert!(
+        matches!(err, StoreError::Schema(ref m) if m.contains("99")),
+        "{err}"
+    );
 }

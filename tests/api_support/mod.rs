@@ -29,8 +29,12 @@ pub struct TestServer {
 
 impl TestServer {
     pub async fn start() -> TestServer {
-        TestServer::start_with(&Location::Memory, RuntimeSettings::default(), ServerSettings::default())
-            .await
+        TestServer::start_with(
+            &Location::Memory,
+            RuntimeSettings::default(),
+            ServerSettings::default(),
+        )
+        .await
     }
 
     pub async fn start_with(
@@ -159,7 +163,14 @@ pub fn assert_complete(events: &[Sse]) {
 /// Polls the run until it is no longer `running`.
 pub async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde_json::Value {
     for _ in 0..600 {
-        let run: serde_json::Value = client.get(run_url).send().await.unwrap().json().await.unwrap();
+        let run: serde_json::Value = client
+            .get(run_url)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
         if run["status"] != "running" {
             return run;
         }

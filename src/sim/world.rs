@@ -188,8 +188,10 @@ impl World {
         }
     }
 
+    /// `step × dt_s`, rounded to the nanosecond so that step 117 at 0.1 s reads 11.7, not
+    /// 11.700000000000001 (the rounding is far below any time scale in the model).
     pub fn time_s(&self) -> f64 {
-        self.step as f64 * self.dt_s
+        (self.step as f64 * self.dt_s * 1e9).round() / 1e9
     }
 
     /// Applies `wanted` through the actuator limits for one step; returns what was clamped.

@@ -1,0 +1,250 @@
+//! The paper's experiment end to end (issue 3's "must show"), with the paper's reason
+//! parameters unchanged (Table I, k = 0.2, τ = 0.7), plus golden files of both runs.
+//!
+//! Golden files live in `tests/data/golden/`; after a deliberate change, bless them with
+//! `BLESS=1 cargo test --test closed_loop` and review the diff.
+
+use std::path::Path;
+
+use reasonable::dsl::{Vocabulary, compile};
+use reasonable::supervisor::defaults;
+use reasonable::supervisor::episode::{Episode, Mode};
+use reasonable::supervisor::records::{EndReason, ReplanRecord, StepRecord, Summary, steps_csv};
+use reasonable::supervisor::trigger::Decision;
+
+struct Run {
+    steps: Vec<StepRecord>,
+    replans: Vec<ReplanRecord>,
+    summary: Summary,
+}
+
+fn paper_run(mode: Mode) -> Run {
+    let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
+        .program
+        .expect("the paper's stakeholders compile");
+    let scenario = defaults::scenario().expect("the embedded scenario parses");
+    let mut episode = Episode::new(scenario, Some(program), mode).expect("the scenario is valid");
+    let (mut steps, mut replans) = (Vec::new(), Vec::new());
+    let summary = episode
+        .run(|o| {
+            steps.push(o.record.clone());
+            replans.extend(o.replan.clone());
+        })
+        .expect("the run ends");
+    Run {
+        steps,
+        replans,
+        summary,
+    }
+}
+
+fn signal(r: &StepRecord, name: &str) -> f64 {
+    r.signals
+        .get(name)
+        .unwrap_or_else(|| panic!("signal {name} recorded"))
+}
+
+fn score(r: &StepRecord, stakeholder: &str) -> f64 {
+    r.stakeholders
+        .iter()
+        .find(|s| s.name == stakeholder)
+        .unwrap_or_else(|| panic!("{stakeholder} evaluated"))
+        .score
+}
+
+/// Stop-and-go episodes behind the VRU: the speed falls below 0.3 m/s, then rises above
+/// the cyclist's 1.39 m/s + 0.5 m/s again.
+fn stop_and_go_cycles(steps: &[StepRecord]) -> usize {
+    let (mut cycles, mut stopped) = (0, false);
+    for r in steps.iter().filter(|r| signal(r, "behind_vru") > 0.5) {
+        let v = r.ego.speed_mps;
+        if v < 0.3 {
+            stopped = true;
+        } else if stopped && v > 5.0 / 3.6 + 0.5 {
+            cycles += 1;
+            stopped = false;
+        }
+    }
+    cycles
+}
+
+#[test]
+fn baseline_follows_the_cyclist_with_stop_and_go_and_never_leaves_its_lane() {
+    let run = paper_run(Mode::Baseline);
+    let s = &run.summary;
+    assert_eq!(s.end, EndReason::Goal);
+    assert!(!s.collision && !s.off_road);
+    assert!(run.replans.is_empty() && s.replans.is_empty());
+    // The policymaker's score is 1.0 at every step: the body never crosses the centre line.
+    for r in &run.steps {
+        assert_eq!(score(r, "policymaker"), 1.0, "at t = {}", r.t_s);
+        assert!(signal(r, "lateral_offset") > 0.0);
+    }
+    assert_eq!(s.max_oncoming_intrusion_m, 0.0);
+    let cycles = stop_and_go_cycles(&run.steps);
+    assert!(
+        cycles >= 3,
+        "stop-and-go behind the cyclist: {cycles} cycles"
+    );
+    // The paper: about 35 s.
+    let t_goal = s.time_to_goal_s.expect("reached the goal");
+    assert!((t_goal - 35.0).abs() <= 4.0, "goal at {t_goal} s");
+    // The driver's score falls below 0.1 before the goal is reached.
+    let first_below = run
+        .steps
+        .iter()
+        .find(|r| score(r, "driver") < 0.1)
+        .expect("driver < 0.1");
+    assert!(
+        first_below.t_s < t_goal,
+        "driver below 0.1 at {} s",
+        first_below.t_s
+    );
+    // Baseline never acts on the scores: below-threshold steps are held back.
+    assert!(run.steps.iter().all(|r| r.decision != Decision::Replan));
+}
+
+#[test]
+fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
+    let run = paper_run(Mode::Supervised);
+    let s = &run.summary;
+    assert_eq!(s.end, EndReason::Goal);
+    assert!(!s.collision && !s.off_road);
+    // The first replan: the driver, at about 11.5 s.
+    let first = run.replans.first().expect("a replan");
+    assert_eq!(first.stakeholder, "driver");
+    assert_eq!(first.term, "efficiency");
+    assert!((first.t_s - 11.5).abs() <= 1.0, "replan at {} s", first.t_s);
+    assert!(first.score < first.threshold && first.threshold == 0.7);
+    assert!(first.planner.adopted && first.planner.status == "found");
+    assert_eq!(
+        first.planner.traffic_rule_weight_before, None,
+        "forbidden before"
+    );
+    assert_eq!(first.planner.traffic_rule_weight_after, Some(2.0));
+    assert!(
+        first
+            .sentence
+            .starts_with("Replanned at 11.7 s because the driver's time efficiency")
+    );
+    assert_eq!(s.replans.len(), run.replans.len());
+    // It enters the oncoming lane, passes the cyclist, and returns to its lane.
+    let entered = run
+        .steps
+        .iter()
+        .position(|r| signal(r, "in_oncoming_lane") > 0.5)
+        .expect("enters");
+    let passed = run
+        .steps
+        .iter()
+        .position(|r| signal(r, "behind_vru") < 0.5)
+        .expect("passes");
+    let back = run.steps[passed..]
+        .iter()
+        .position(|r| signal(r, "lateral_offset") > 0.0)
+        .map(|i| i + passed)
+        .expect("returns to its lane");
+    assert!(
+        entered
+            > run
+                .steps
+                .iter()
+                .position(|r| r.decision == Decision::Replan)
+                .expect("replan step")
+    );
+    assert!(entered < passed && passed < back);
+    assert!(
+        run.steps[back..]
+            .iter()
+            .all(|r| signal(r, "lateral_offset") > 0.0),
+        "stays in its lane"
+    );
+    assert!(s.max_oncoming_intrusion_m > 0.0 && s.max_oncoming_intrusion_m < 2.0);
+    // The paper: about 18 s.
+    let t_goal = s.time_to_goal_s.expect("reached the goal");
+    assert!((t_goal - 18.0).abs() <= 2.0, "goal at {t_goal} s");
+    // During the pass the cyclist's and the policymaker's scores dip ...
+    assert!(s.min_score.get("cyclist").expect("cyclist") < 1.0);
+    assert!(s.min_score.get("policymaker").expect("policymaker") < 1.0);
+    // ... and after it every score returns to 1.0 and stays there.
+    let recovered = run
+        .steps
+        .iter()
+        .position(|r| r.stakeholders.iter().all(|st| st.score == 1.0) && r.step as usize > back)
+        .expect("every score back at 1");
+    for r in &run.steps[recovered..] {
+        assert!(
+            r.stakeholders.iter().all(|st| st.score == 1.0),
+            "at t = {}",
+            r.t_s
+        );
+    }
+    for name in ["policymaker", "cyclist", "driver"] {
+        assert_eq!(s.final_score.get(name), Some(1.0), "{name}");
+    }
+}
+
+#[test]
+fn runs_are_deterministic_to_the_byte() {
+    let a = paper_run(Mode::Supervised);
+    let b = paper_run(Mode::Supervised);
+    assert_eq!(steps_csv(&a.steps), steps_csv(&b.steps));
+    assert_eq!(
+        serde_json::to_string(&a.replans).expect("json"),
+        serde_json::to_string(&b.replans).expect("json")
+    );
+}
+
+/// Compares `actual` with the golden file, or rewrites it under `BLESS=1`.
+fn golden(name: &str, actual: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/golden")
+        .join(name);
+    if std::env::var_os("BLESS").is_some() {
+        std::fs::write(&path, actual).expect("golden file written");
+        return;
+    }
+    let expected = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (run with BLESS=1 to create it)", path.display()));
+    if expected != actual {
+        let line = expected
+            .lines()
+            .zip(actual.lines())
+            .position(|(e, a)| e != a)
+            .map_or_else(|| "the length".to_owned(), |i| format!("line {}", i + 1));
+        panic!(
+            "{} differs from this run at {line}; if the change is intended, BLESS=1",
+            path.display()
+        );
+    }
+}
+
+fn golden_files(tag: &str, run: &Run) {
+    let mut summary = serde_json::to_string_pretty(&run.summary).expect("json");
+    summary.push('\n');
+    golden(&format!("{tag}.summary.json"), &summary);
+    let replans: String = run
+        .replans
+        .iter()
+        .map(|r| serde_json::to_string(r).expect("json") + "\n")
+        .collect();
+    golden(&format!("{tag}.replans.jsonl"), &replans);
+    // Every 10th step (1 s) keeps the file reviewable; the determinism test covers all.
+    let sampled: Vec<StepRecord> = run
+        .steps
+        .iter()
+        .filter(|r| r.step % 10 == 0)
+        .cloned()
+        .collect();
+    golden(&format!("{tag}.steps.csv"), &steps_csv(&sampled));
+}
+
+#[test]
+fn golden_baseline() {
+    golden_files("baseline", &paper_run(Mode::Baseline));
+}
+
+#[test]
+fn golden_supervised() {
+    golden_files("supervised", &paper_run(Mode::Supervised));
+}

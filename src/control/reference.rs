@@ -307,3 +307,183 @@ fn grown_box(state: &VruState, vru: &VruView, following: &FollowingSettings) -> 
         p.pos_in_world(back, half_w),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Point, Pose};
+    use crate::sim::vehicle::{VehicleLimits, VehicleParams};
+
+    const DT_S: f64 = 0.1;
+    const N: usize = 13;
+
+    fn model() -> BicycleModel {
+        BicycleModel::new(VehicleParams::default(), VehicleLimits::default()).expect("paper car")
+    }
+
+    fn lane() -> Path {
+        Path::straight(Point::new(2.0, -22.0), Point::new(2.0, 22.0), 0.25).expect("a path")
+    }
+
+    fn builder() -> ReferenceBuilder {
+        ReferenceBuilder::new(
+            SpeedProfileSettings::default(),
+            FollowingSettings::default(),
+            30.0 / 3.6,
+        )
+        .expect("valid settings")
+    }
+
+    fn ego(y_m: f64, speed_mps: f64) -> VehicleState {
+        VehicleState {
+            x_m: 2.0,
+            y_m,
+            heading_rad: std::f64::consts::FRAC_PI_2,
+            speed_mps,
+        }
+    }
+
+    fn cyclist(x_m: f64, y_m: f64, planned_around: bool) -> VruView {
+        VruView {
+            state: VruState {
+                pose: Pose::new(x_m, y_m, std::f64::consts::FRAC_PI_2),
+                speed_mps: 5.0 / 3.6,
+            },
+            width_m: 0.45,
+            length_m: 1.64,
+            planned_around,
+        }
+    }
+
+    fn zero() -> [ReferencePoint; N] {
+        [ReferencePoint {
+            x_m: 0.0,
+            y_m: 0.0,
+            heading_rad: 0.0,
+            speed_mps: 0.0,
+        }; N]
+    }
+
+    #[test]
+    fn free_road_profile_accelerates_to_cruise_and_stops_at_the_path_end() {
+        let (path, m) = (lane(), model());
+        let mut b = builder();
+        let mut out = zero();
+        let info = b.build(&path, &ego(-22.0, 1.0), &m, None, DT_S, &mut out);
+        assert!(!info.conflict_predicted && info.stop_at_m == path.length_m());
+        // 1.5 m/s² from 1 m/s: +0.15 m/s per step, each point ahead of the previous.
+        for (k, p) in out.iter().enumerate() {
+            assert!(
+                (p.speed_mps - (1.0 + 0.15 * (k + 1) as f64)).abs() < 1e-12,
+                "{k}: {p:?}"
+            );
+            assert!((p.x_m - 2.0).abs() < 1e-12);
+        }
+        assert!(out.windows(2).all(|w| w[1].y_m > w[0].y_m));
+        // 1 m before the end at 3 m/s: brakes within sqrt(2 · 3 · room) and ends at rest.
+        let mut b = builder();
+        let info = b.build(&path, &ego(21.0, 3.0), &m, None, DT_S, &mut out);
+        assert!((info.progress_m - 43.0).abs() < 1e-9);
+        let last = out[N - 1];
+        assert!(
+            (last.y_m - 22.0).abs() < 1e-9 && last.speed_mps == 0.0,
+            "{last:?}"
+        );
+        assert!(out[0].speed_mps <= (2.0 * 3.0 * 1.0f64).sqrt() + 1e-12);
+    }
+
+    #[test]
+    fn a_conflict_cuts_the_reference_and_the_stop_point_is_latched_until_it_clears() {
+        let (path, m) = (lane(), model());
+        let mut b = builder();
+        let mut out = zero();
+        // The cyclist 12 m ahead of the rear axle; the ego faster than it: conflict ahead.
+        let first = b.build(
+            &path,
+            &ego(0.0, 3.0),
+            &m,
+            Some(&cyclist(2.0, 12.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(first.conflict_predicted);
+        assert!(first.stop_at_m > first.progress_m && first.stop_at_m < path.length_m());
+        assert!(out.iter().all(|p| p.y_m <= -22.0 + first.stop_at_m + 1e-9));
+        // A moment later the cyclist has moved on but the conflict remains: the stop point
+        // may not move forward with it (that would be smooth close following).
+        let again = b.build(
+            &path,
+            &ego(0.2, 2.5),
+            &m,
+            Some(&cyclist(2.0, 12.3, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(again.conflict_predicted);
+        assert_eq!(again.stop_at_m, first.stop_at_m);
+        // Once the cyclist is far enough ahead the prediction clears and the latch is released.
+        let clear = b.build(
+            &path,
+            &ego(0.3, 0.0),
+            &m,
+            Some(&cyclist(2.0, 25.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(!clear.conflict_predicted);
+        assert_eq!(clear.stop_at_m, path.length_m());
+    }
+
+    #[test]
+    fn a_vru_behind_or_planned_around_is_not_a_following_conflict() {
+        let (path, m) = (lane(), model());
+        let mut out = zero();
+        // Behind the ego: not something it can run into.
+        let info = builder().build(
+            &path,
+            &ego(0.0, 3.0),
+            &m,
+            Some(&cyclist(2.0, -3.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(!info.conflict_predicted);
+        // Beside the path, 2 m to the left of the ego's line, 3 m ahead: the 6 m margin ahead
+        // and behind covers it longitudinally, the circles (1.414 m) do not reach it.
+        let beside = cyclist(-0.1, 3.0, false);
+        let info = builder().build(&path, &ego(0.0, 3.0), &m, Some(&beside), DT_S, &mut out);
+        assert!(!info.conflict_predicted);
+        // Directly ahead within the margin, on a path planned around it: only the bare box
+        // counts, and the ego may come closer than the following margin.
+        let ahead = cyclist(2.0, 8.0, true);
+        let info = builder().build(&path, &ego(0.0, 1.4), &m, Some(&ahead), DT_S, &mut out);
+        assert!(!info.conflict_predicted, "{info:?}");
+        let info = builder().build(
+            &path,
+            &ego(0.0, 1.4),
+            &m,
+            Some(&cyclist(2.0, 8.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(info.conflict_predicted);
+    }
+
+    #[test]
+    fn bad_settings_are_reported_with_their_keys() {
+        let errors = ReferenceBuilder::new(
+            SpeedProfileSettings {
+                accel_mps2: 0.0,
+                ..SpeedProfileSettings::default()
+            },
+            FollowingSettings {
+                lookahead_s: -1.0,
+                ..FollowingSettings::default()
+            },
+            8.0,
+        )
+        .expect_err("invalid");
+        let keys: Vec<_> = errors.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["speed_profile.accel_mps2", "following.lookahead_s"]);
+    }
+}

@@ -1,0 +1,42 @@
+//! The paper's experiment end to end: set-up (initial A* plan, QP build) and every control
+//! step of the run (signals, the three stakeholders, trigger, replan, reference, MPC,
+//! simulator), for the supervised and the baseline run. The authors' Python implementation
+//! takes 25.7 s (supervised) and 60.0 s (baseline) for the same runs on this kind of machine.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use reasonable::dsl::{Program, Vocabulary, compile};
+use reasonable::supervisor::defaults;
+use reasonable::supervisor::episode::{Episode, Mode};
+
+fn program() -> Program {
+    compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
+        .program
+        .expect("the paper's stakeholders compile")
+}
+
+fn run(program: &Program, mode: Mode) -> u64 {
+    let scenario = defaults::scenario().expect("the embedded scenario parses");
+    let mut episode = Episode::new(scenario, Some(program.clone()), mode).expect("valid");
+    let mut steps = 0;
+    let summary = episode.run(|_| steps += 1).expect("the run ends");
+    assert!(summary.reached_goal);
+    steps
+}
+
+fn closed_loop(c: &mut Criterion) {
+    let program = program();
+    let mut group = c.benchmark_group("closed_loop");
+    group.sample_size(20);
+    group.bench_function("supervised_run", |b| {
+        b.iter(|| black_box(run(&program, Mode::Supervised)))
+    });
+    group.bench_function("baseline_run", |b| {
+        b.iter(|| black_box(run(&program, Mode::Baseline)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, closed_loop);
+criterion_main!(benches);

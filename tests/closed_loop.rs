@@ -112,10 +112,10 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
     assert!(!s.collision && !s.off_road);
     // The first replan: the driver, at about 11.5 s.
     let first = run.replans.first().expect("a replan");
-    assert_eq!(first.stakeholder, "driver");
-    assert_eq!(first.term, "efficiency");
+    assert_eq!(first.reason.stakeholder, "driver");
+    assert_eq!(first.reason.term, "efficiency");
     assert!((first.t_s - 11.5).abs() <= 1.0, "replan at {} s", first.t_s);
-    assert!(first.score < first.threshold && first.threshold == 0.7);
+    assert!(first.reason.score < first.reason.threshold && first.reason.threshold == 0.7);
     assert!(first.planner.adopted && first.planner.status == "found");
     assert_eq!(
         first.planner.traffic_rule_weight_before, None,
@@ -124,6 +124,7 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
     assert_eq!(first.planner.traffic_rule_weight_after, Some(2.0));
     assert!(
         first
+            .reason
             .sentence
             .starts_with("Replanned at 11.7 s because the driver's time efficiency")
     );

@@ -223,7 +223,7 @@ fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, di
         println!("  no replan");
     }
     for r in replans {
-        println!("  replan {}: {}", r.index, r.sentence);
+        println!("  replan {}: {}", r.index, r.reason.sentence);
     }
     let lowest: Vec<String> = summary
         .min_score

@@ -15,7 +15,7 @@ use crate::sim::vehicle::{BicycleModel, Input};
 use crate::sim::world::World;
 use crate::supervisor::reasons::Reasons;
 use crate::supervisor::records::{
-    EndReason, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief, ReplanRecord,
+    EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief, ReplanRecord,
     SolverRecord, StepRecord, StepTiming, Summary,
 };
 use crate::supervisor::scenario::Scenario;
@@ -401,63 +401,43 @@ impl Episode {
             Vec::new()
         };
         let index = self.trigger.replans();
-        let record = match explanation {
-            Some(e) => ReplanRecord {
-                index,
-                step: self.world.step,
-                t_s: signals.t,
-                stakeholder: e.stakeholder,
-                stakeholder_title: e.stakeholder_title,
-                term: e.term,
-                term_title: e.term_title,
-                score: e.score,
-                threshold: e.threshold,
-                term_value: e.term_value,
-                inputs: e.inputs,
-                falling_since_s: e.falling_since_s,
-                also_below: e.also_below,
-                scores: e.scores,
-                sentence: if adopted {
-                    e.sentence
-                } else {
-                    format!(
-                        "{} The planner found no new path ({}); the old one was kept.",
-                        e.sentence, planner.status
-                    )
-                },
-                planner,
-                old_path,
-                new_path,
-            },
-            // The trigger fires only on a score below its threshold, so there is always a
-            // stakeholder to blame; this arm keeps the record well-formed regardless.
-            None => ReplanRecord {
-                index,
-                step: self.world.step,
-                t_s: signals.t,
-                stakeholder: String::new(),
-                stakeholder_title: String::new(),
-                term: String::new(),
-                term_title: String::new(),
-                score: f64::NAN,
-                threshold: f64::NAN,
-                term_value: f64::NAN,
-                inputs: Vec::new(),
-                falling_since_s: None,
-                also_below: Vec::new(),
-                scores: NamedValues::default(),
-                sentence: format!("Replanned at {:.1} s.", signals.t),
-                planner,
-                old_path,
-                new_path,
-            },
+        // The trigger fires only on a score below its threshold, so there is always a
+        // stakeholder to blame; the fallback keeps the record well-formed regardless.
+        let mut reason = explanation.unwrap_or_else(|| Explanation {
+            stakeholder: String::new(),
+            stakeholder_title: String::new(),
+            term: String::new(),
+            term_title: String::new(),
+            score: f64::NAN,
+            threshold: f64::NAN,
+            term_value: f64::NAN,
+            inputs: Vec::new(),
+            falling_since_s: None,
+            also_below: Vec::new(),
+            scores: NamedValues::default(),
+            sentence: format!("Replanned at {:.1} s.", signals.t),
+        });
+        if !adopted {
+            reason.sentence = format!(
+                "{} The planner found no new path ({}); the old one was kept.",
+                reason.sentence, planner.status
+            );
+        }
+        let record = ReplanRecord {
+            index,
+            step: self.world.step,
+            t_s: signals.t,
+            reason,
+            planner,
+            old_path,
+            new_path,
         };
         self.stats.replans.push(ReplanBrief {
             t_s: record.t_s,
-            stakeholder: record.stakeholder.clone(),
-            term: record.term.clone(),
-            score: record.score,
-            threshold: record.threshold,
+            stakeholder: record.reason.stakeholder.clone(),
+            term: record.reason.term.clone(),
+            score: record.reason.score,
+            threshold: record.reason.threshold,
         });
         (record, plan_s)
     }

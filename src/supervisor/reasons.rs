@@ -4,7 +4,9 @@
 use crate::dsl::{
     CombinationRule, Evaluation, Evaluator, Program, SignalFrame, SignalId, Vocabulary,
 };
-use crate::supervisor::records::{BelowThreshold, InputValue, NamedValues, StakeholderScore};
+use crate::supervisor::records::{
+    BelowThreshold, Explanation, InputValue, NamedValues, StakeholderScore,
+};
 use crate::supervisor::signals::Signals;
 
 /// A compiled stakeholder program being evaluated step by step, with the per-stakeholder
@@ -230,23 +232,6 @@ impl Reasons {
 pub struct Blame {
     pub stakeholder: usize,
     pub term: usize,
-}
-
-/// The reason part of a replan's explanation.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Explanation {
-    pub stakeholder: String,
-    pub stakeholder_title: String,
-    pub term: String,
-    pub term_title: String,
-    pub score: f64,
-    pub threshold: f64,
-    pub term_value: f64,
-    pub inputs: Vec<InputValue>,
-    pub falling_since_s: Option<f64>,
-    pub also_below: Vec<BelowThreshold>,
-    pub scores: NamedValues,
-    pub sentence: String,
 }
 
 /// How much a term with value `value` (in [0, 1]) and normalised weight `weight` pulls its

@@ -169,13 +169,10 @@ pub struct PlannerChange {
     pub adopted: bool,
 }
 
-/// The explanation of one replan: who triggered it, why, and what changed.
+/// Why the supervisor found the behaviour misaligned at one step: the stakeholder and the
+/// reason term responsible, the values that drove it, and one plain-language sentence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ReplanRecord {
-    /// 1 for the first replan of the run.
-    pub index: u32,
-    pub step: u64,
-    pub t_s: f64,
+pub struct Explanation {
     pub stakeholder: String,
     pub stakeholder_title: String,
     pub term: String,
@@ -193,6 +190,18 @@ pub struct ReplanRecord {
     pub scores: NamedValues,
     /// One plain-language sentence.
     pub sentence: String,
+}
+
+/// The explanation of one replan: who triggered it, why, and what changed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanRecord {
+    /// 1 for the first replan of the run.
+    pub index: u32,
+    pub step: u64,
+    pub t_s: f64,
+    /// Who and why (its fields appear at the top level of the JSON).
+    #[serde(flatten)]
+    pub reason: Explanation,
     pub planner: PlannerChange,
     /// The path followed before and the one after, sampled about every metre, `[x_m, y_m]`.
     pub old_path: Vec<[f64; 2]>,

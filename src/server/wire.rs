@@ -585,14 +585,15 @@ impl From<&ReplanRecord> for ReplanView {
             index: r.index,
             step: r.step,
             t_s: r.t_s,
-            stakeholder: r.stakeholder.clone(),
-            stakeholder_title: r.stakeholder_title.clone(),
-            term: r.term.clone(),
-            term_title: r.term_title.clone(),
-            score: r.score,
-            threshold: r.threshold,
-            term_value: r.term_value,
+            stakeholder: r.reason.stakeholder.clone(),
+            stakeholder_title: r.reason.stakeholder_title.clone(),
+            term: r.reason.term.clone(),
+            term_title: r.reason.term_title.clone(),
+            score: r.reason.score,
+            threshold: r.reason.threshold,
+            term_value: r.reason.term_value,
             inputs: r
+                .reason
                 .inputs
                 .iter()
                 .map(|i| InputValueView {
@@ -601,8 +602,9 @@ impl From<&ReplanRecord> for ReplanView {
                     unit: i.unit.clone(),
                 })
                 .collect(),
-            falling_since_s: r.falling_since_s,
+            falling_since_s: r.reason.falling_since_s,
             also_below: r
+                .reason
                 .also_below
                 .iter()
                 .map(|b| BelowView {
@@ -611,8 +613,8 @@ impl From<&ReplanRecord> for ReplanView {
                     threshold: b.threshold,
                 })
                 .collect(),
-            scores: (&r.scores).into(),
-            sentence: r.sentence.clone(),
+            scores: (&r.reason.scores).into(),
+            sentence: r.reason.sentence.clone(),
             planner: PlannerChangeView {
                 status: r.planner.status.clone(),
                 traffic_rule_weight_before: r.planner.traffic_rule_weight_before,

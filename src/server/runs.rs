@@ -25,7 +25,7 @@ use super::wire::{
 use crate::dsl::{Diagnostic, Source, Vocabulary, compile};
 use crate::runtime::{CancelOutcome, Pace, RunSpec};
 use crate::settings::SettingError;
-use crate::store::{RunId, RunQuery, RunStatus};
+use crate::store::{RunId, RunQuery, RunRow, RunStatus};
 use crate::supervisor::defaults;
 use crate::supervisor::episode::Mode;
 use crate::supervisor::records::steps_csv;
@@ -279,37 +279,52 @@ pub async fn list_runs(
     State(app): State<AppState>,
     ApiQuery(params): ApiQuery<ListParams>,
 ) -> Result<Json<RunPage>, ApiError> {
-    let max = app.settings().max_page;
-    let limit = params.limit.unwrap_or(20);
-    if limit == 0 || limit > max {
-        return Err(ApiError::malformed(format!("`limit` must be 1 ..= {max}")));
-    }
-    let status = match params.status.as_deref() {
-        None => None,
-        Some(s) => Some(RunStatus::parse(s).ok_or_else(|| {
-            ApiError::malformed(format!(
-                "`status` must be one of running, finished, cancelled, interrupted, failed, not `{s}`"
-            ))
-        })?),
-    };
-    let query = RunQuery {
-        before: params.before,
-        limit,
-        status,
-    };
+    let query = params.query(app.settings().max_page)?;
     let rows = app.db(move |s| s.runs(query)).await?;
-    let next = (rows.len() == limit as usize).then(|| {
-        let last = rows.last().map_or(0, |r| r.id);
-        let status = params
-            .status
-            .map(|s| format!("&status={s}"))
-            .unwrap_or_default();
-        format!("/v1/runs?limit={limit}&before={last}{status}")
-    });
-    Ok(Json(RunPage {
-        runs: rows.iter().map(RunView::from).collect(),
-        next,
-    }))
+    Ok(Json(RunPage::new(&rows, query)))
+}
+
+impl ListParams {
+    fn query(&self, max_page: u32) -> Result<RunQuery, ApiError> {
+        let limit = self.limit.unwrap_or(20);
+        if limit == 0 || limit > max_page {
+            return Err(ApiError::malformed(format!(
+                "`limit` must be 1 ..= {max_page}"
+            )));
+        }
+        let status = match self.status.as_deref() {
+            None => None,
+            Some(s) => Some(RunStatus::parse(s).ok_or_else(|| {
+                ApiError::malformed(format!(
+                    "`status` must be one of running, finished, cancelled, interrupted, \
+                     failed, not `{s}`"
+                ))
+            })?),
+        };
+        Ok(RunQuery {
+            before: self.before,
+            limit,
+            status,
+        })
+    }
+}
+
+impl RunPage {
+    /// The page, and the link to the next one when this one is full.
+    fn new(rows: &[RunRow], query: RunQuery) -> RunPage {
+        let next = (rows.len() == query.limit as usize).then(|| {
+            let last = rows.last().map_or(0, |r| r.id);
+            let status = query
+                .status
+                .map(|s| format!("&status={}", s.as_str()))
+                .unwrap_or_default();
+            format!("/v1/runs?limit={}&before={last}{status}", query.limit)
+        });
+        RunPage {
+            runs: rows.iter().map(RunView::from).collect(),
+            next,
+        }
+    }
 }
 
 /// A run: status, progress and, once ended, its summary.

@@ -5,7 +5,8 @@
 //! This module is the only place that knows the database. Its API speaks in the core's
 //! records ([`StepRecord`], [`ReplanRecord`], [`Summary`]) and plain values; no SQLite type
 //! leaves it, so a server-grade database could replace [`sqlite`] behind the same methods.
-//! The records are stored as their serde JSON (the core's format, not the HTTP wire format).
+//! The records are stored as CBOR of their serde form (the core's format, not the HTTP wire
+//! format): unlike JSON it keeps NaN and infinity, which records may hold.
 //!
 //! Invariants the runtime relies on:
 //! - a batch of events is committed in one transaction together with the run's counters, so

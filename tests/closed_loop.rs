@@ -249,3 +249,80 @@ fn golden_baseline() {
 fn golden_supervised() {
     golden_files("supervised", &paper_run(Mode::Supervised));
 }
+
+fn run_with(scenario_toml: &str, mode: Mode) -> Run {
+    let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
+        .program
+        .expect("the paper's stakeholders compile");
+    let scenario = reasonable::supervisor::scenario::Scenario::parse("test.toml", scenario_toml)
+        .expect("the test scenario parses");
+    let mut episode = Episode::new(scenario, Some(program), mode).expect("valid");
+    let (mut steps, mut replans) = (Vec::new(), Vec::new());
+    let summary = episode
+        .run(|o| {
+            steps.push(o.record.clone());
+            replans.extend(o.replan.clone());
+        })
+        .expect("the run ends");
+    Run {
+        steps,
+        replans,
+        summary,
+    }
+}
+
+#[test]
+fn a_planner_that_finds_nothing_is_recorded_and_the_old_path_kept() {
+    // A budget too small for any search: the initial plan falls back to the straight path to
+    // the goal, the replan fails and says so, and the car keeps following safely.
+    let run = run_with("[planner]\nmax_expansions = 3\n", Mode::Supervised);
+    let first = run.replans.first().expect("the trigger still fires");
+    assert_eq!(first.reason.stakeholder, "driver");
+    assert_eq!(first.planner.status, "budget_exhausted");
+    assert!(!first.planner.adopted && first.new_path.is_empty());
+    assert!(
+        first
+            .reason
+            .sentence
+            .ends_with("The planner found no new path (budget_exhausted); the old one was kept.")
+    );
+    assert_eq!(
+        run.replans.len(),
+        1,
+        "disarmed until every score recovers, which it cannot"
+    );
+    let s = &run.summary;
+    assert!(s.reached_goal && !s.collision);
+    assert_eq!(s.max_oncoming_intrusion_m, 0.0);
+}
+
+#[test]
+fn a_failing_solver_brakes_and_is_recorded_every_step() {
+    let run = run_with(
+        "[time]\nlimit_s = 5.0\n[mpc]\nmax_iterations = 1\n",
+        Mode::Baseline,
+    );
+    let s = &run.summary;
+    assert_eq!(s.end, EndReason::TimeLimit);
+    assert!(!s.collision);
+    assert_eq!(
+        s.mpc_fallbacks,
+        run.steps.len() as u64 - 1,
+        "every control step fell back"
+    );
+    for r in &run.steps[..run.steps.len() - 1] {
+        assert_eq!(r.solver.status, "max_iterations");
+        assert!(r.solver.fallback);
+        assert!(
+            r.input.accel_mps2 <= 0.0,
+            "the fallback brakes: {:?}",
+            r.input
+        );
+    }
+    let last = run.steps.last().expect("steps");
+    assert!(
+        last.ego.speed_mps.abs() < 1e-9,
+        "stopped: {}",
+        last.ego.speed_mps
+    );
+}

@@ -368,10 +368,9 @@ impl Episode {
                 outcome.stats.elapsed_s,
                 outcome.path.filter(|_| outcome.status == PlanStatus::Found),
             ),
-            Err(e) => ("invalid_request".to_owned(), 0, None, 0.0, {
-                let _ = e;
-                None
-            }),
+            // A request the planner refuses (e.g. a start speed it cannot time): recorded with
+            // the planner's reason, and the old path kept.
+            Err(e) => (format!("invalid_request: {e}"), 0, None, 0.0, None),
         };
         let adopted = new_path.is_some();
         if let Some(path) = new_path {

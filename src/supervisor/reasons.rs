@@ -249,7 +249,7 @@ fn shortfall(rule: CombinationRule, value: f64, weight: f64) -> f64 {
 
 /// A score below its threshold, with enough decimals to show that it is below (0.698 is
 /// "0.698", not "0.70", against 0.70).
-fn below_text(score: f64, threshold: f64) -> String {
+pub(crate) fn below_text(score: f64, threshold: f64) -> String {
     let two = format!("{score:.2}");
     if score < threshold && two >= format!("{threshold:.2}") {
         format!("{score:.3}")

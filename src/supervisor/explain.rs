@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dsl::{Program, SignalFrame, Vocabulary};
+use crate::supervisor::reasons::below_text;
 use crate::supervisor::records::{NamedValues, StepRecord};
 use crate::supervisor::trigger::{Decision, HeldBack};
 
@@ -182,8 +183,10 @@ fn sentence(
         .filter(|s| s.below)
         .map(|s| {
             format!(
-                "{} at {:.2} (threshold {:.2})",
-                s.title, s.score, s.threshold
+                "{} at {} (threshold {:.2})",
+                s.title,
+                below_text(s.score, s.threshold),
+                s.threshold
             )
         })
         .collect();

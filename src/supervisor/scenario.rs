@@ -32,9 +32,12 @@ pub struct ScenarioInfo {
 
 impl Default for ScenarioInfo {
     fn default() -> Self {
+        // Every section's defaults are the paper's experiment, and so is the name.
         Self {
-            name: "unnamed".to_owned(),
-            description: String::new(),
+            name: "cyclist_overtake".to_owned(),
+            description: "Follow or overtake a cyclist on a narrow two-way road (the paper's \
+                          experiment)."
+                .to_owned(),
         }
     }
 }

@@ -10,6 +10,7 @@
 //!   own threads (the runtime): async workers only move bytes.
 
 mod analysis;
+mod dashboard;
 mod docs;
 pub mod error;
 mod events;
@@ -257,11 +258,12 @@ pub fn openapi_json() -> String {
     text
 }
 
-/// The whole app. `GET /` is left free (for a dashboard page).
+/// The whole app: the JSON API and the dashboard page (`GET /`).
 pub fn router(state: AppState) -> Router {
     let limit = state.settings().max_body_bytes;
     let (router, _) = api_routes().split_for_parts();
     router
+        .merge(dashboard::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(limit))

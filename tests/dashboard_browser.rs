@@ -1,0 +1,416 @@
+//! The dashboard in a real browser: headless Chromium loads the page from the real server
+//! (a listener on a free port), runs its modules, follows the run over SSE, and dumps the
+//! rendered DOM (`--dump-dom`), which the test reads.
+//!
+//! Why `--dump-dom` with a virtual-time budget is enough here: while a fetch is pending
+//! (the event stream included) Chromium's virtual time does not advance, so the DOM is
+//! dumped only after the stream has ended and the page has drawn its last event. Deep links
+//! (`/?start=…`, `/?run=…&compare=…&t=…`) reach every state the assertions need.
+//!
+//! Needs Chromium (`bash scripts/setup.sh` installs it); `CHROMIUM` overrides the path.
+#![allow(clippy::unwrap_used)]
+
+mod api_support;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use api_support::{TestServer, client, read, wait_ended};
+use serde_json::{Value, json};
+
+/// One Chromium page load, at most.
+const LOAD_TIMEOUT: Duration = Duration::from_secs(30);
+/// The whole test, at most.
+const TEST_BUDGET: Duration = Duration::from_secs(60);
+
+fn chromium() -> PathBuf {
+    let path = std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    assert!(
+        path.exists(),
+        "Chromium not found at {}: run `bash scripts/setup.sh` (it installs Chromium for this \
+         test), or set CHROMIUM to a Chromium binary",
+        path.display()
+    );
+    path
+}
+
+/// Loads `url` in a fresh headless Chromium and returns the DOM once the page is done.
+async fn dump_dom(url: &str) -> String {
+    let profile = tempfile::tempdir().unwrap();
+    let mut command = tokio::process::Command::new(chromium());
+    command
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--window-size=1280,800",
+            // Virtual time, ms: pauses while fetches are pending (see the module docs).
+            "--virtual-time-budget=10000",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg(url)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .kill_on_drop(true);
+    let output = tokio::time::timeout(LOAD_TIMEOUT, command.output())
+        .await
+        .unwrap_or_else(|_| panic!("Chromium did not finish loading {url} within {LOAD_TIMEOUT:?}"))
+        .unwrap();
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(
+        output.status.success() && stdout.contains("</html>"),
+        "Chromium failed on {url} ({}):\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+    stdout
+}
+
+// ---------------------------------------------------------------- reading the DOM
+
+fn decode(text: &str) -> String {
+    text.replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&quot;", "\"")
+        .replace("&nbsp;", " ")
+        .replace("&#39;", "'")
+        .replace("&amp;", "&")
+}
+
+/// The attributes of every `<name …>` opening tag.
+fn tags(dom: &str, name: &str) -> Vec<BTreeMap<String, String>> {
+    let open = format!("<{name}");
+    let mut out = Vec::new();
+    let mut rest = dom;
+    while let Some(i) = rest.find(&open) {
+        rest = &rest[i + open.len()..];
+        if !rest.starts_with([' ', '>', '/']) {
+            continue;
+        }
+        let mut attrs = BTreeMap::new();
+        let mut s = rest.trim_start();
+        while !s.starts_with('>') && !s.starts_with("/>") && !s.is_empty() {
+            let key_end = s.find(['=', ' ', '>']).unwrap_or(s.len());
+            let key = s[..key_end].to_owned();
+            s = &s[key_end..];
+            let mut value = String::new();
+            if let Some(after) = s.strip_prefix("=\"") {
+                let end = after.find('"').unwrap();
+                value = decode(&after[..end]);
+                s = &after[end + 1..];
+            }
+            attrs.insert(key, value);
+            s = s.trim_start();
+        }
+        out.push(attrs);
+    }
+    out
+}
+
+/// The text of the markup from the first `open` to the next `close` after it.
+fn text_between(dom: &str, open: &str, close: &str) -> String {
+    let start = dom
+        .find(open)
+        .unwrap_or_else(|| panic!("no `{open}` in the page"));
+    let end = dom[start..].find(close).map_or(dom.len(), |e| start + e);
+    let mut text = String::new();
+    let mut in_tag = false;
+    for c in dom[start..end].chars() {
+        match c {
+            '<' => {
+                in_tag = true;
+                text.push(' ');
+            }
+            '>' => in_tag = false,
+            _ if !in_tag => text.push(c),
+            _ => {}
+        }
+    }
+    decode(&text)
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn attr<'a>(t: &'a BTreeMap<String, String>, key: &str) -> Option<&'a str> {
+    t.get(key).map(String::as_str)
+}
+
+/// What the page shows of the open run.
+#[derive(Debug, PartialEq)]
+struct Shown {
+    state: String,
+    run: String,
+    status: String,
+    /// Chart series: (series id, run key) to the path's `d`.
+    series: BTreeMap<(String, String), String>,
+    /// The replans list as text.
+    replans: String,
+    replan_stakeholders: Vec<String>,
+    /// Road layers drawn.
+    layers: BTreeSet<String>,
+    errors: String,
+}
+
+fn shown(dom: &str) -> Shown {
+    let main = tags(dom, "main")
+        .into_iter()
+        .next()
+        .expect("the page has a <main>");
+    let status = tags(dom, "p")
+        .into_iter()
+        .find(|t| attr(t, "id") == Some("run-status"))
+        .and_then(|t| attr(&t, "data-status").map(str::to_owned))
+        .unwrap_or_default();
+    let mut series = BTreeMap::new();
+    for t in tags(dom, "path") {
+        if let (Some(id), Some(run)) = (attr(&t, "data-series"), attr(&t, "data-run")) {
+            let previous = series.insert(
+                (id.to_owned(), run.to_owned()),
+                attr(&t, "d").unwrap_or("").to_owned(),
+            );
+            assert!(previous.is_none(), "series {id} of {run} drawn twice");
+        }
+    }
+    let layers = ["path", "polygon", "line"]
+        .iter()
+        .flat_map(|n| tags(dom, n))
+        .filter_map(|t| attr(&t, "data-layer").map(str::to_owned))
+        .collect();
+    Shown {
+        state: attr(&main, "data-state").unwrap_or("").to_owned(),
+        run: attr(&main, "data-run").unwrap_or("").to_owned(),
+        status,
+        series,
+        replans: text_between(dom, "<ol id=\"replans\"", "</ol>"),
+        replan_stakeholders: tags(dom, "li")
+            .iter()
+            .filter(|t| attr(t, "class") == Some("replan"))
+            .filter_map(|t| attr(t, "data-stakeholder").map(str::to_owned))
+            .collect(),
+        layers,
+        errors: text_between(dom, "<div id=\"errors\"", "<section class=\"run-head\""),
+    }
+}
+
+/// The stakeholders with a score series (and a threshold series) for run `key`.
+fn scored(s: &Shown, key: &str) -> Vec<String> {
+    let names: Vec<String> = s
+        .series
+        .keys()
+        .filter(|(id, run)| run == key && id.starts_with("score:"))
+        .map(|(id, _)| id["score:".len()..].to_owned())
+        .collect();
+    for n in &names {
+        assert!(
+            s.series
+                .contains_key(&(format!("threshold:{n}"), key.to_owned())),
+            "{n} has a score but no threshold line"
+        );
+    }
+    names
+}
+
+async fn get_json(http: &reqwest::Client, url: String) -> Value {
+    http.get(url).send().await.unwrap().json().await.unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
+    let began = Instant::now();
+    chromium();
+    let server = TestServer::start().await;
+    let http = client();
+
+    // 1. Start the paper's experiment, supervised, from a deep link, and watch it to the end.
+    let live = shown(&dump_dom(&server.url("/?start=supervised&pace=max")).await);
+    assert_eq!(
+        live.state, "idle",
+        "the stream was closed on `end`: {live:?}"
+    );
+    assert_eq!(live.status, "finished", "{live:?}");
+    assert_eq!(live.errors, "", "no error shown");
+    let id = live.run.clone();
+    let run = get_json(&http, server.url(&format!("/v1/runs/{id}"))).await;
+    assert_eq!(run["status"], "finished");
+    assert_eq!(run["mode"], "supervised");
+
+    // One score series (and threshold line) per stakeholder the run declares, each a line
+    // through every step.
+    let mut declared: Vec<String> = run["stakeholders"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap().to_owned())
+        .collect();
+    declared.sort();
+    assert_eq!(declared, ["cyclist", "driver", "policymaker"]);
+    assert_eq!(scored(&live, "main"), declared);
+    let steps = run["steps"].as_u64().unwrap() as usize;
+    for name in &declared {
+        let d = &live.series[&(format!("score:{name}"), "main".to_owned())];
+        assert_eq!(
+            d.matches(['M', 'L']).count(),
+            steps,
+            "{name}: one point per step"
+        );
+    }
+    for s in ["speed", "vru_distance"] {
+        assert!(
+            live.series.contains_key(&(s.to_owned(), "main".to_owned())),
+            "{s}"
+        );
+    }
+
+    // The replan: the driver at about 11.7 s (the paper: 11.5 s), with its sentence.
+    let replan = get_json(&http, server.url(&format!("/v1/runs/{id}/replans/1"))).await;
+    assert_eq!(replan["stakeholder"], "driver");
+    let t_s = replan["t_s"].as_f64().unwrap();
+    assert!((11.3..=12.1).contains(&t_s), "replan at {t_s} s");
+    assert_eq!(live.replan_stakeholders, ["driver"]);
+    let sentence = replan["sentence"].as_str().unwrap();
+    assert!(
+        sentence.starts_with(
+            "Replanned at 11.7 s because the driver's time efficiency fell to 0.698 (threshold 0.70)"
+        ),
+        "{sentence}"
+    );
+    assert!(live.replans.contains(sentence), "{}", live.replans);
+    assert!(
+        live.replans
+            .contains("Replan 1 at 11.7 s: the driver (driver)")
+    );
+    assert!(
+        live.replans.contains("t_behind 11.800 s"),
+        "{}",
+        live.replans
+    );
+
+    // The road: centre line, goal, both bodies, the path followed, the initial and new plans.
+    for layer in [
+        "centre-line",
+        "goal",
+        "vru",
+        "ego-main",
+        "trace-main",
+        "initial-path-main",
+        "replan-path-main-1",
+    ] {
+        assert!(live.layers.contains(layer), "{layer} in {:?}", live.layers);
+    }
+
+    // 2. The finished run, opened by its link, replays from its stream: the same drawing.
+    let replay = shown(&dump_dom(&server.url(&format!("/?run={id}"))).await);
+    assert_eq!(replay, live, "the replay renders as the live run did");
+
+    // 3. Overlaid with a baseline run, and asked "why not?" at 5 s.
+    let baseline = http
+        .post(server.url("/v1/runs"))
+        .json(&json!({"scenario": "", "mode": "baseline", "pace": "max"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(baseline.status(), 201);
+    let baseline: Value = baseline.json().await.unwrap();
+    let base_id = baseline["id"].as_u64().unwrap();
+    wait_ended(&http, &server.url(&format!("/v1/runs/{base_id}"))).await;
+    let dom = dump_dom(&server.url(&format!("/?run={id}&compare={base_id}&t=5"))).await;
+    let compared = shown(&dom);
+    assert_eq!(compared.state, "idle");
+    assert_eq!(scored(&compared, "compare"), declared);
+    // The time axis now spans the longer baseline run; the open run keeps every point.
+    let points = |s: &Shown, run: &str| {
+        s.series[&("score:driver".to_owned(), run.to_owned())]
+            .matches(['M', 'L'])
+            .count()
+    };
+    assert_eq!(points(&compared, "main"), steps);
+    let base_run = get_json(&http, server.url(&format!("/v1/runs/{base_id}"))).await;
+    let base_steps = base_run["steps"].as_u64().unwrap() as usize;
+    assert_eq!(points(&compared, "compare"), base_steps);
+    assert!(base_steps > steps, "the baseline takes longer");
+    for layer in ["trace-compare", "ego-compare"] {
+        assert!(compared.layers.contains(layer), "{layer}");
+    }
+    let table = text_between(&dom, "<div id=\"comparison\"", "</table>");
+    assert!(table.contains("The two runs side by side"), "{table}");
+    assert!(
+        table.contains(&format!("run {id} (supervised)"))
+            && table.contains(&format!("run {base_id} (baseline)")),
+        "{table}"
+    );
+    let why = text_between(&dom, "<div id=\"explain\"", "</section>");
+    assert!(why.contains("No replan at 5.0 s"), "{why}");
+    let rows: Vec<String> = tags(&dom, "tr")
+        .iter()
+        .filter_map(|t| attr(t, "data-stakeholder").map(str::to_owned))
+        .collect();
+    assert_eq!(
+        rows,
+        ["policymaker", "cyclist", "driver"],
+        "every stakeholder's state"
+    );
+
+    // 4. Stakeholders are whatever the run declares: the paper's policymaker and a
+    //    "passenger" with the driver's reasons.
+    let passenger = read("stakeholders/driver.reasons").replace(
+        "stakeholder driver \"the driver\"",
+        "stakeholder passenger \"the passenger\"",
+    );
+    let custom = http
+        .post(server.url("/v1/runs"))
+        .json(&json!({
+            "scenario": "",
+            "pace": "max",
+            "stakeholders": [
+                {"name": "policymaker.reasons", "text": read("stakeholders/policymaker.reasons")},
+                {"name": "passenger.reasons", "text": passenger},
+            ],
+        }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(custom.status(), 201);
+    let custom: Value = custom.json().await.unwrap();
+    let custom_id = custom["id"].as_u64().unwrap();
+    wait_ended(&http, &server.url(&format!("/v1/runs/{custom_id}"))).await;
+    let own = shown(&dump_dom(&server.url(&format!("/?run={custom_id}"))).await);
+    assert_eq!(own.status, "finished");
+    assert_eq!(scored(&own, "main"), ["passenger", "policymaker"]);
+    assert_eq!(own.replan_stakeholders, ["passenger"]);
+
+    // 5. API errors are shown, readably: an unknown run, and a refused start.
+    let missing = shown(&dump_dom(&server.url("/?run=999")).await);
+    assert!(
+        missing.errors.contains("No such resource (404)")
+            && missing.errors.contains("no run has id 999"),
+        "{}",
+        missing.errors
+    );
+    let refused = shown(&dump_dom(&server.url("/?start=supervised&pace=0")).await);
+    assert!(
+        refused.errors.contains("The request is invalid (422)")
+            && refused.errors.contains("pace : 0 is out of range")
+            && refused.errors.contains("allowed: 0.01 ..= 1000"),
+        "{}",
+        refused.errors
+    );
+
+    server.stop().await;
+    assert!(
+        began.elapsed() < TEST_BUDGET,
+        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
+        began.elapsed()
+    );
+}

@@ -1,11 +1,13 @@
 //! The dashboard in a real browser: headless Chromium loads the page from the real server
-//! (a listener on a free port), runs its modules, follows the run over SSE, and dumps the
-//! rendered DOM (`--dump-dom`), which the test reads.
+//! (a listener on a free port), runs its modules and follows runs over SSE.
 //!
-//! Why `--dump-dom` with a virtual-time budget is enough here: while a fetch is pending
-//! (the event stream included) Chromium's virtual time does not advance, so the DOM is
-//! dumped only after the stream has ended and the page has drawn its last event. Deep links
-//! (`/?start=…`, `/?run=…&compare=…&t=…`) reach every state the assertions need.
+//! Two ways of looking:
+//! - `--dump-dom` with a virtual-time budget, for what the page shows after a deep link
+//!   (`/?start=…`, `/?run=…&compare=…&t=…`): while a fetch is pending (the event stream
+//!   included) Chromium's virtual time does not advance, so the DOM is dumped only after the
+//!   stream has ended and the page has drawn its last event. No timing guesswork.
+//! - The DevTools protocol (a websocket), for what only input can reach: a click on the
+//!   chart, the keyboard, files chosen in file inputs (a multipart upload), buttons.
 //!
 //! Needs Chromium (`bash scripts/setup.sh` installs it); `CHROMIUM` overrides the path.
 #![allow(clippy::unwrap_used)]
@@ -407,6 +409,352 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
         refused.errors
     );
 
+    server.stop().await;
+    assert!(
+        began.elapsed() < TEST_BUDGET,
+        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
+        began.elapsed()
+    );
+}
+
+// ---------------------------------------------------------------- driving the page
+
+/// A page in headless Chromium, driven over the DevTools protocol: real mouse clicks and
+/// key presses, files set on file inputs, and JavaScript to read the page.
+struct Browser {
+    ws: tokio_tungstenite::WebSocketStream<
+        tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>,
+    >,
+    next_id: u64,
+    _chromium: tokio::process::Child,
+    _profile: tempfile::TempDir,
+}
+
+impl Browser {
+    async fn launch() -> Browser {
+        use tokio::io::{AsyncBufReadExt, BufReader};
+        let profile = tempfile::tempdir().unwrap();
+        let mut chromium = tokio::process::Command::new(chromium())
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--window-size=1280,800",
+                "--remote-debugging-port=0",
+            ])
+            .arg(format!("--user-data-dir={}", profile.path().display()))
+            .arg("about:blank")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .kill_on_drop(true)
+            .spawn()
+            .unwrap();
+        // Chromium names its DevTools endpoint on stderr; keep draining it afterwards so
+        // that it never blocks on a full pipe.
+        let mut lines = BufReader::new(chromium.stderr.take().unwrap()).lines();
+        let browser_ws = tokio::time::timeout(LOAD_TIMEOUT, async {
+            while let Some(line) = lines.next_line().await.unwrap() {
+                if let Some(at) = line.find("ws://") {
+                    return line[at..].trim().to_owned();
+                }
+            }
+            panic!("Chromium exited without a DevTools endpoint");
+        })
+        .await
+        .expect("Chromium starts its DevTools endpoint");
+        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
+        let host = browser_ws["ws://".len()..]
+            .split('/')
+            .next()
+            .unwrap()
+            .to_owned();
+        let targets: Value = client()
+            .get(format!("http://{host}/json/list"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let page = targets
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["type"] == "page")
+            .expect("Chromium has a page");
+        let url = page["webSocketDebuggerUrl"].as_str().unwrap();
+        let (ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+        Browser {
+            ws,
+            next_id: 0,
+            _chromium: chromium,
+            _profile: profile,
+        }
+    }
+
+    /// Calls a DevTools method and returns its result (events in between are skipped).
+    async fn call(&mut self, method: &str, params: Value) -> Value {
+        use futures::{SinkExt, StreamExt};
+        use tokio_tungstenite::tungstenite::Message;
+        self.next_id += 1;
+        let id = self.next_id;
+        let request = json!({"id": id, "method": method, "params": params});
+        self.ws
+            .send(Message::text(request.to_string()))
+            .await
+            .unwrap();
+        let deadline = tokio::time::Instant::now() + LOAD_TIMEOUT;
+        loop {
+            let message = tokio::time::timeout_at(deadline, self.ws.next())
+                .await
+                .unwrap_or_else(|_| panic!("no answer to {method}"))
+                .expect("the DevTools connection is open")
+                .unwrap();
+            let Message::Text(text) = message else {
+                continue;
+            };
+            let answer: Value = serde_json::from_str(&text).unwrap();
+            if answer["id"] == id {
+                assert!(answer.get("error").is_none(), "{method}: {answer}");
+                return answer["result"].clone();
+            }
+        }
+    }
+
+    /// Evaluates JavaScript in the page (awaiting a promise) and returns its value.
+    async fn eval(&mut self, expression: &str) -> Value {
+        let r = self
+            .call(
+                "Runtime.evaluate",
+                json!({"expression": expression, "awaitPromise": true, "returnByValue": true}),
+            )
+            .await;
+        assert!(
+            r.get("exceptionDetails").is_none(),
+            "{expression}: {}",
+            r["exceptionDetails"]
+        );
+        r["result"]["value"].clone()
+    }
+
+    /// Waits until the JavaScript condition holds (at most 20 s).
+    async fn wait_for(&mut self, condition: &str) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while self.eval(&format!("!!({condition})")).await != json!(true) {
+            assert!(
+                Instant::now() < deadline,
+                "timed out waiting for `{condition}`"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    async fn open(&mut self, url: &str) {
+        self.call("Page.navigate", json!({"url": url})).await;
+        self.wait_for("document.readyState === 'complete' && document.getElementById('main')")
+            .await;
+    }
+
+    /// A real left click at the middle of the element (`fx` = 0.5), or at the fraction
+    /// `fx` of its width.
+    async fn click(&mut self, selector: &str, fx: f64) {
+        let at = self
+            .eval(&format!(
+                "(() => {{ const e = document.querySelector({s}); e.scrollIntoView({{block: 'center'}});
+                   const r = e.getBoundingClientRect(); return [r.left + r.width * {fx}, r.top + r.height / 2]; }})()",
+                s = json!(selector)
+            ))
+            .await;
+        let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+        for kind in ["mousePressed", "mouseReleased"] {
+            self.call(
+                "Input.dispatchMouseEvent",
+                json!({"type": kind, "x": x, "y": y, "button": "left", "clickCount": 1}),
+            )
+            .await;
+        }
+    }
+
+    /// A key press (`key` as in KeyboardEvent.key, with its Windows key code).
+    async fn press(&mut self, key: &str, code: u32) {
+        for kind in ["rawKeyDown", "keyUp"] {
+            self.call(
+                "Input.dispatchKeyEvent",
+                json!({"type": kind, "key": key, "code": key, "windowsVirtualKeyCode": code}),
+            )
+            .await;
+        }
+    }
+
+    /// Chooses files in a file input, as the file dialog would.
+    async fn choose_files(&mut self, selector: &str, files: &[PathBuf]) {
+        let object = self
+            .call(
+                "Runtime.evaluate",
+                json!({"expression": format!("document.querySelector({})", json!(selector))}),
+            )
+            .await;
+        let object_id = object["result"]["objectId"].as_str().unwrap().to_owned();
+        let files: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+        self.call(
+            "DOM.setFileInputFiles",
+            json!({"files": files, "objectId": object_id}),
+        )
+        .await;
+    }
+
+    async fn text(&mut self, selector: &str) -> String {
+        let js = format!("document.querySelector({}).textContent", json!(selector));
+        self.eval(&js).await.as_str().unwrap_or("").to_owned()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
+    let began = Instant::now();
+    chromium();
+    let server = TestServer::start().await;
+    let mut page = Browser::launch().await;
+
+    // A supervised run from the deep link, to its end.
+    page.open(&server.url("/?start=supervised&pace=max")).await;
+    page.wait_for("document.getElementById('main').dataset.state === 'idle'")
+        .await;
+    let first = page
+        .eval("document.getElementById('main').dataset.run")
+        .await;
+
+    // A click in the middle of the score chart asks why (not) at that time.
+    page.click("#score-chart svg", 0.5).await;
+    page.wait_for("document.querySelector('#explain .explanation')")
+        .await;
+    let t_max: f64 = page
+        .eval("Number(document.querySelector('#score-chart svg').getAttribute('aria-valuemax'))")
+        .await
+        .as_f64()
+        .unwrap();
+    let clicked: f64 = page
+        .eval("Number(document.querySelector('#explain .explanation').dataset.t)")
+        .await
+        .as_f64()
+        .unwrap();
+    // The middle of the view box is 48 % of the way along the plot (its left margin is wider).
+    assert!(
+        (0.4 * t_max..=0.56 * t_max).contains(&clicked),
+        "clicked at {clicked} s of {t_max} s"
+    );
+    let why = page.text("#explain").await;
+    assert!(why.contains(&format!("at {clicked:.1} s")), "{why}");
+
+    // The keyboard: the chart is a slider; three steps right, then Enter explains there.
+    page.eval("document.querySelector('#score-chart svg').focus()")
+        .await;
+    for _ in 0..3 {
+        page.press("ArrowRight", 39).await;
+    }
+    page.press("Enter", 13).await;
+    let moved = format!("{:.1}", clicked + 0.3);
+    page.wait_for(&format!(
+        "document.querySelector('#explain .explanation')?.dataset.t === '{moved}'"
+    ))
+    .await;
+
+    // The paper's files chosen in the browser, baseline: sent as a multipart form.
+    let repo = api_support::repo();
+    page.click("input[name=mode][value=baseline]", 0.5).await;
+    page.choose_files(
+        "#scenario-file",
+        &[repo.join("scenarios/cyclist_overtake.toml")],
+    )
+    .await;
+    page.choose_files(
+        "#stakeholder-files",
+        &[
+            repo.join("stakeholders/policymaker.reasons"),
+            repo.join("stakeholders/cyclist.reasons"),
+            repo.join("stakeholders/driver.reasons"),
+        ],
+    )
+    .await;
+    page.click("#start-button", 0.5).await;
+    page.wait_for(&format!(
+        "document.getElementById('main').dataset.run !== {first} && \
+         document.getElementById('main').dataset.state === 'idle'"
+    ))
+    .await;
+    let title = page.text("#run-title").await;
+    assert!(
+        title.contains("cyclist_overtake") && title.contains("baseline"),
+        "{title}"
+    );
+    assert!(page.text("#run-meta").await.contains("(submitted files)"));
+    assert_eq!(page.text("#errors").await, "");
+
+    // The runs list: compare the baseline with the first run, by its button.
+    page.click(
+        &format!(
+            "#runs-list li[data-run='{}'] button + button",
+            first.as_str().unwrap()
+        ),
+        0.5,
+    )
+    .await;
+    page.wait_for("document.querySelectorAll('path[data-run=compare][data-series^=\"score:\"]').length === 3 && document.querySelector('#comparison table')")
+        .await;
+
+    // A stakeholder file with an error: the problem is shown with its located diagnostic.
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("driver.reasons");
+    std::fs::write(
+        &broken,
+        "stakeholder driver \"the driver\" {\n    reason wait \"waiting\" = exp(-t_behnd)\n    score = product(wait)\n}\n",
+    )
+    .unwrap();
+    page.choose_files("#stakeholder-files", &[broken]).await;
+    page.click("#start-button", 0.5).await;
+    page.wait_for("document.querySelector('#errors .diagnostic')")
+        .await;
+    let shown = page.text("#errors").await;
+    for needle in [
+        "The stakeholder files have errors (422)",
+        "driver.reasons:2:34",
+        "unknown name `t_behnd`",
+        "not a signal, nor a parameter",
+    ] {
+        assert!(shown.contains(needle), "`{needle}` in: {shown}");
+    }
+    assert!(
+        page.eval("document.querySelector('#errors .diagnostic pre').textContent.includes('^')")
+            .await
+            == json!(true),
+        "the caret rendering is shown"
+    );
+
+    // Pagination: with more runs than a page, "Older runs" fetches the next page.
+    let http = client();
+    for _ in 0..10 {
+        let r = http
+            .post(server.url("/v1/runs"))
+            .json(&json!({"scenario": "[time]\nlimit_s = 0.5\n", "mode": "baseline"}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201);
+    }
+    page.click("#runs-refresh", 0.5).await;
+    page.wait_for("document.querySelectorAll('#runs-list li').length === 10 && !document.getElementById('runs-more').hidden")
+        .await;
+    page.click("#runs-more", 0.5).await;
+    page.wait_for("document.querySelectorAll('#runs-list li').length === 12")
+        .await;
+
+    drop(page);
     server.stop().await;
     assert!(
         began.elapsed() < TEST_BUDGET,

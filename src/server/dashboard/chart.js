@@ -117,9 +117,18 @@ export class Chart {
     let lo = this.opts.yMin;
     let hi = this.opts.yMax;
     if (lo === undefined || hi === undefined) {
-      const values = series.flatMap((s) => s.points.map((p) => p[1])).filter(Number.isFinite);
-      const dataLo = values.length ? Math.min(...values) : 0;
-      const dataHi = values.length ? Math.max(...values) : 1;
+      // A loop, not Math.min(...values): a long run has more points than a call takes.
+      let dataLo = Infinity;
+      let dataHi = -Infinity;
+      for (const s of series) {
+        for (const [, v] of s.points) {
+          if (Number.isFinite(v)) {
+            dataLo = Math.min(dataLo, v);
+            dataHi = Math.max(dataHi, v);
+          }
+        }
+      }
+      if (!Number.isFinite(dataLo)) [dataLo, dataHi] = [0, 1];
       lo = lo ?? Math.min(0, dataLo);
       hi = hi ?? (dataHi > lo ? dataHi * 1.05 : lo + 1);
     }

@@ -622,10 +622,26 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
     let server = TestServer::start().await;
     let mut page = Browser::launch().await;
 
-    // A supervised run from the deep link, to its end.
-    page.open(&server.url("/?start=supervised&pace=max")).await;
+    // A supervised run at 5x real time (about 3.7 s): drawn while it runs, then to its end.
+    page.open(&server.url("/?start=supervised&pace=5")).await;
+    page.wait_for(
+        "document.getElementById('run-status').dataset.status === 'running' && \
+         (document.querySelector('path[data-series=\"score:driver\"][data-run=main]')\
+            ?.getAttribute('d').split('L').length ?? 0) > 20",
+    )
+    .await;
+    assert_eq!(
+        page.eval("document.getElementById('main').dataset.state")
+            .await,
+        "live"
+    );
     page.wait_for("document.getElementById('main').dataset.state === 'idle'")
         .await;
+    assert!(
+        page.text("#run-status").await.starts_with("finished:"),
+        "{}",
+        page.text("#run-status").await
+    );
     let first = page
         .eval("document.getElementById('main').dataset.run")
         .await;

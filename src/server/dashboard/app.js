@@ -28,6 +28,7 @@ class RunData {
     this.end = null;
     this.scene = null;
     this.source = null;
+    this.lastEventId = 0;
   }
 
   get label() {
@@ -79,12 +80,14 @@ function follow(run) {
   const source = new EventSource(`/v1/runs/${run.id}/events`);
   run.source = source;
   source.addEventListener("step", (ev) => {
+    run.lastEventId = Number(ev.lastEventId);
     const s = JSON.parse(ev.data);
     if (run.stakeholders.length === 0) run.stakeholders = s.stakeholders.map((x) => x.name);
     run.steps.push(compactStep(s));
     scheduleRender();
   });
   source.addEventListener("replan", (ev) => {
+    run.lastEventId = Number(ev.lastEventId);
     run.replans.push(JSON.parse(ev.data));
     scheduleRender();
   });
@@ -109,9 +112,30 @@ function follow(run) {
       updateIdle();
     } else {
       // The browser reconnects by itself, with Last-Event-ID: no gap, no duplicate.
-      $("run-status").textContent = `connection lost; reconnecting after event ${run.steps.length + run.replans.length}…`;
+      $("run-status").textContent = `connection lost; reconnecting after event ${run.lastEventId}…`;
+      settleIfOver(run, source);
     }
   });
+}
+
+/**
+ * A run cut off by a crash has no `end` event: its stream closes after the last event, and
+ * the browser would reconnect for ever. Once the run says it is over and every event it
+ * recorded has arrived, stop and show its status.
+ */
+async function settleIfOver(run, source) {
+  let meta;
+  try {
+    meta = await api(`/v1/runs/${run.id}`);
+  } catch (e) {
+    return; // The server is away: keep reconnecting.
+  }
+  if (run.source !== source || run.end || meta.status === "running" || meta.last_event_id > run.lastEventId) return;
+  run.close();
+  run.meta = meta;
+  run.end = { status: meta.status, summary: meta.summary, detail: meta.detail || "the run has no end event" };
+  render();
+  updateIdle();
 }
 
 async function loadRun(id, key) {
@@ -294,7 +318,8 @@ function renderHead() {
   if (!run) return;
   const m = run.meta;
   $("run-title").textContent = `Run ${m.id}: ${m.scenario} (${m.scenario_file}), ${m.mode}`;
-  $("run-meta").textContent = `pace ${m.pace}; created ${m.created_at}; stakeholders ${m.stakeholders.join(", ")} (${m.stakeholder_files} files)`;
+  const created = m.created_at.replace("T", " ").replace(/\.\d+Z$/, " UTC");
+  $("run-meta").textContent = `pace ${m.pace}; created ${created}; stakeholders ${m.stakeholders.join(", ")} (${m.stakeholder_files} files)`;
   const last = run.steps[run.steps.length - 1];
   const status = run.end ? run.end.status : run.source ? "running" : m.status;
   const progress = `${run.steps.length} steps, ${run.replans.length} replan${run.replans.length === 1 ? "" : "s"}${last ? `, t = ${num(last.t_s, 1)} s` : ""}`;
@@ -337,7 +362,10 @@ function renderComparison() {
   }
   const sa = a.end.summary;
   const sb = b.end.summary;
-  if (!sa || !sb) return;
+  if (!sa || !sb) {
+    box.replaceChildren();
+    return;
+  }
   const row = (label, f) => h("tr", {}, h("th", { scope: "row" }, label), h("td", {}, f(sa)), h("td", {}, f(sb)));
   const names = [...new Set([...Object.keys(sa.min_score), ...Object.keys(sb.min_score)])];
   box.replaceChildren(
@@ -389,10 +417,12 @@ async function start(options) {
   button.disabled = true;
   try {
     const created = await startRun(options);
-    for (const w of created.warnings || []) {
-      showProblem(new ApiProblem({ title: "The stakeholder files have warnings", detail: "The run started regardless.", diagnostics: [w] }));
-    }
     await openRun(created.id);
+    // After opening (which clears the old problems): the compiler's warnings, if any.
+    const warnings = created.warnings || [];
+    if (warnings.length) {
+      showProblem(new ApiProblem({ title: "The stakeholder files have warnings", detail: "The run started regardless.", diagnostics: warnings }));
+    }
     loadRuns();
   } catch (e) {
     showProblem(e);

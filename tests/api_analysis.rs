@@ -207,10 +207,9 @@ async fn the_service_endpoints() {
     assert!(
         page.contains("fetch(\"/openapi.json\")") && page.contains("problem-invalid-stakeholders")
     );
-    // `GET /` is left for the dashboard.
-    assert_eq!(
-        http.get(server.url("/")).send().await.unwrap().status(),
-        404
-    );
+    // `GET /` is the dashboard (tests/dashboard_*.rs test it).
+    let root = http.get(server.url("/")).send().await.unwrap();
+    assert_eq!(root.status(), 200);
+    assert_eq!(root.headers()["content-type"], "text/html; charset=utf-8");
     server.stop().await;
 }

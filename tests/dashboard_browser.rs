@@ -609,9 +609,55 @@ impl Browser {
         .await;
     }
 
+    /// With `DASHBOARD_SCREENSHOTS=<dir>`, saves the viewport as `<dir>/<name>.png`, to look
+    /// at the layout by eye (nothing is asserted about it).
+    async fn screenshot(&mut self, name: &str) {
+        let Some(dir) = std::env::var_os("DASHBOARD_SCREENSHOTS") else {
+            return;
+        };
+        self.eval("window.scrollTo(0, 0)").await;
+        let shot = self
+            .call("Page.captureScreenshot", json!({"format": "png"}))
+            .await;
+        let png = base64_decode(shot["data"].as_str().unwrap());
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(PathBuf::from(dir).join(format!("{name}.png")), png).unwrap();
+    }
+
     async fn text(&mut self, selector: &str) -> String {
         let js = format!("document.querySelector({}).textContent", json!(selector));
         self.eval(&js).await.as_str().unwrap_or("").to_owned()
+    }
+}
+
+/// Standard base64 (RFC 4648, with padding), as the DevTools protocol sends binary data.
+fn base64_decode(text: &str) -> Vec<u8> {
+    const ALPHABET: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = Vec::with_capacity(text.len() / 4 * 3);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    for c in text.bytes().filter(|c| *c != b'=') {
+        let v = ALPHABET.iter().position(|a| *a == c).expect("base64") as u32;
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    out
+}
+
+#[test]
+fn base64_decodes_the_rfc_4648_examples() {
+    for (encoded, plain) in [
+        ("", ""),
+        ("Zg==", "f"),
+        ("Zm8=", "fo"),
+        ("Zm9v", "foo"),
+        ("Zm9vYmFy", "foobar"),
+    ] {
+        assert_eq!(base64_decode(encoded), plain.as_bytes(), "{encoded}");
     }
 }
 
@@ -723,6 +769,7 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
     .await;
     page.wait_for("document.querySelectorAll('path[data-run=compare][data-series^=\"score:\"]').length === 3 && document.querySelector('#comparison table')")
         .await;
+    page.screenshot("compare").await;
 
     // A stakeholder file with an error: the problem is shown with its located diagnostic.
     let dir = tempfile::tempdir().unwrap();
@@ -736,6 +783,7 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
     page.click("#start-button", 0.5).await;
     page.wait_for("document.querySelector('#errors .diagnostic')")
         .await;
+    page.screenshot("diagnostic").await;
     let shown = page.text("#errors").await;
     for needle in [
         "The stakeholder files have errors (422)",

@@ -27,17 +27,31 @@ const LOAD_TIMEOUT: Duration = Duration::from_secs(30);
 /// The whole test, at most.
 const TEST_BUDGET: Duration = Duration::from_secs(60);
 
+/// `CHROMIUM`, else `/usr/bin/chromium`, else `chromium` or `chromium-browser` on the PATH
+/// (the names scripts/setup.sh accepts).
 fn chromium() -> PathBuf {
-    let path = std::env::var_os("CHROMIUM")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
-    assert!(
-        path.exists(),
-        "Chromium not found at {}: run `bash scripts/setup.sh` (it installs Chromium for this \
-         test), or set CHROMIUM to a Chromium binary",
-        path.display()
-    );
-    path
+    if let Some(path) = std::env::var_os("CHROMIUM") {
+        let path = PathBuf::from(path);
+        assert!(path.exists(), "CHROMIUM={} does not exist", path.display());
+        return path;
+    }
+    let on_path = std::env::var_os("PATH")
+        .map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .unwrap_or_default();
+    std::iter::once(PathBuf::from("/usr/bin/chromium"))
+        .chain(
+            on_path
+                .iter()
+                .flat_map(|dir| ["chromium", "chromium-browser"].map(|name| dir.join(name))),
+        )
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| {
+            panic!(
+                "Chromium not found (/usr/bin/chromium, or chromium or chromium-browser on the \
+                 PATH): run `bash scripts/setup.sh`, which installs it for this test, or set \
+                 CHROMIUM to a Chromium binary"
+            )
+        })
 }
 
 /// Loads `url` in a fresh headless Chromium and returns the DOM once the page is done.

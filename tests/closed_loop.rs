@@ -10,6 +10,7 @@ use reasonable::dsl::{Vocabulary, compile};
 use reasonable::supervisor::defaults;
 use reasonable::supervisor::episode::{Episode, Mode};
 use reasonable::supervisor::records::{EndReason, ReplanRecord, StepRecord, Summary, steps_csv};
+use reasonable::supervisor::scenario::Scenario;
 use reasonable::supervisor::trigger::Decision;
 
 struct Run {
@@ -18,11 +19,17 @@ struct Run {
     summary: Summary,
 }
 
+/// The paper's experiment (the embedded scenario and stakeholders).
 fn paper_run(mode: Mode) -> Run {
+    run_with(defaults::SCENARIO_TOML, mode)
+}
+
+/// A scenario (TOML) with the paper's stakeholders, run to its end.
+fn run_with(scenario_toml: &str, mode: Mode) -> Run {
     let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
         .program
         .expect("the paper's stakeholders compile");
-    let scenario = defaults::scenario().expect("the embedded scenario parses");
+    let scenario = Scenario::parse("test.toml", scenario_toml).expect("the scenario parses");
     let mut episode = Episode::new(scenario, Some(program), mode).expect("the scenario is valid");
     let (mut steps, mut replans) = (Vec::new(), Vec::new());
     let summary = episode
@@ -248,27 +255,6 @@ fn golden_baseline() {
 #[test]
 fn golden_supervised() {
     golden_files("supervised", &paper_run(Mode::Supervised));
-}
-
-fn run_with(scenario_toml: &str, mode: Mode) -> Run {
-    let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
-        .program
-        .expect("the paper's stakeholders compile");
-    let scenario = reasonable::supervisor::scenario::Scenario::parse("test.toml", scenario_toml)
-        .expect("the test scenario parses");
-    let mut episode = Episode::new(scenario, Some(program), mode).expect("valid");
-    let (mut steps, mut replans) = (Vec::new(), Vec::new());
-    let summary = episode
-        .run(|o| {
-            steps.push(o.record.clone());
-            replans.extend(o.replan.clone());
-        })
-        .expect("the run ends");
-    Run {
-        steps,
-        replans,
-        summary,
-    }
 }
 
 #[test]

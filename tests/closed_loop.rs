@@ -11,7 +11,7 @@ use reasonable::supervisor::defaults;
 use reasonable::supervisor::episode::{Episode, Mode};
 use reasonable::supervisor::records::{EndReason, ReplanRecord, StepRecord, Summary, steps_csv};
 use reasonable::supervisor::scenario::Scenario;
-use reasonable::supervisor::trigger::Decision;
+use reasonable::supervisor::trigger::{Decision, HeldBack};
 
 struct Run {
     steps: Vec<StepRecord>,
@@ -107,8 +107,17 @@ fn baseline_follows_the_cyclist_with_stop_and_go_and_never_leaves_its_lane() {
         "driver below 0.1 at {} s",
         first_below.t_s
     );
-    // Baseline never acts on the scores: below-threshold steps are held back.
+    // Baseline never acts on the scores: below-threshold steps are held back, and the
+    // terminal step says the run ended.
     assert!(run.steps.iter().all(|r| r.decision != Decision::Replan));
+    let last = run.steps.last().expect("steps");
+    assert_eq!(
+        last.decision,
+        Decision::Held {
+            because: HeldBack::RunEnded
+        }
+    );
+    assert_eq!(last.solver.status, "idle");
 }
 
 #[test]

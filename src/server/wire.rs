@@ -456,7 +456,7 @@ pub struct StepView {
     pub signals: Numbers,
     pub stakeholders: Vec<ScoreView>,
     /// `aligned`, `replan`, or `held:<why>` (`held:disarmed`, `held:too_soon`,
-    /// `held:max_replans`, `held:supervision_off`).
+    /// `held:max_replans`, `held:supervision_off`, `held:run_ended`).
     #[schema(example = "aligned")]
     pub decision: String,
     pub solver: SolverView,

@@ -204,7 +204,7 @@ impl Episode {
         }
 
         if let Some(end) = self.end_condition() {
-            let record = self.record(&signals, Decision::Aligned, None, None);
+            let record = self.record(&signals, self.terminal_decision(), None, None);
             self.ended = true;
             let summary = self.summary(end, &record);
             return Some(StepOutcome {
@@ -278,9 +278,24 @@ impl Episode {
     /// Ends the run from outside (a cancel): the summary of what was recorded so far.
     pub fn cancel(&mut self) -> Summary {
         let signals = Signals::of(&self.world, &self.scenario.goal);
-        let record = self.record(&signals, Decision::Aligned, None, None);
+        let record = self.record(&signals, self.terminal_decision(), None, None);
         self.ended = true;
         self.summary(EndReason::Cancelled, &record)
+    }
+
+    /// The decision recorded at the last step: aligned, or held back because the run ended.
+    fn terminal_decision(&self) -> Decision {
+        let misaligned = self
+            .reasons
+            .as_ref()
+            .is_some_and(|r| r.scores_and_thresholds().any(|(s, t)| s.is_nan() || s < t));
+        if misaligned {
+            Decision::Held {
+                because: HeldBack::RunEnded,
+            }
+        } else {
+            Decision::Aligned
+        }
     }
 
     /// The trigger's decision on this step's scores.

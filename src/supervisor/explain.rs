@@ -204,6 +204,7 @@ fn sentence(
                 HeldBack::TooSoon => "the minimum interval since the last replan has not passed",
                 HeldBack::MaxReplans => "the run's replan budget is used up",
                 HeldBack::SupervisionOff => "this is a baseline run: supervision never replans",
+                HeldBack::RunEnded => "the run ended at this step",
             };
             format!(
                 "No replan at {t_s:.1} s although {} {} below threshold: {why}.",

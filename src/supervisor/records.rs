@@ -367,5 +367,8 @@ pub fn decision_name(decision: &Decision) -> &'static str {
         Decision::Held {
             because: HeldBack::SupervisionOff,
         } => "held:supervision_off",
+        Decision::Held {
+            because: HeldBack::RunEnded,
+        } => "held:run_ended",
     }
 }

@@ -50,6 +50,8 @@ pub enum HeldBack {
     MaxReplans,
     /// The run is a baseline: supervision never replans.
     SupervisionOff,
+    /// The run ended at this step (goal, collision or time limit): nothing is replanned.
+    RunEnded,
 }
 
 /// The trigger's decision for one step.

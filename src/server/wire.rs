@@ -14,7 +14,7 @@ use crate::store::{RunEnd, RunRow, RunStatus};
 use crate::supervisor::explain::Explain;
 use crate::supervisor::offline::{EgoSample, Evaluated, TrajectoryPoint, VruSample, WouldReplan};
 use crate::supervisor::records::{
-    NamedValues, ReplanRecord, StakeholderScore, StepRecord, Summary, decision_name,
+    Explanation, NamedValues, ReplanRecord, StakeholderScore, StepRecord, Summary, decision_name,
 };
 
 /// Values by name, in their declaration order (a JSON object).
@@ -544,13 +544,10 @@ pub struct PlannerChangeView {
     pub adopted: bool,
 }
 
-/// Why the supervisor replanned: who, which reason, the numbers, and what changed.
+/// Who and why: the stakeholder and reason term responsible for a misalignment, the values
+/// that drove it, and one plain-language sentence.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct ReplanView {
-    /// 1 for the run's first replan.
-    pub index: u32,
-    pub step: u64,
-    pub t_s: f64,
+pub struct ExplanationView {
     /// The stakeholder whose score fell below its threshold.
     #[schema(example = "driver")]
     pub stakeholder: String,
@@ -573,6 +570,53 @@ pub struct ReplanView {
     pub scores: Numbers,
     /// One plain-language sentence.
     pub sentence: String,
+}
+
+impl From<&Explanation> for ExplanationView {
+    fn from(e: &Explanation) -> ExplanationView {
+        ExplanationView {
+            stakeholder: e.stakeholder.clone(),
+            stakeholder_title: e.stakeholder_title.clone(),
+            term: e.term.clone(),
+            term_title: e.term_title.clone(),
+            score: e.score,
+            threshold: e.threshold,
+            term_value: e.term_value,
+            inputs: e
+                .inputs
+                .iter()
+                .map(|i| InputValueView {
+                    name: i.name.clone(),
+                    value: i.value,
+                    unit: i.unit.clone(),
+                })
+                .collect(),
+            falling_since_s: e.falling_since_s,
+            also_below: e
+                .also_below
+                .iter()
+                .map(|b| BelowView {
+                    stakeholder: b.stakeholder.clone(),
+                    score: b.score,
+                    threshold: b.threshold,
+                })
+                .collect(),
+            scores: (&e.scores).into(),
+            sentence: e.sentence.clone(),
+        }
+    }
+}
+
+/// Why the supervisor replanned: who, which reason, the numbers, and what changed.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ReplanView {
+    /// 1 for the run's first replan.
+    pub index: u32,
+    pub step: u64,
+    pub t_s: f64,
+    /// Who and why (its fields appear at the top level).
+    #[serde(flatten)]
+    pub reason: ExplanationView,
     pub planner: PlannerChangeView,
     /// The path followed before and after, sampled about every metre, `[x_m, y_m]`.
     pub old_path: Vec<[f64; 2]>,
@@ -585,36 +629,7 @@ impl From<&ReplanRecord> for ReplanView {
             index: r.index,
             step: r.step,
             t_s: r.t_s,
-            stakeholder: r.reason.stakeholder.clone(),
-            stakeholder_title: r.reason.stakeholder_title.clone(),
-            term: r.reason.term.clone(),
-            term_title: r.reason.term_title.clone(),
-            score: r.reason.score,
-            threshold: r.reason.threshold,
-            term_value: r.reason.term_value,
-            inputs: r
-                .reason
-                .inputs
-                .iter()
-                .map(|i| InputValueView {
-                    name: i.name.clone(),
-                    value: i.value,
-                    unit: i.unit.clone(),
-                })
-                .collect(),
-            falling_since_s: r.reason.falling_since_s,
-            also_below: r
-                .reason
-                .also_below
-                .iter()
-                .map(|b| BelowView {
-                    stakeholder: b.stakeholder.clone(),
-                    score: b.score,
-                    threshold: b.threshold,
-                })
-                .collect(),
-            scores: (&r.reason.scores).into(),
-            sentence: r.reason.sentence.clone(),
+            reason: (&r.reason).into(),
             planner: PlannerChangeView {
                 status: r.planner.status.clone(),
                 traffic_rule_weight_before: r.planner.traffic_rule_weight_before,
@@ -945,55 +960,17 @@ pub struct EvaluatedStepView {
 pub struct WouldReplanView {
     pub step: u64,
     pub t_s: f64,
-    pub stakeholder: String,
-    pub stakeholder_title: String,
-    pub term: String,
-    pub term_title: String,
-    pub score: f64,
-    pub threshold: f64,
-    pub term_value: f64,
-    pub inputs: Vec<InputValueView>,
-    pub falling_since_s: Option<f64>,
-    pub also_below: Vec<BelowView>,
-    #[schema(value_type = std::collections::HashMap<String, f64>)]
-    pub scores: Numbers,
-    pub sentence: String,
+    /// Who and why (its fields appear at the top level).
+    #[serde(flatten)]
+    pub reason: ExplanationView,
 }
 
 impl From<&WouldReplan> for WouldReplanView {
     fn from(r: &WouldReplan) -> WouldReplanView {
-        let e = &r.explanation;
         WouldReplanView {
             step: r.step,
             t_s: r.t_s,
-            stakeholder: e.stakeholder.clone(),
-            stakeholder_title: e.stakeholder_title.clone(),
-            term: e.term.clone(),
-            term_title: e.term_title.clone(),
-            score: e.score,
-            threshold: e.threshold,
-            term_value: e.term_value,
-            inputs: e
-                .inputs
-                .iter()
-                .map(|i| InputValueView {
-                    name: i.name.clone(),
-                    value: i.value,
-                    unit: i.unit.clone(),
-                })
-                .collect(),
-            falling_since_s: e.falling_since_s,
-            also_below: e
-                .also_below
-                .iter()
-                .map(|b| BelowView {
-                    stakeholder: b.stakeholder.clone(),
-                    score: b.score,
-                    threshold: b.threshold,
-                })
-                .collect(),
-            scores: (&e.scores).into(),
-            sentence: e.sentence.clone(),
+            reason: (&r.explanation).into(),
         }
     }
 }

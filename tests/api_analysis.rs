@@ -4,7 +4,7 @@
 
 mod api_support;
 
-use api_support::{TestServer, client, read};
+use api_support::{TestServer, client, get_json, post_json, read};
 use reqwest::multipart::{Form, Part};
 use serde_json::{Value, json};
 
@@ -136,15 +136,7 @@ async fn evaluate_scores_an_external_trajectory_and_finds_the_replan() {
         "stakeholders": [{ "name": "driver.reasons", "text": patient }],
         "trajectory": trajectory,
     });
-    let e: Value = http
-        .post(&url)
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let e = post_json(&http, &url, &body).await;
     assert!(
         e["replans"].as_array().unwrap().is_empty(),
         "{}",
@@ -188,14 +180,7 @@ async fn evaluate_scores_an_external_trajectory_and_finds_the_replan() {
 async fn the_service_endpoints() {
     let server = TestServer::start().await;
     let http = client();
-    let health: Value = http
-        .get(server.url("/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let health = get_json(&http, server.url("/healthz")).await;
     assert_eq!(health["status"], "ok");
     let spec = http.get(server.url("/openapi.json")).send().await.unwrap();
     assert_eq!(spec.headers()["content-type"], "application/json");

@@ -5,7 +5,7 @@
 
 mod api_support;
 
-use api_support::{TestServer, client, read};
+use api_support::{TestServer, client, get_json, post_json, read};
 use reasonable::runtime::RuntimeSettings;
 use reasonable::server::ServerSettings;
 use reasonable::store::Location;
@@ -325,15 +325,7 @@ async fn errors_about_a_runs_parts() {
     let server = TestServer::start().await;
     let http = client();
     let body = json!({ "scenario": "[time]\nlimit_s = 2.0\n" });
-    let created: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let created = post_json(&http, server.url("/v1/runs"), &body).await;
     let run = server.url(&format!("/v1/runs/{}", created["id"]));
     api_support::wait_ended(&http, &run).await;
 
@@ -448,14 +440,7 @@ async fn at_capacity_a_run_is_refused_with_retry_after() {
     // The 60 s limit at 5x: a slot frees within 12 s.
     assert!((1..=12).contains(&retry), "Retry-After: {retry}");
     problem(r, 503, "at-capacity").await;
-    let health: Value = http
-        .get(server.url("/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let health = get_json(&http, server.url("/healthz")).await;
     assert_eq!(
         (
             health["runs_executing"].as_u64(),

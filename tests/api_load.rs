@@ -6,11 +6,11 @@ mod api_support;
 
 use std::time::{Duration, Instant};
 
-use api_support::{TestServer, assert_complete, client, events, read};
+use api_support::{TestServer, assert_complete, client, events, get_json, post_json, read};
 use reasonable::runtime::RuntimeSettings;
 use reasonable::server::ServerSettings;
 use reasonable::store::Location;
-use serde_json::{Value, json};
+use serde_json::json;
 
 const RUNS: usize = 20;
 const WATCHERS: usize = 5;
@@ -38,15 +38,12 @@ async fn twenty_runs_with_five_watchers_each_deliver_every_event_in_order() {
             // Each client its own connection pool, as 20 separate clients.
             let http = client();
             let mode = if i % 2 == 0 { "supervised" } else { "baseline" };
-            let created: Value = http
-                .post(format!("{base}/v1/runs"))
-                .json(&json!({ "scenario": scenario, "mode": mode }))
-                .send()
-                .await
-                .unwrap()
-                .json()
-                .await
-                .unwrap();
+            let created = post_json(
+                &http,
+                format!("{base}/v1/runs"),
+                &json!({ "scenario": scenario, "mode": mode }),
+            )
+            .await;
             let url = format!("{base}/v1/runs/{}/events", created["id"]);
             let watchers: Vec<_> = (0..WATCHERS)
                 .map(|_| {
@@ -76,14 +73,7 @@ async fn twenty_runs_with_five_watchers_each_deliver_every_event_in_order() {
         }
         let end = &streams[0].last().unwrap().data;
         assert_eq!(end["status"], "finished", "run {id}");
-        let run: Value = http
-            .get(format!("{}/v1/runs/{id}", server.base))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let run = get_json(&http, format!("{}/v1/runs/{id}", server.base)).await;
         assert_eq!(
             run["last_event_id"].as_u64().unwrap(),
             streams[0].len() as u64

@@ -7,7 +7,7 @@ mod api_support;
 
 use std::time::Duration;
 
-use api_support::{TestServer, assert_complete, client, events, read};
+use api_support::{TestServer, assert_complete, client, events, get_json, post_json, read};
 use reasonable::runtime::RuntimeSettings;
 use reasonable::server::ServerSettings;
 use reasonable::store::Location;
@@ -105,34 +105,13 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(end["summary"]["collision"], false);
 
     // The run, its replans and steps, read back.
-    let run: Value = http
-        .get(server.url(&location))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let run = get_json(&http, server.url(&location)).await;
     assert_eq!(run["status"], "finished");
     assert_eq!(run["steps"].as_u64().unwrap(), steps.len() as u64);
     assert_eq!(run["last_event_id"].as_u64().unwrap(), stream.len() as u64);
-    let listed: Value = http
-        .get(server.url(&format!("{location}/replans")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let listed = get_json(&http, server.url(&format!("{location}/replans"))).await;
     assert_eq!(&listed[0], replan);
-    let one: Value = http
-        .get(server.url(&format!("{location}/replans/1")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let one = get_json(&http, server.url(&format!("{location}/replans/1"))).await;
     assert_eq!(&one, replan);
     for key in [
         "inputs",
@@ -150,24 +129,10 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(one["planner"]["adopted"], true);
 
     // Explain: at the replan, and at 5 s (no replan: why not).
-    let at_replan: Value = http
-        .get(server.url(&format!("{location}/explain?t={t_s}")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let at_replan = get_json(&http, server.url(&format!("{location}/explain?t={t_s}"))).await;
     assert_eq!(at_replan["decision"], "replan");
     assert_eq!(at_replan["replan"]["stakeholder"], "driver");
-    let early: Value = http
-        .get(server.url(&format!("{location}/explain?t=5")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let early = get_json(&http, server.url(&format!("{location}/explain?t=5"))).await;
     assert_eq!(early["t_s"], 5.0, "{early}");
     assert_eq!(early["decision"], "aligned");
     assert_eq!(early["stakeholders"].as_array().unwrap().len(), 3);
@@ -183,14 +148,11 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     );
 
     // Steps: JSON with a time range, CSV as `reasonable run` writes it.
-    let page: Value = http
-        .get(server.url(&format!("{location}/steps?from_s=1&to_s=2")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page = get_json(
+        &http,
+        server.url(&format!("{location}/steps?from_s=1&to_s=2")),
+    )
+    .await;
     assert_eq!(page["count"], 11);
     assert_eq!(page["steps"][0]["step"], 10);
     let csv = http
@@ -255,26 +217,11 @@ async fn a_client_resuming_with_last_event_id_gets_no_gap_and_no_duplicate() {
     let http = client();
     // 20x real time: the paper's ~14 s run takes about 0.7 s, so the reconnect is mid-run.
     let body = json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": 20 });
-    let created: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let created = post_json(&http, server.url("/v1/runs"), &body).await;
     let url = server.url(&format!("/v1/runs/{}/events", created["id"]));
     let head = events(&http, &url, None, Some(25)).await;
     assert_eq!(head.len(), 25);
-    let run: Value = http
-        .get(server.url(&format!("/v1/runs/{}", created["id"])))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let run = get_json(&http, server.url(&format!("/v1/runs/{}", created["id"]))).await;
     assert_eq!(run["status"], "running", "the reconnect happens mid-run");
     let tail = events(&http, &url, Some(head.last().unwrap().id), None).await;
     let mut joined = head.clone();
@@ -296,15 +243,7 @@ async fn a_cancel_stops_the_run_and_keeps_its_records() {
     let server = TestServer::start().await;
     let http = client();
     let body = json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": 1 });
-    let created: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let created = post_json(&http, server.url("/v1/runs"), &body).await;
     let run_url = server.url(&format!("/v1/runs/{}", created["id"]));
     let events_url = format!("{run_url}/events");
     let watcher = {
@@ -328,14 +267,7 @@ async fn a_cancel_stops_the_run_and_keeps_its_records() {
         .unwrap();
     assert_complete(&seen);
     assert_eq!(seen.last().unwrap().data["status"], "cancelled");
-    let steps: Value = http
-        .get(format!("{run_url}/steps"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let steps = get_json(&http, format!("{run_url}/steps")).await;
     assert_eq!(steps["count"], cancelled["steps"]);
 
     // Cancelling again: the run has ended.
@@ -361,14 +293,7 @@ async fn runs_are_listed_newest_first_by_pages() {
             .unwrap();
         assert_eq!(r.status(), 201);
     }
-    let page: Value = http
-        .get(server.url("/v1/runs?limit=2"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page = get_json(&http, server.url("/v1/runs?limit=2")).await;
     let ids: Vec<u64> = page["runs"]
         .as_array()
         .unwrap()
@@ -378,14 +303,7 @@ async fn runs_are_listed_newest_first_by_pages() {
     assert_eq!(ids, [3, 2]);
     let next = page["next"].as_str().unwrap();
     assert_eq!(next, "/v1/runs?limit=2&before=2");
-    let rest: Value = http
-        .get(server.url(next))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let rest = get_json(&http, server.url(next)).await;
     assert_eq!(rest["runs"][0]["id"], 1);
     assert!(rest["next"].is_null());
     let bad = http
@@ -416,28 +334,22 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
         ServerSettings::default(),
     )
     .await;
-    let finished: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&json!({ "scenario": scenario }))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let finished = post_json(
+        &http,
+        server.url("/v1/runs"),
+        &json!({ "scenario": scenario }),
+    )
+    .await;
     let finished_url = server.url(&format!("/v1/runs/{}", finished["id"]));
     let before = events(&http, &format!("{finished_url}/events"), None, None).await;
     assert_complete(&before);
     // A slow run, cut off by the shutdown.
-    let paced: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&json!({ "scenario": scenario, "pace": 1 }))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let paced = post_json(
+        &http,
+        server.url("/v1/runs"),
+        &json!({ "scenario": scenario, "pace": 1 }),
+    )
+    .await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     server.stop().await;
 
@@ -447,14 +359,7 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
         ServerSettings::default(),
     )
     .await;
-    let list: Value = http
-        .get(server.url("/v1/runs"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list = get_json(&http, server.url("/v1/runs")).await;
     let statuses: Vec<(u64, String)> = list["runs"]
         .as_array()
         .unwrap()
@@ -477,14 +382,7 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
     let finished_url = server.url(&format!("/v1/runs/{}", finished["id"]));
     let after = events(&http, &format!("{finished_url}/events"), None, None).await;
     assert_eq!(after, before);
-    let replan: Value = http
-        .get(format!("{finished_url}/replans/1"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let replan = get_json(&http, format!("{finished_url}/replans/1")).await;
     assert_eq!(replan["stakeholder"], "driver");
     let explained = http
         .get(format!("{finished_url}/explain?t=3"))
@@ -503,15 +401,12 @@ async fn a_restarted_server_serves_the_earlier_runs_and_marks_cut_off_ones_inter
     assert_complete(&cut);
     assert_eq!(cut.last().unwrap().data["status"], "interrupted");
     // New runs get new ids.
-    let next: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&json!({ "scenario": "[time]\nlimit_s = 0.5\n" }))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let next = post_json(
+        &http,
+        server.url("/v1/runs"),
+        &json!({ "scenario": "[time]\nlimit_s = 0.5\n" }),
+    )
+    .await;
     assert!(next["id"].as_u64().unwrap() > paced["id"].as_u64().unwrap());
     server.stop().await;
 }

@@ -10,8 +10,8 @@ use std::path::Path;
 use std::process::Stdio;
 use std::time::Duration;
 
-use api_support::{Sse, assert_complete, client, events, read, wait_ended};
-use serde_json::{Value, json};
+use api_support::{Sse, assert_complete, client, events, get_json, post_json, read, wait_ended};
+use serde_json::json;
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 
@@ -79,15 +79,12 @@ impl ServeProcess {
 /// Starts the paper's run at real-time pace and reads its first `count` events.
 async fn start_paced_run(server: &ServeProcess, count: usize) -> (String, Vec<Sse>) {
     let http = client();
-    let created: Value = http
-        .post(server.url("/v1/runs"))
-        .json(&json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": 1 }))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let created = post_json(
+        &http,
+        server.url("/v1/runs"),
+        &json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": 1 }),
+    )
+    .await;
     let run = format!("/v1/runs/{}", created["id"]);
     let seen = events(
         &http,
@@ -122,14 +119,7 @@ async fn assert_served_as_interrupted(server: &ServeProcess, run: &str, seen: &[
         "only the final event is an `end`"
     );
     // The steps resource agrees with the stream.
-    let steps: Value = http
-        .get(server.url(&format!("{run}/steps")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let steps = get_json(&http, server.url(&format!("{run}/steps"))).await;
     let streamed_steps = replay.iter().filter(|e| e.event == "step").count();
     assert_eq!(
         steps["steps"].as_array().unwrap().len(),
@@ -153,15 +143,12 @@ async fn a_killed_server_loses_no_sent_event_and_the_next_one_marks_the_run_inte
     assert_served_as_interrupted(&second, &run, &seen).await;
     // The database is still usable: a new run completes on it.
     let http = client();
-    let created: Value = http
-        .post(second.url("/v1/runs"))
-        .json(&json!({ "scenario": "[time]\nlimit_s = 0.5\n" }))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let created = post_json(
+        &http,
+        second.url("/v1/runs"),
+        &json!({ "scenario": "[time]\nlimit_s = 0.5\n" }),
+    )
+    .await;
     let next = format!("/v1/runs/{}", created["id"]);
     assert_ne!(next, run);
     assert_eq!(

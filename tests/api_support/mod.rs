@@ -89,6 +89,28 @@ pub fn client() -> reqwest::Client {
         .unwrap()
 }
 
+/// GET `url`, its body as JSON (whatever the status: the caller asserts on the body).
+pub async fn get_json(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> serde_json::Value {
+    client.get(url).send().await.unwrap().json().await.unwrap()
+}
+
+/// POST `body` as JSON to `url`, the response's body as JSON.
+pub async fn post_json(
+    client: &reqwest::Client,
+    url: impl reqwest::IntoUrl,
+    body: &serde_json::Value,
+) -> serde_json::Value {
+    client
+        .post(url)
+        .json(body)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap()
+}
+
 /// One server-sent event.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sse {

@@ -225,21 +225,29 @@ impl World {
     }
 }
 
+/// The paper's experiment at its start (every setting at its default), for tests here and
+/// in the layers above.
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::sim::road::RoadSettings;
-
-    fn paper_world() -> World {
+impl World {
+    pub(crate) fn paper() -> World {
         let model = BicycleModel::new(VehicleParams::default(), VehicleLimits::default())
             .expect("paper vehicle is valid");
         World::new(
-            Road::new(RoadSettings::default()),
+            Road::new(crate::sim::road::RoadSettings::default()),
             model,
             EgoSettings::default().initial_state(),
             &VruSettings::default(),
             0.1,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_world() -> World {
+        World::paper()
     }
 
     #[test]

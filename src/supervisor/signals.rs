@@ -139,21 +139,9 @@ impl Signals {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::road::RoadSettings;
-    use crate::sim::vehicle::{BicycleModel, VehicleLimits, VehicleParams};
-    use crate::sim::vru::VruSettings;
-    use crate::sim::world::EgoSettings;
 
     fn paper_world() -> World {
-        let model = BicycleModel::new(VehicleParams::default(), VehicleLimits::default())
-            .expect("paper vehicle is valid");
-        World::new(
-            Road::new(RoadSettings::default()),
-            model,
-            EgoSettings::default().initial_state(),
-            &VruSettings::default(),
-            0.1,
-        )
+        World::paper()
     }
 
     #[test]

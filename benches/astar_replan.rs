@@ -7,16 +7,17 @@ use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use reasonable::geom::{Aabb, Pose, Vec2};
-use reasonable::plan::{
+use reasonable_base::body::VehicleGeometry;
+use reasonable_base::geom::{Aabb, Pose, Vec2};
+use reasonable_plan::{
     CostWeights, GoalRegion, Obstacle, PlanRequest, PlanStatus, Planner, PlannerSettings,
-    PlanningMap, TimingModel, VehicleShape,
+    PlanningMap, TimingModel,
 };
 
 fn bench_astar(c: &mut Criterion) {
     let settings = PlannerSettings::default();
     let replan_weights = settings.replan_weights();
-    let mut planner = Planner::new(settings, VehicleShape::default()).expect("valid defaults");
+    let mut planner = Planner::new(settings, &VehicleGeometry::default()).expect("valid defaults");
     let map = PlanningMap::paper_road();
     let cyclist = [Obstacle::Moving {
         box_at_t0: Aabb {

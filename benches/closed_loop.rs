@@ -6,9 +6,10 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use reasonable::dsl::{Program, Vocabulary, compile};
-use reasonable::supervisor::defaults;
-use reasonable::supervisor::episode::{Episode, Mode};
+use reasonable_dsl::{Program, Vocabulary, compile};
+use reasonable_supervisor::Mode;
+use reasonable_supervisor::defaults;
+use reasonable_supervisor::episode::Episode;
 
 fn program() -> Program {
     compile(&defaults::stakeholder_sources(), &Vocabulary::standard())

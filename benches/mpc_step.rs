@@ -8,8 +8,9 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use reasonable::control::{Mpc, MpcSettings, ReferencePoint};
-use reasonable::sim::vehicle::{BicycleModel, Input, VehicleLimits, VehicleParams, VehicleState};
+use reasonable_base::body::VehicleGeometry;
+use reasonable_control::{Mpc, MpcSettings, ReferencePoint};
+use reasonable_sim::vehicle::{BicycleModel, Input, VehicleLimits, VehicleState};
 
 const DT_S: f64 = 0.1;
 const SPEED_MPS: f64 = 5.0;
@@ -48,7 +49,7 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn bench_mpc_step(c: &mut Criterion) {
-    let model = BicycleModel::new(VehicleParams::default(), VehicleLimits::default())
+    let model = BicycleModel::new(VehicleGeometry::default(), VehicleLimits::default())
         .expect("default vehicle");
     let mut mpc = Mpc::new(&MpcSettings::default(), &model, DT_S).expect("default MPC");
     let mut state = VehicleState {

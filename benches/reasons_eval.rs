@@ -6,7 +6,8 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use reasonable::dsl::{SignalFrame, Source, Vocabulary, compile};
+use reasonable_base::text::Source;
+use reasonable_dsl::{SignalFrame, Vocabulary, compile};
 
 fn sources() -> Vec<Source> {
     vec![

@@ -3,12 +3,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use reasonable::runtime::{Runtime, RuntimeSettings};
-use reasonable::server::{AppState, ServerSettings, serve};
-use reasonable::store::Store;
+use reasonable_service::runtime::{Runtime, RuntimeSettings};
+use reasonable_service::server::{AppState, ServerSettings, serve};
+use reasonable_service::store::Store;
 
 /// Starts the server on `rt`; returns its base URL. It runs until the process ends.
-pub fn start(rt: &tokio::runtime::Runtime, max_runs: usize) -> String {
+pub(crate) fn start(rt: &tokio::runtime::Runtime, max_runs: usize) -> String {
     rt.block_on(async {
         let store = Store::open_in_memory().expect("in-memory store");
         let settings = RuntimeSettings {
@@ -31,7 +31,7 @@ pub fn start(rt: &tokio::runtime::Runtime, max_runs: usize) -> String {
     })
 }
 
-pub fn runtime() -> tokio::runtime::Runtime {
+pub(crate) fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -9,12 +9,18 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::dsl::{Program, SignalFrame, SignalId, ValueType, Vocabulary, did_you_mean};
+use reasonable_base::text::did_you_mean;
+use reasonable_dsl::{
+    Evaluation, Program, SignalFrame, SignalId, ValueType, Vocabulary, format_number,
+};
+use reasonable_supervisor::records::Explanation;
+use reasonable_supervisor::trigger::ReplanPolicy;
+use reasonable_supervisor::{Mode, Supervisor};
 
 use super::check::{compile_and_report, load_sources};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum EvalFormat {
+pub(crate) enum EvalFormat {
     /// Aligned columns for reading.
     Table,
     /// Comma-separated, full precision.
@@ -22,7 +28,7 @@ pub enum EvalFormat {
 }
 
 #[derive(Debug, clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Stakeholder files, or directories of `*.reasons` files.
     #[arg(required = true, value_name = "FILE")]
     pub files: Vec<PathBuf>,
@@ -35,7 +41,8 @@ pub struct Args {
     /// Time step in seconds, used when the trace has no `t` column.
     #[arg(long = "dt-s", default_value_t = 0.1, value_name = "SECONDS")]
     pub dt_s: f64,
-    /// Print an explanation (stderr) each time a score falls below its threshold.
+    /// Print (stderr) where the supervisor would replan and why, with the default replan
+    /// policy: the same decision path as a run.
     #[arg(long)]
     pub explain: bool,
 }
@@ -261,7 +268,7 @@ struct Column {
     decimals: usize,
 }
 
-pub fn run(args: Args) -> ExitCode {
+pub(crate) fn run(args: Args) -> ExitCode {
     let vocab = Vocabulary::standard();
     if !(args.dt_s.is_finite() && args.dt_s > 0.0) {
         eprintln!(
@@ -324,12 +331,13 @@ pub fn run(args: Args) -> ExitCode {
         }
     }
     let t_id = vocab.id("t").filter(|id| trace.provided.contains(id));
-    let mut ev = program.evaluator();
+    // The closed loop's decision path, with the default replan policy: `--explain` says where
+    // the supervisor would replan, and why, as a run would.
+    let mut supervisor =
+        Supervisor::new(program.clone(), ReplanPolicy::default(), Mode::Supervised);
     let mut rows: Vec<Vec<f64>> = Vec::with_capacity(trace.frames.len());
     let mut clock_s = 0.0;
-    let mut was_below = vec![false; program.stakeholders().len()];
     for (k, (frame, &dt)) in trace.frames.iter().zip(&dts).enumerate() {
-        let e = ev.step(frame, dt);
         let t = match t_id {
             Some(id) => frame.get(id),
             None => {
@@ -337,6 +345,8 @@ pub fn run(args: Args) -> ExitCode {
                 clock_s
             }
         };
+        let verdict = supervisor.step(frame, t, dt);
+        let e = supervisor.evaluation();
         let mut row = vec![(k + 1) as f64, t];
         for (si, st) in program.stakeholders().iter().enumerate() {
             row.push(e.score(si));
@@ -346,30 +356,11 @@ pub fn run(args: Args) -> ExitCode {
             for (_, v) in e.accumulators(si) {
                 row.push(v);
             }
-            let below = e.below_threshold(si);
-            if args.explain && below && !was_below[si] {
-                eprintln!(
-                    "t = {} s: {}'s score {} fell below its threshold {}",
-                    crate::dsl::format_number(t, Some(2)),
-                    st.title,
-                    crate::dsl::format_number(e.score(si), Some(3)),
-                    crate::dsl::format_number(st.threshold, None)
-                );
-                for (ti, term) in st.terms.iter().enumerate() {
-                    if e.term(si, ti) < 1.0 {
-                        let why = program
-                            .explain_term(si, ti, e)
-                            .map(|x| format!(": {x}"))
-                            .unwrap_or_default();
-                        eprintln!(
-                            "  {} = {}{why}",
-                            term.title,
-                            crate::dsl::format_number(e.term(si, ti), Some(3))
-                        );
-                    }
-                }
-            }
-            was_below[si] = below;
+        }
+        if args.explain
+            && let Some(why) = &verdict.explanation
+        {
+            print_explanation(&program, e, why, t);
         }
         rows.push(row);
     }
@@ -384,6 +375,34 @@ pub fn run(args: Args) -> ExitCode {
         }
     }
     ExitCode::SUCCESS
+}
+
+/// Where the supervisor would replan (stderr): the stakeholder to blame, its score against
+/// its threshold, and every term of it below 1 with what its explanation template says.
+fn print_explanation(program: &Program, e: &Evaluation, why: &Explanation, t_s: f64) {
+    eprintln!(
+        "t = {} s: {}'s score {} fell below its threshold {}",
+        format_number(t_s, Some(2)),
+        why.stakeholder_title,
+        format_number(why.score, Some(3)),
+        format_number(why.threshold, None)
+    );
+    let Some(si) = program.stakeholder_index(&why.stakeholder) else {
+        return;
+    };
+    for (ti, term) in program.stakeholders()[si].terms.iter().enumerate() {
+        if e.term(si, ti) < 1.0 {
+            let because = program
+                .explain_term(si, ti, e)
+                .map(|x| format!(": {x}"))
+                .unwrap_or_default();
+            eprintln!(
+                "  {} = {}{because}",
+                term.title,
+                format_number(e.term(si, ti), Some(3))
+            );
+        }
+    }
 }
 
 fn print_table(columns: &[Column], rows: &[Vec<f64>]) {

@@ -5,21 +5,21 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-pub mod check;
-pub mod eval;
-pub mod run;
-pub mod serve;
+pub(crate) mod check;
+pub(crate) mod eval;
+pub(crate) mod run;
+pub(crate) mod serve;
 
 /// Human reasons-based supervision of an automated vehicle.
 #[derive(Debug, Parser)]
 #[command(name = "reasonable", version, about, long_about = None)]
-pub struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
     pub command: Command,
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {
+pub(crate) enum Command {
     /// Check stakeholder files: print every diagnostic, exit 1 on any error.
     Check(check::Args),
     /// Score a recorded trace of signals with stakeholder files, step by step.
@@ -31,7 +31,7 @@ pub enum Command {
 }
 
 /// Parses the command line and runs the chosen subcommand.
-pub fn main() -> ExitCode {
+pub(crate) fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check(args) => check::run(args),

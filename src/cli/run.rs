@@ -5,15 +5,21 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::cli::check::{Loaded, compile_and_report, load_sources};
-use crate::dsl::{Source, Vocabulary, render_all};
-use crate::supervisor::defaults;
-use crate::supervisor::episode::{Episode, Mode, StepOutcome};
-use crate::supervisor::records::{ReplanRecord, StepRecord, StepTiming, Summary, steps_csv};
-use crate::supervisor::scenario::Scenario;
+use crate::cli::check::{compile_and_report, load_sources};
+use reasonable_base::text::{Source, render_all};
+use reasonable_dsl::Vocabulary;
+use reasonable_format::diagnostics::CheckedFiles;
+use reasonable_format::json_line;
+use reasonable_format::records::{ReplanView, StepView, SummaryView};
+use reasonable_format::table::steps_csv;
+use reasonable_supervisor::Mode;
+use reasonable_supervisor::defaults;
+use reasonable_supervisor::episode::{Episode, StepOutcome};
+use reasonable_supervisor::records::{ReplanRecord, StepRecord, StepTiming, Summary};
+use reasonable_supervisor::scenario::Scenario;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// The scenario file (TOML). Without it, the paper's experiment built into the binary.
     #[arg(value_name = "SCENARIO")]
     pub scenario: Option<PathBuf>,
@@ -32,7 +38,7 @@ pub struct Args {
     pub quiet: bool,
 }
 
-pub fn run(args: Args) -> ExitCode {
+pub(crate) fn run(args: Args) -> ExitCode {
     match run_inner(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
@@ -138,7 +144,7 @@ fn stakeholder_files(
     args: &Args,
     scenario: &Scenario,
     scenario_dir: Option<&Path>,
-) -> Result<Loaded, String> {
+) -> Result<CheckedFiles, String> {
     let loaded = if !args.stakeholders.is_empty() {
         load_sources(&args.stakeholders)
     } else if let Some(dir) = scenario_dir {
@@ -150,12 +156,12 @@ fn stakeholder_files(
             .collect();
         load_sources(&paths)
     } else {
-        Loaded {
+        CheckedFiles {
             sources: defaults::stakeholder_sources(),
-            ..Loaded::default()
+            ..CheckedFiles::default()
         }
     };
-    if loaded.file_count() == 0 && loaded.io_errors.is_empty() {
+    if loaded.is_empty() && loaded.io_errors.is_empty() {
         return Err(
             "no stakeholder files: list them in `supervision.stakeholders` or pass --stakeholders"
                 .to_owned(),
@@ -178,10 +184,18 @@ fn write_outputs(
             .and_then(|mut f| f.write_all(bytes))
             .map_err(|e| format!("cannot write `{}`: {e}", path.display()))
     };
+    // The public format: the same JSON as the API's steps, replans and summary.
     write("steps.csv", steps_csv(steps).as_bytes())?;
-    write("steps.jsonl", &json_lines(steps)?)?;
-    write("replans.jsonl", &json_lines(replans)?)?;
-    let mut summary_json = serde_json::to_vec_pretty(summary).map_err(|e| e.to_string())?;
+    write(
+        "steps.jsonl",
+        &json_lines(steps.iter().map(StepView::from))?,
+    )?;
+    write(
+        "replans.jsonl",
+        &json_lines(replans.iter().map(ReplanView::from))?,
+    )?;
+    let mut summary_json =
+        serde_json::to_vec_pretty(&SummaryView::from(summary)).map_err(|e| e.to_string())?;
     summary_json.push(b'\n');
     write("summary.json", &summary_json)?;
     // Wall-clock times differ from run to run: apart, so the files above are reproducible.
@@ -193,11 +207,10 @@ fn write_outputs(
     write("timings.csv", timing_csv.as_bytes())
 }
 
-fn json_lines<T: serde::Serialize>(items: &[T]) -> Result<Vec<u8>, String> {
+fn json_lines<T: serde::Serialize>(items: impl Iterator<Item = T>) -> Result<Vec<u8>, String> {
     let mut out = Vec::new();
     for item in items {
-        serde_json::to_writer(&mut out, item).map_err(|e| e.to_string())?;
-        out.push(b'\n');
+        out.extend(json_line(&item).map_err(|e| e.to_string())?);
     }
     Ok(out)
 }
@@ -217,7 +230,8 @@ fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, di
     };
     println!(
         "{} ({}): {outcome}, {collision}",
-        summary.scenario, summary.mode
+        summary.scenario,
+        summary.mode.as_str()
     );
     if replans.is_empty() {
         println!("  no replan");

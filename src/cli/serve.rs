@@ -7,12 +7,12 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::runtime::{Runtime, RuntimeSettings};
-use crate::server::{AppState, ServerSettings, serve};
-use crate::store::{Location, Store};
+use reasonable_service::runtime::{Runtime, RuntimeSettings};
+use reasonable_service::server::{AppState, ServerSettings, serve};
+use reasonable_service::store::{Location, Store};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Address to listen on.
     #[arg(long, env = "REASONABLE_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
@@ -36,7 +36,7 @@ pub struct Args {
     pub log: String,
 }
 
-pub fn run(args: Args) -> ExitCode {
+pub(crate) fn run(args: Args) -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_new(&args.log)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     let _ = tracing_subscriber::fmt()

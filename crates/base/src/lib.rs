@@ -1,0 +1,15 @@
+//! The base layer of `reasonable`: what every other crate may use and nothing else defines.
+//!
+//! - [`geom`]: nalgebra aliases, poses and frames, boxes and polygons;
+//! - [`body`]: the ego's geometry ([`body::VehicleGeometry`]: wheelbase, body box, collision
+//!   circles), owned by the simulated vehicle and borrowed by the planner;
+//! - [`settings`]: validation of settings structs ([`settings::SettingError`]);
+//! - [`text`]: source files and located diagnostics ([`text::Diagnostic`]), for the
+//!   stakeholder language and the scenario files alike.
+//!
+//! It knows nothing of the language, the simulator, planning, control or I/O.
+
+pub mod body;
+pub mod geom;
+pub mod settings;
+pub mod text;

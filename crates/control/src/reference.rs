@@ -1,0 +1,490 @@
+//! The tracker's reference: where along the global path the ego should be at each of the
+//! MPC's future steps, and the collision avoidance that makes the ego follow the VRU.
+//!
+//! Each step the builder projects the ego onto the path and lays out `horizon` reference
+//! points with a speed profile that accelerates from the current speed towards the cruise
+//! speed and brakes to a stop at the path's end or at a *stop point*.
+//!
+//! Collision avoidance while following (the paper: "when the ego vehicle approaches the
+//! cyclist and a potential collision risk arises, the controller ... reduc[es] the ego
+//! vehicle's speed"): the nominal profile is checked `lookahead_s` ahead against the VRU's
+//! constant-velocity prediction, time step by time step. At the first predicted conflict
+//! (a collision circle within its radius of the VRU's box grown by the margins) the
+//! reference is cut `cut_margin_m` before the conflict point. The stop point is latched: it
+//! may move back (a nearer conflict) but not forward while a conflict is still predicted,
+//! and is released once the prediction clears. The latch is what produces the paper's
+//! stop-and-go: the ego brakes to the stop point, waits while the VRU pulls away, then
+//! accelerates again; a stop point that crept forward with the VRU would instead settle
+//! into smooth close following.
+
+use serde::{Deserialize, Serialize};
+
+use crate::mpc::ReferencePoint;
+use reasonable_base::geom::{Point, distance_to_convex_polygon, kmh_to_mps};
+use reasonable_base::settings::{SettingError, Validator};
+use reasonable_plan::Path;
+use reasonable_sim::vehicle::{BicycleModel, VehicleState};
+use reasonable_sim::vru::VruState;
+
+/// The speed profile laid along the path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeedProfileSettings {
+    /// Desired speed along the path, km/h (also capped by the vehicle's limit).
+    pub cruise_speed_kmh: f64,
+    /// Acceleration of the reference from the current speed, m/s².
+    pub accel_mps2: f64,
+    /// Deceleration the reference plans to stop at a stop point or the path's end, m/s².
+    pub decel_mps2: f64,
+}
+
+impl Default for SpeedProfileSettings {
+    fn default() -> Self {
+        Self {
+            cruise_speed_kmh: 30.0,
+            accel_mps2: 1.5,
+            decel_mps2: 3.0,
+        }
+    }
+}
+
+impl SpeedProfileSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_range("cruise_speed_kmh", self.cruise_speed_kmh, 0.1, 200.0);
+        v.check_range("accel_mps2", self.accel_mps2, 0.05, 20.0);
+        v.check_range("decel_mps2", self.decel_mps2, 0.05, 20.0);
+        v.finish()
+    }
+}
+
+/// Collision avoidance while following the VRU.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowingSettings {
+    /// Whether to check the reference against the VRU's prediction at all.
+    pub enabled: bool,
+    /// How far ahead the nominal profile is checked, s.
+    pub lookahead_s: f64,
+    /// Safety margin added ahead of and behind the VRU's box, m.
+    pub longitudinal_margin_m: f64,
+    /// Safety margin added beside the VRU's box, m.
+    pub lateral_margin_m: f64,
+    /// The reference is cut this far (along the path) before the conflict point, m.
+    /// The authors cut about 3 m before.
+    pub cut_margin_m: f64,
+}
+
+impl Default for FollowingSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            lookahead_s: 2.0,
+            longitudinal_margin_m: 6.0,
+            lateral_margin_m: 0.0,
+            cut_margin_m: 0.5,
+        }
+    }
+}
+
+impl FollowingSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_range("lookahead_s", self.lookahead_s, 0.0, 30.0);
+        v.check_range(
+            "longitudinal_margin_m",
+            self.longitudinal_margin_m,
+            0.0,
+            50.0,
+        );
+        v.check_range("lateral_margin_m", self.lateral_margin_m, 0.0, 10.0);
+        v.check_range("cut_margin_m", self.cut_margin_m, 0.0, 50.0);
+        v.finish()
+    }
+}
+
+/// The VRU as the reference builder sees it: its state now and its box size.
+#[derive(Debug, Clone, Copy)]
+pub struct VruView {
+    pub state: VruState,
+    pub width_m: f64,
+    pub length_m: f64,
+    /// The path was planned around the VRU's predicted occupancy (after a replan). Then the
+    /// check uses the bare box, as the planner did, and the following margins do not apply:
+    /// they keep the ego back on a path that ignores the VRU, and would otherwise stop a
+    /// planned pass alongside the VRU.
+    pub planned_around: bool,
+}
+
+/// What the builder did this step (recorded per step).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReferenceInfo {
+    /// The ego's projection onto the path, m of arc length.
+    pub progress_m: f64,
+    /// Signed lateral distance of the ego from the path, m (positive to its left).
+    pub lateral_error_m: f64,
+    /// Where the reference stops, m of arc length (the path's end unless cut).
+    pub stop_at_m: f64,
+    /// A conflict with the VRU was predicted this step.
+    pub conflict_predicted: bool,
+    /// Time ahead of the predicted conflict, s (when predicted).
+    pub conflict_in_s: Option<f64>,
+}
+
+/// Builds the MPC reference each step; keeps the progress hint and the latched stop point.
+#[derive(Debug, Clone)]
+pub struct ReferenceBuilder {
+    profile: SpeedProfileSettings,
+    following: FollowingSettings,
+    cruise_mps: f64,
+    progress_hint_m: Option<f64>,
+    latched_stop_m: Option<f64>,
+}
+
+impl ReferenceBuilder {
+    /// `speed_max_mps` caps the cruise speed (the vehicle's limit).
+    pub fn new(
+        profile: SpeedProfileSettings,
+        following: FollowingSettings,
+        speed_max_mps: f64,
+    ) -> Result<Self, Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.extend_prefixed(
+            "speed_profile",
+            profile.validate().err().unwrap_or_default(),
+        );
+        v.extend_prefixed("following", following.validate().err().unwrap_or_default());
+        v.finish()?;
+        let cruise_mps = kmh_to_mps(profile.cruise_speed_kmh).min(speed_max_mps);
+        Ok(Self {
+            profile,
+            following,
+            cruise_mps,
+            progress_hint_m: None,
+            latched_stop_m: None,
+        })
+    }
+
+    /// Forgets progress and the stop latch (after a new path).
+    pub fn reset(&mut self) {
+        self.progress_hint_m = None;
+        self.latched_stop_m = None;
+    }
+
+    /// Writes `out.len()` reference points (for predicted states 1..=N, `dt_s` apart).
+    pub fn build(
+        &mut self,
+        path: &Path,
+        ego: &VehicleState,
+        model: &BicycleModel,
+        vru: Option<&VruView>,
+        dt_s: f64,
+        out: &mut [ReferencePoint],
+    ) -> ReferenceInfo {
+        let projection = path.project(ego.pose().position(), self.progress_hint_m);
+        let s0 = projection.s_m;
+        self.progress_hint_m = Some(s0);
+        let v0 = ego.speed_mps.max(0.0);
+        let path_end_m = path.length_m();
+
+        let conflict = match vru {
+            Some(vru) if self.following.enabled => {
+                self.first_conflict(path, s0, v0, model, vru, dt_s)
+            }
+            _ => None,
+        };
+        match conflict {
+            Some((conflict_s_m, _)) => {
+                let cut = (conflict_s_m - self.following.cut_margin_m).max(0.0);
+                self.latched_stop_m = Some(self.latched_stop_m.map_or(cut, |s| s.min(cut)));
+            }
+            None => self.latched_stop_m = None,
+        }
+        let stop_at_m = self
+            .latched_stop_m
+            .map_or(path_end_m, |s| s.min(path_end_m));
+
+        let (mut s, mut v) = (s0, v0);
+        for point in out.iter_mut() {
+            v = self.next_speed(v, stop_at_m - s, dt_s);
+            s = if s < stop_at_m {
+                (s + v * dt_s).min(stop_at_m)
+            } else {
+                s
+            };
+            if s >= stop_at_m {
+                v = 0.0;
+            }
+            let p = path.sample_at(s);
+            *point = ReferencePoint {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                speed_mps: v,
+            };
+        }
+        ReferenceInfo {
+            progress_m: s0,
+            lateral_error_m: projection.lateral_error_m,
+            stop_at_m,
+            conflict_predicted: conflict.is_some(),
+            conflict_in_s: conflict.map(|(_, t)| t),
+        }
+    }
+
+    /// The profile's speed one step on: accelerate towards cruise, but no faster than allows
+    /// stopping within `room_m` at the planned deceleration.
+    fn next_speed(&self, v_mps: f64, room_m: f64, dt_s: f64) -> f64 {
+        let stoppable = (2.0 * self.profile.decel_mps2 * room_m.max(0.0)).sqrt();
+        (v_mps + self.profile.accel_mps2 * dt_s)
+            .min(self.cruise_mps)
+            .min(stoppable)
+    }
+
+    /// The first time step of the nominal (uncut) profile at which the ego would be in
+    /// conflict with the VRU ahead of it: `(arc length, time ahead)`.
+    fn first_conflict(
+        &self,
+        path: &Path,
+        s0_m: f64,
+        v0_mps: f64,
+        model: &BicycleModel,
+        vru: &VruView,
+        dt_s: f64,
+    ) -> Option<(f64, f64)> {
+        let steps = (self.following.lookahead_s / dt_s).round() as usize;
+        let path_end_m = path.length_m();
+        let (mut s, mut v) = (s0_m, v0_mps);
+        for k in 1..=steps {
+            v = self.next_speed(v, path_end_m - s, dt_s);
+            s = (s + v * dt_s).min(path_end_m);
+            let t_ahead_s = k as f64 * dt_s;
+            let p = path.sample_at(s);
+            let ego = VehicleState {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                speed_mps: v,
+            };
+            let vru_then = vru.state.predicted(t_ahead_s);
+            // Only a VRU ahead of the ego is one it could run into; one beside or behind is
+            // left to the planner.
+            let ahead_m =
+                (vru_then.pose.position() - ego.pose().position()).dot(&ego.pose().forward());
+            if ahead_m <= 0.0 {
+                continue;
+            }
+            let grown = grown_box(&vru_then, vru, &self.following);
+            let circles = model.collision_circles(&ego);
+            if circles
+                .centres()
+                .iter()
+                .any(|&c| distance_to_convex_polygon(c, &grown) < circles.radius_m)
+            {
+                return Some((s, t_ahead_s));
+            }
+        }
+        None
+    }
+}
+
+/// The VRU's box at `state`, grown by the following margins unless the path was planned
+/// around it.
+fn grown_box(state: &VruState, vru: &VruView, following: &FollowingSettings) -> [Point; 4] {
+    let p = &state.pose;
+    let (lateral_m, longitudinal_m) = if vru.planned_around {
+        (0.0, 0.0)
+    } else {
+        (following.lateral_margin_m, following.longitudinal_margin_m)
+    };
+    let half_w = vru.width_m / 2.0 + lateral_m;
+    let back = -longitudinal_m;
+    let front = vru.length_m + longitudinal_m;
+    [
+        p.pos_in_world(back, -half_w),
+        p.pos_in_world(front, -half_w),
+        p.pos_in_world(front, half_w),
+        p.pos_in_world(back, half_w),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use reasonable_base::body::VehicleGeometry;
+    use reasonable_base::geom::{Point, Pose};
+    use reasonable_sim::vehicle::VehicleLimits;
+
+    const DT_S: f64 = 0.1;
+    const N: usize = 13;
+
+    fn model() -> BicycleModel {
+        BicycleModel::new(VehicleGeometry::default(), VehicleLimits::default()).expect("paper car")
+    }
+
+    fn lane() -> Path {
+        Path::straight(Point::new(2.0, -22.0), Point::new(2.0, 22.0), 0.25).expect("a path")
+    }
+
+    fn builder() -> ReferenceBuilder {
+        ReferenceBuilder::new(
+            SpeedProfileSettings::default(),
+            FollowingSettings::default(),
+            30.0 / 3.6,
+        )
+        .expect("valid settings")
+    }
+
+    fn ego(y_m: f64, speed_mps: f64) -> VehicleState {
+        VehicleState {
+            x_m: 2.0,
+            y_m,
+            heading_rad: std::f64::consts::FRAC_PI_2,
+            speed_mps,
+        }
+    }
+
+    fn cyclist(x_m: f64, y_m: f64, planned_around: bool) -> VruView {
+        VruView {
+            state: VruState {
+                pose: Pose::new(x_m, y_m, std::f64::consts::FRAC_PI_2),
+                speed_mps: 5.0 / 3.6,
+            },
+            width_m: 0.45,
+            length_m: 1.64,
+            planned_around,
+        }
+    }
+
+    fn zero() -> [ReferencePoint; N] {
+        [ReferencePoint {
+            x_m: 0.0,
+            y_m: 0.0,
+            heading_rad: 0.0,
+            speed_mps: 0.0,
+        }; N]
+    }
+
+    #[test]
+    fn free_road_profile_accelerates_to_cruise_and_stops_at_the_path_end() {
+        let (path, m) = (lane(), model());
+        let mut b = builder();
+        let mut out = zero();
+        let info = b.build(&path, &ego(-22.0, 1.0), &m, None, DT_S, &mut out);
+        assert!(!info.conflict_predicted && info.stop_at_m == path.length_m());
+        // 1.5 m/s² from 1 m/s: +0.15 m/s per step, each point ahead of the previous.
+        for (k, p) in out.iter().enumerate() {
+            assert!(
+                (p.speed_mps - (1.0 + 0.15 * (k + 1) as f64)).abs() < 1e-12,
+                "{k}: {p:?}"
+            );
+            assert!((p.x_m - 2.0).abs() < 1e-12);
+        }
+        assert!(out.windows(2).all(|w| w[1].y_m > w[0].y_m));
+        // 1 m before the end at 3 m/s: brakes within sqrt(2 · 3 · room) and ends at rest.
+        let mut b = builder();
+        let info = b.build(&path, &ego(21.0, 3.0), &m, None, DT_S, &mut out);
+        assert!((info.progress_m - 43.0).abs() < 1e-9);
+        let last = out[N - 1];
+        assert!(
+            (last.y_m - 22.0).abs() < 1e-9 && last.speed_mps == 0.0,
+            "{last:?}"
+        );
+        assert!(out[0].speed_mps <= (2.0 * 3.0 * 1.0f64).sqrt() + 1e-12);
+    }
+
+    #[test]
+    fn a_conflict_cuts_the_reference_and_the_stop_point_is_latched_until_it_clears() {
+        let (path, m) = (lane(), model());
+        let mut b = builder();
+        let mut out = zero();
+        // The cyclist 12 m ahead of the rear axle; the ego faster than it: conflict ahead.
+        let first = b.build(
+            &path,
+            &ego(0.0, 3.0),
+            &m,
+            Some(&cyclist(2.0, 12.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(first.conflict_predicted);
+        assert!(first.stop_at_m > first.progress_m && first.stop_at_m < path.length_m());
+        assert!(out.iter().all(|p| p.y_m <= -22.0 + first.stop_at_m + 1e-9));
+        // A moment later the cyclist has moved on but the conflict remains: the stop point
+        // may not move forward with it (that would be smooth close following).
+        let again = b.build(
+            &path,
+            &ego(0.2, 2.5),
+            &m,
+            Some(&cyclist(2.0, 12.3, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(again.conflict_predicted);
+        assert_eq!(again.stop_at_m, first.stop_at_m);
+        // Once the cyclist is far enough ahead the prediction clears and the latch is released.
+        let clear = b.build(
+            &path,
+            &ego(0.3, 0.0),
+            &m,
+            Some(&cyclist(2.0, 25.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(!clear.conflict_predicted);
+        assert_eq!(clear.stop_at_m, path.length_m());
+    }
+
+    #[test]
+    fn a_vru_behind_or_planned_around_is_not_a_following_conflict() {
+        let (path, m) = (lane(), model());
+        let mut out = zero();
+        // Behind the ego: not something it can run into.
+        let info = builder().build(
+            &path,
+            &ego(0.0, 3.0),
+            &m,
+            Some(&cyclist(2.0, -3.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(!info.conflict_predicted);
+        // Beside the path, 2 m to the left of the ego's line, 3 m ahead: the 6 m margin ahead
+        // and behind covers it longitudinally, the circles (1.414 m) do not reach it.
+        let beside = cyclist(-0.1, 3.0, false);
+        let info = builder().build(&path, &ego(0.0, 3.0), &m, Some(&beside), DT_S, &mut out);
+        assert!(!info.conflict_predicted);
+        // Directly ahead within the margin, on a path planned around it: only the bare box
+        // counts, and the ego may come closer than the following margin.
+        let ahead = cyclist(2.0, 8.0, true);
+        let info = builder().build(&path, &ego(0.0, 1.4), &m, Some(&ahead), DT_S, &mut out);
+        assert!(!info.conflict_predicted, "{info:?}");
+        let info = builder().build(
+            &path,
+            &ego(0.0, 1.4),
+            &m,
+            Some(&cyclist(2.0, 8.0, false)),
+            DT_S,
+            &mut out,
+        );
+        assert!(info.conflict_predicted);
+    }
+
+    #[test]
+    fn bad_settings_are_reported_with_their_keys() {
+        let errors = ReferenceBuilder::new(
+            SpeedProfileSettings {
+                accel_mps2: 0.0,
+                ..SpeedProfileSettings::default()
+            },
+            FollowingSettings {
+                lookahead_s: -1.0,
+                ..FollowingSettings::default()
+            },
+            8.0,
+        )
+        .expect_err("invalid");
+        let keys: Vec<_> = errors.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["speed_profile.accel_mps2", "following.lookahead_s"]);
+    }
+}

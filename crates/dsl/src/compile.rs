@@ -1,0 +1,449 @@
+//! IR to instructions: slots for constants, signals, lets, timers and terms; constant
+//! folding through [`exec`] itself, so folded and evaluated results cannot differ.
+
+use std::collections::HashMap;
+
+use crate::ast::{AccumulatorKind, LogicOp};
+use crate::eval::*;
+use crate::ir::*;
+use crate::units::Unit;
+use crate::vocab::{SignalId, ValueType, Vocabulary};
+
+struct Builder<'v> {
+    vocab: &'v Vocabulary,
+    instrs: Vec<Instr>,
+    init: Vec<f64>,
+    is_const: Vec<bool>,
+    consts: HashMap<u64, Slot>,
+    signal_slots: HashMap<SignalId, Slot>,
+    loads: Vec<LoadSignal>,
+}
+
+/// Slots of one stakeholder's named things.
+struct Scope {
+    params: Vec<Slot>,
+    lets: Vec<Slot>,
+    accs: Vec<Slot>,
+}
+
+impl Builder<'_> {
+    fn alloc(&mut self, init: f64, is_const: bool) -> Slot {
+        self.init.push(init);
+        self.is_const.push(is_const);
+        // Programs are at most 1 MiB of text; fewer slots than bytes, far below u32::MAX.
+        Slot::try_from(self.init.len() - 1).unwrap_or(Slot::MAX)
+    }
+
+    fn constant(&mut self, v: f64) -> Slot {
+        let key = v.to_bits();
+        if let Some(&slot) = self.consts.get(&key) {
+            return slot;
+        }
+        let slot = self.alloc(v, true);
+        self.consts.insert(key, slot);
+        slot
+    }
+
+    fn signal(&mut self, id: SignalId) -> Slot {
+        if let Some(&slot) = self.signal_slots.get(&id) {
+            return slot;
+        }
+        let slot = self.alloc(f64::NAN, false);
+        let is_bool = self.vocab.spec(id).is_some_and(|s| s.ty == ValueType::Bool);
+        self.loads.push(LoadSignal { id, slot, is_bool });
+        self.signal_slots.insert(id, slot);
+        slot
+    }
+
+    fn c(&self, slot: Slot) -> bool {
+        self.is_const.get(slot as usize).copied().unwrap_or(false)
+    }
+
+    /// Emits `make(dst)`, or folds it when every input is constant.
+    fn emit(&mut self, inputs: &[Slot], make: impl Fn(Slot) -> Instr) -> Slot {
+        if inputs.iter().all(|&i| self.c(i)) {
+            let dst = self.alloc(f64::NAN, true);
+            exec(&make(dst), &mut self.init, 0.0);
+            let v = self.init[dst as usize];
+            // Reuse an equal constant if there is one (the fresh slot stays unused).
+            return match self.consts.get(&v.to_bits()) {
+                Some(&slot) => slot,
+                None => {
+                    self.consts.insert(v.to_bits(), dst);
+                    dst
+                }
+            };
+        }
+        let dst = self.alloc(f64::NAN, false);
+        self.instrs.push(make(dst));
+        dst
+    }
+
+    fn expr(&mut self, e: &TExpr, sc: &Scope) -> Slot {
+        match &e.ex {
+            Ex::Const(v) => self.constant(*v),
+            Ex::Sym(Sym::Signal(id)) => self.signal(*id),
+            Ex::Sym(Sym::Param(i)) => sc.params[*i],
+            Ex::Sym(Sym::Let(i)) => sc.lets[*i],
+            Ex::Sym(Sym::Acc(i)) => sc.accs[*i],
+            Ex::Neg(a) => {
+                let a = self.expr(a, sc);
+                self.emit(&[a], |dst| Instr::Neg { dst, a })
+            }
+            Ex::Not(a) => {
+                let a = self.expr(a, sc);
+                self.emit(&[a], |dst| Instr::Not { dst, a })
+            }
+            Ex::Arith(first, rest) => {
+                let mut acc = self.expr(first, sc);
+                for (op, x) in rest {
+                    let b = self.expr(x, sc);
+                    let (op, a) = (*op, acc);
+                    acc = self.emit(&[a, b], |dst| Instr::Arith { op, dst, a, b });
+                }
+                acc
+            }
+            Ex::Cmp(op, a, b) => {
+                let (a, b, op) = (self.expr(a, sc), self.expr(b, sc), *op);
+                self.emit(&[a, b], |dst| Instr::Cmp { op, dst, a, b })
+            }
+            Ex::Logic(op, es) => {
+                let mut it = es.iter();
+                let Some(first) = it.next() else {
+                    return self.constant(f64::NAN);
+                };
+                let mut acc = self.expr(first, sc);
+                for x in it {
+                    let b = self.expr(x, sc);
+                    let a = acc;
+                    acc = match op {
+                        LogicOp::And => self.emit(&[a, b], |dst| Instr::And { dst, a, b }),
+                        LogicOp::Or => self.emit(&[a, b], |dst| Instr::Or { dst, a, b }),
+                    };
+                }
+                acc
+            }
+            Ex::If(c, a, b) => {
+                let c = self.expr(c, sc);
+                if self.c(c) {
+                    // Only the branch taken is compiled.
+                    let cv = self.init[c as usize];
+                    return if cv != 0.0 {
+                        self.expr(a, sc)
+                    } else {
+                        self.expr(b, sc)
+                    };
+                }
+                let (a, b) = (self.expr(a, sc), self.expr(b, sc));
+                if a == b {
+                    return a;
+                }
+                self.emit(&[c, a, b], |dst| Instr::Select { dst, c, a, b })
+            }
+            Ex::Call(f, es) => {
+                let args: Vec<Slot> = es.iter().map(|x| self.expr(x, sc)).collect();
+                let Some((&first, rest)) = args.split_first() else {
+                    return self.constant(f64::NAN);
+                };
+                match f {
+                    Func::Exp => self.emit(&[first], |dst| Instr::Exp { dst, a: first }),
+                    Func::Abs => self.emit(&[first], |dst| Instr::Abs { dst, a: first }),
+                    Func::Min | Func::Max => {
+                        let mut acc = first;
+                        for &b in rest {
+                            let a = acc;
+                            acc = if *f == Func::Min {
+                                self.emit(&[a, b], |dst| Instr::Min { dst, a, b })
+                            } else {
+                                self.emit(&[a, b], |dst| Instr::Max { dst, a, b })
+                            };
+                        }
+                        acc
+                    }
+                    Func::Clamp => {
+                        let (lo, hi) = match rest {
+                            [lo, hi, ..] => (*lo, *hi),
+                            _ => return self.constant(f64::NAN),
+                        };
+                        self.emit(&[first, lo, hi], |dst| Instr::Clamp {
+                            dst,
+                            x: first,
+                            lo,
+                            hi,
+                        })
+                    }
+                }
+            }
+            Ex::Decay {
+                below,
+                x,
+                threshold,
+                rate,
+            } => {
+                let x = self.expr(x, sc);
+                let th = self.expr(threshold, sc);
+                let k = self.expr(rate, sc);
+                let below = *below;
+                self.emit(&[x, th, k], |dst| Instr::Decay {
+                    below,
+                    dst,
+                    x,
+                    th,
+                    k,
+                })
+            }
+        }
+    }
+}
+
+/// Builds the program. `sources` gives each stakeholder's file name.
+pub(crate) fn build(
+    stakeholders: &[IrStakeholder],
+    source_names: &[String],
+    vocab: &Vocabulary,
+) -> Program {
+    let mut b = Builder {
+        vocab,
+        instrs: Vec::new(),
+        init: Vec::new(),
+        is_const: Vec::new(),
+        consts: HashMap::new(),
+        signal_slots: HashMap::new(),
+        loads: Vec::new(),
+    };
+    // Every signal read anywhere (lets, timers, terms, templates) gets a slot up front, in
+    // vocabulary order, so the loads are sequential and explanations always have values.
+    let mut used: Vec<SignalId> = Vec::new();
+    for st in stakeholders {
+        let mut note = |s: Sym| {
+            if let Sym::Signal(id) = s {
+                used.push(id);
+            }
+        };
+        for l in &st.lets {
+            l.expr.visit_syms(&mut note);
+        }
+        for a in &st.accs {
+            a.cond.visit_syms(&mut note);
+        }
+        for t in &st.terms {
+            t.expr.visit_syms(&mut note);
+            for p in t.explain.iter().flatten() {
+                if let Piece::Value {
+                    what: ValueRef::Sym(s),
+                    ..
+                } = p
+                {
+                    note(*s);
+                }
+            }
+        }
+    }
+    used.sort_unstable();
+    used.dedup();
+    for &id in &used {
+        b.signal(id);
+    }
+
+    let mut plans = Vec::with_capacity(stakeholders.len());
+    let mut info = Vec::with_capacity(stakeholders.len());
+    for st in stakeholders {
+        let params: Vec<Slot> = st.params.iter().map(|p| b.alloc(p.value, true)).collect();
+        let accs: Vec<Slot> = st.accs.iter().map(|_| b.alloc(0.0, false)).collect();
+        let mut sc = Scope {
+            params,
+            lets: vec![0; st.lets.len()],
+            accs,
+        };
+        for node in &st.order {
+            match *node {
+                Node::Let(i) => {
+                    let slot = b.expr(&st.lets[i].expr, &sc);
+                    sc.lets[i] = slot;
+                }
+                Node::Acc(i) => {
+                    let a = &st.accs[i];
+                    let cond = b.expr(&a.cond, &sc);
+                    b.instrs.push(Instr::Accumulate {
+                        acc: sc.accs[i],
+                        cond,
+                        resetting: a.kind == AccumulatorKind::Resetting,
+                    });
+                }
+            }
+        }
+        let term_slots: Vec<Slot> = st.terms.iter().map(|t| b.expr(&t.expr, &sc)).collect();
+        let slot_of = |s: Sym, b: &mut Builder<'_>| match s {
+            Sym::Signal(id) => b.signal(id),
+            Sym::Param(i) => sc.params[i],
+            Sym::Let(i) => sc.lets[i],
+            Sym::Acc(i) => sc.accs[i],
+        };
+        let mut templates = Vec::with_capacity(st.terms.len());
+        for t in &st.terms {
+            templates.push(t.explain.as_ref().map(|pieces| {
+                pieces
+                    .iter()
+                    .map(|p| match p {
+                        Piece::Text(s) => CPiece::Text(s.clone()),
+                        Piece::Value {
+                            what,
+                            ty,
+                            decimals,
+                            display,
+                        } => {
+                            let (slot, clamp) = match what {
+                                ValueRef::Sym(s) => (slot_of(*s, &mut b), false),
+                                ValueRef::Term(i) => (term_slots[*i], true),
+                            };
+                            CPiece::Value {
+                                slot,
+                                ty: ty.value_type(),
+                                clamp,
+                                decimals: *decimals,
+                                display: display.as_ref().map(|d| (d.label.clone(), d.scale)),
+                            }
+                        }
+                    })
+                    .collect()
+            }));
+        }
+        let terms = st
+            .terms
+            .iter()
+            .enumerate()
+            .map(|(i, t)| TermInfo {
+                name: t.name.clone(),
+                title: t.title.clone(),
+                weight: st.weights.get(i).copied().unwrap_or(1.0),
+                inputs: term_inputs(st, &t.expr)
+                    .into_iter()
+                    .map(|s| {
+                        let (name, kind, ty) = describe_sym(st, vocab, s);
+                        InputInfo {
+                            name,
+                            kind,
+                            ty,
+                            slot: slot_of(s, &mut b),
+                        }
+                    })
+                    .collect(),
+                has_explanation: t.explain.is_some(),
+            })
+            .collect();
+        info.push(StakeholderInfo {
+            name: st.name.clone(),
+            title: st.title.clone(),
+            description: st.description.clone(),
+            threshold: st.threshold,
+            file: source_names.get(st.source).cloned().unwrap_or_default(),
+            rule: st.rule,
+            terms,
+            accumulators: st
+                .accs
+                .iter()
+                .map(|a| AccumulatorInfo {
+                    name: a.name.clone(),
+                    kind: a.kind,
+                })
+                .collect(),
+            params: st
+                .params
+                .iter()
+                .map(|p| {
+                    let ty = p.ty.value_type();
+                    ParamInfo {
+                        name: p.name.clone(),
+                        value: p.value,
+                        ty,
+                        display: param_display(
+                            p.value,
+                            ty,
+                            p.display
+                                .as_ref()
+                                .map(|d| (d.label.clone(), d.scale))
+                                .as_ref(),
+                        ),
+                    }
+                })
+                .collect(),
+        });
+        plans.push(ScorePlan {
+            rule: st.rule,
+            term_slots,
+            weights: st.weights.clone(),
+            acc_slots: sc.accs,
+            templates,
+        });
+    }
+    let signals = used
+        .iter()
+        .filter_map(|&id| {
+            vocab.spec(id).map(|s| UsedSignal {
+                id,
+                name: s.name.clone(),
+                ty: s.ty,
+            })
+        })
+        .collect();
+    Program::new(Compiled {
+        instrs: b.instrs,
+        loads: b.loads,
+        init: b.init,
+        plans,
+        info,
+        signals,
+    })
+}
+
+/// What a term reads, transitively through lets and timer conditions, first-read first.
+fn term_inputs(st: &IrStakeholder, e: &TExpr) -> Vec<Sym> {
+    let mut out = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    let syms_of = |e: &TExpr| {
+        let mut v = Vec::new();
+        e.visit_syms(&mut |s| v.push(s));
+        v
+    };
+    // An explicit stack: let chains can be long.
+    let mut stack: Vec<Sym> = syms_of(e);
+    stack.reverse();
+    while let Some(s) = stack.pop() {
+        if !seen.insert(s) {
+            continue;
+        }
+        out.push(s);
+        let children = match s {
+            Sym::Let(i) => st.lets.get(i).map(|l| syms_of(&l.expr)),
+            Sym::Acc(i) => st.accs.get(i).map(|a| syms_of(&a.cond)),
+            _ => None,
+        };
+        if let Some(mut c) = children {
+            c.reverse();
+            stack.extend(c);
+        }
+    }
+    out
+}
+
+fn describe_sym(st: &IrStakeholder, vocab: &Vocabulary, s: Sym) -> (String, InputKind, ValueType) {
+    match s {
+        Sym::Signal(id) => match vocab.spec(id) {
+            Some(sp) => (sp.name.clone(), InputKind::Signal, sp.ty),
+            None => (String::new(), InputKind::Signal, ValueType::Bool),
+        },
+        Sym::Param(i) => st.params.get(i).map_or_else(
+            || (String::new(), InputKind::Param, ValueType::Bool),
+            |p| (p.name.clone(), InputKind::Param, p.ty.value_type()),
+        ),
+        Sym::Let(i) => st.lets.get(i).map_or_else(
+            || (String::new(), InputKind::Let, ValueType::Bool),
+            |l| (l.name.clone(), InputKind::Let, l.expr.ty.value_type()),
+        ),
+        Sym::Acc(i) => (
+            st.accs.get(i).map(|a| a.name.clone()).unwrap_or_default(),
+            InputKind::Accumulator,
+            ValueType::Number(Unit::SECOND),
+        ),
+    }
+}

@@ -1,0 +1,602 @@
+//! The compiled program and its evaluation.
+//!
+//! A program is a flat list of instructions over `f64` slots (constants, signal copies, lets,
+//! timers, terms), in dependency order. One step: copy the used signals from the frame into
+//! their slots, run the instructions once (timers advance where their instruction stands,
+//! which is after their condition and before anything that reads them), then combine each
+//! stakeholder's terms. No allocation, no lookups by name, no branches that depend on the
+//! history beyond the timers' values: the same frames and steps give the same bits.
+
+use std::sync::Arc;
+
+use crate::ast::{AccumulatorKind, ArithOp, CmpOp};
+use crate::ir::CombinationRule;
+use crate::ops;
+use crate::units::{self, Unit};
+use crate::vocab::{SignalFrame, SignalId, ValueType};
+use reasonable_base::text::did_you_mean;
+
+pub(crate) type Slot = u32;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Instr {
+    Arith {
+        op: ArithOp,
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Cmp {
+        op: CmpOp,
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Neg {
+        dst: Slot,
+        a: Slot,
+    },
+    Not {
+        dst: Slot,
+        a: Slot,
+    },
+    And {
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Or {
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Select {
+        dst: Slot,
+        c: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Exp {
+        dst: Slot,
+        a: Slot,
+    },
+    Abs {
+        dst: Slot,
+        a: Slot,
+    },
+    Min {
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Max {
+        dst: Slot,
+        a: Slot,
+        b: Slot,
+    },
+    Clamp {
+        dst: Slot,
+        x: Slot,
+        lo: Slot,
+        hi: Slot,
+    },
+    Decay {
+        below: bool,
+        dst: Slot,
+        x: Slot,
+        th: Slot,
+        k: Slot,
+    },
+    /// `acc += dt` while `cond` holds; a resetting one goes back to 0 when it does not.
+    Accumulate {
+        acc: Slot,
+        cond: Slot,
+        resetting: bool,
+    },
+}
+
+#[inline]
+fn s(slot: Slot) -> usize {
+    slot as usize
+}
+
+/// Runs one instruction. Shared by evaluation and constant folding.
+#[inline]
+pub(crate) fn exec(ins: &Instr, v: &mut [f64], dt_s: f64) {
+    match *ins {
+        Instr::Arith { op, dst, a, b } => v[s(dst)] = ops::arith(op, v[s(a)], v[s(b)]),
+        Instr::Cmp { op, dst, a, b } => v[s(dst)] = ops::compare(op, v[s(a)], v[s(b)]),
+        Instr::Neg { dst, a } => v[s(dst)] = -v[s(a)],
+        Instr::Not { dst, a } => v[s(dst)] = ops::not(v[s(a)]),
+        Instr::And { dst, a, b } => v[s(dst)] = ops::and(v[s(a)], v[s(b)]),
+        Instr::Or { dst, a, b } => v[s(dst)] = ops::or(v[s(a)], v[s(b)]),
+        Instr::Select { dst, c, a, b } => v[s(dst)] = ops::select(v[s(c)], v[s(a)], v[s(b)]),
+        Instr::Exp { dst, a } => v[s(dst)] = v[s(a)].exp(),
+        Instr::Abs { dst, a } => v[s(dst)] = v[s(a)].abs(),
+        Instr::Min { dst, a, b } => v[s(dst)] = ops::min(v[s(a)], v[s(b)]),
+        Instr::Max { dst, a, b } => v[s(dst)] = ops::max(v[s(a)], v[s(b)]),
+        Instr::Clamp { dst, x, lo, hi } => v[s(dst)] = ops::clamp(v[s(x)], v[s(lo)], v[s(hi)]),
+        Instr::Decay {
+            below,
+            dst,
+            x,
+            th,
+            k,
+        } => v[s(dst)] = ops::decay(below, v[s(x)], v[s(th)], v[s(k)]),
+        Instr::Accumulate {
+            acc,
+            cond,
+            resetting,
+        } => {
+            if v[s(cond)] != 0.0 {
+                v[s(acc)] += dt_s;
+            } else if resetting {
+                v[s(acc)] = 0.0;
+            }
+        }
+    }
+}
+
+/// What kind of thing a term reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputKind {
+    Signal,
+    Param,
+    Let,
+    Accumulator,
+}
+
+/// One thing a term reads (transitively, through lets and timer conditions).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputInfo {
+    pub name: String,
+    pub kind: InputKind,
+    pub ty: ValueType,
+    pub(crate) slot: Slot,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TermInfo {
+    pub name: String,
+    /// Human title, e.g. "time efficiency".
+    pub title: String,
+    /// Normalised weight in the score (1 for `product` and `min`).
+    pub weight: f64,
+    pub inputs: Vec<InputInfo>,
+    pub has_explanation: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccumulatorInfo {
+    pub name: String,
+    pub kind: AccumulatorKind,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamInfo {
+    pub name: String,
+    /// In SI units.
+    pub value: f64,
+    pub ty: ValueType,
+    /// As explanations show it, e.g. "12 m", "30 km/h".
+    pub display: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct StakeholderInfo {
+    pub name: String,
+    /// Human title, e.g. "the driver".
+    pub title: String,
+    pub description: Option<String>,
+    /// τ: a score below this means the behaviour no longer tracks this stakeholder's reasons.
+    pub threshold: f64,
+    /// The source it was declared in ([`Source::name`](reasonable_base::text::Source)).
+    pub file: String,
+    pub rule: CombinationRule,
+    pub terms: Vec<TermInfo>,
+    pub accumulators: Vec<AccumulatorInfo>,
+    pub params: Vec<ParamInfo>,
+}
+
+/// A signal the program reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UsedSignal {
+    pub id: SignalId,
+    pub name: String,
+    pub ty: ValueType,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum CPiece {
+    Text(String),
+    Value {
+        slot: Slot,
+        ty: ValueType,
+        /// Terms are shown as published: clamped to [0, 1].
+        clamp: bool,
+        decimals: Option<usize>,
+        display: Option<(String, f64)>,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct LoadSignal {
+    pub id: SignalId,
+    pub slot: Slot,
+    pub is_bool: bool,
+}
+
+/// Per stakeholder: where its terms and timers are, and how to combine the terms.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ScorePlan {
+    pub rule: CombinationRule,
+    pub term_slots: Vec<Slot>,
+    pub weights: Vec<f64>,
+    pub acc_slots: Vec<Slot>,
+    pub templates: Vec<Option<Vec<CPiece>>>,
+}
+
+#[derive(Debug)]
+pub(crate) struct Compiled {
+    pub instrs: Vec<Instr>,
+    pub loads: Vec<LoadSignal>,
+    pub init: Vec<f64>,
+    pub plans: Vec<ScorePlan>,
+    pub info: Vec<StakeholderInfo>,
+    pub signals: Vec<UsedSignal>,
+}
+
+/// A compiled set of stakeholders. Immutable and cheap to clone (shared inside).
+#[derive(Debug, Clone)]
+pub struct Program {
+    inner: Arc<Compiled>,
+}
+
+impl Program {
+    pub(crate) fn new(c: Compiled) -> Self {
+        Program { inner: Arc::new(c) }
+    }
+
+    /// Every stakeholder, in the order of the sources and of the blocks in each.
+    pub fn stakeholders(&self) -> &[StakeholderInfo] {
+        &self.inner.info
+    }
+
+    pub fn stakeholder_index(&self, name: &str) -> Option<usize> {
+        self.inner.info.iter().position(|s| s.name == name)
+    }
+
+    /// The vocabulary signals the program reads; a frame must provide these (others are
+    /// ignored).
+    pub fn signals_used(&self) -> &[UsedSignal] {
+        &self.inner.signals
+    }
+
+    /// Number of instructions run per step (after constant folding).
+    pub fn instruction_count(&self) -> usize {
+        self.inner.instrs.len()
+    }
+
+    /// A fresh evaluator: timers at 0, no step taken yet.
+    pub fn evaluator(&self) -> Evaluator {
+        Evaluator {
+            eval: Evaluation {
+                program: Arc::clone(&self.inner),
+                slots: self.inner.init.clone(),
+                raw_scores: vec![f64::NAN; self.inner.plans.len()],
+                scores: vec![0.0; self.inner.plans.len()],
+                steps: 0,
+                dt_s: 0.0,
+            },
+        }
+    }
+
+    /// The term's explanation template filled with the values of `ev`'s last step, e.g.
+    /// "the car had followed the cyclist within 12 m for 11.8 s, more than the 10 s
+    /// tolerated". `None` when the term has no `explain`, the indices are out of range, or
+    /// `ev` comes from another program.
+    pub fn explain_term(&self, stakeholder: usize, term: usize, ev: &Evaluation) -> Option<String> {
+        if !Arc::ptr_eq(&self.inner, &ev.program) {
+            return None;
+        }
+        let pieces = self
+            .inner
+            .plans
+            .get(stakeholder)?
+            .templates
+            .get(term)?
+            .as_ref()?;
+        let mut out = String::new();
+        for p in pieces {
+            match p {
+                CPiece::Text(t) => out.push_str(t),
+                CPiece::Value {
+                    slot,
+                    ty,
+                    clamp,
+                    decimals,
+                    display,
+                } => {
+                    let mut v = ev.slots.get(s(*slot)).copied().unwrap_or(f64::NAN);
+                    if *clamp {
+                        v = ops::clamp01(v);
+                    }
+                    out.push_str(&format_value(v, *ty, *decimals, display.as_ref()));
+                }
+            }
+        }
+        Some(out)
+    }
+}
+
+fn format_value(
+    v: f64,
+    ty: ValueType,
+    decimals: Option<usize>,
+    display: Option<&(String, f64)>,
+) -> String {
+    match (ty, display) {
+        (ValueType::Bool, _) => if v != 0.0 { "yes" } else { "no" }.to_string(),
+        (ValueType::Number(_), Some((label, scale))) => {
+            format!("{} {label}", units::format_number(v / scale, decimals))
+        }
+        (ValueType::Number(u), None) => {
+            let n = units::format_number(v, decimals);
+            if u.is_dimensionless() {
+                n
+            } else {
+                format!("{n} {u}")
+            }
+        }
+    }
+}
+
+pub(crate) fn param_display(value: f64, ty: ValueType, display: Option<&(String, f64)>) -> String {
+    format_value(value, ty, None, display)
+}
+
+/// Errors of [`Evaluator::set_accumulator`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    #[error("unknown stakeholder `{name}`{hint}")]
+    UnknownStakeholder { name: String, hint: String },
+    #[error("stakeholder `{stakeholder}` has no timer `{name}`{hint}")]
+    UnknownAccumulator {
+        stakeholder: String,
+        name: String,
+        hint: String,
+    },
+    #[error("a timer value must be a finite number of seconds >= 0, got {value_s}")]
+    BadValue { value_s: f64 },
+}
+
+/// Runs a program step by step. `Clone` makes an independent "what if" copy.
+#[derive(Debug, Clone)]
+pub struct Evaluator {
+    eval: Evaluation,
+}
+
+impl Evaluator {
+    /// Advances one step of `dt_s` seconds with this frame's signals and returns the result.
+    /// A non-finite or negative `dt_s` counts as 0 (timers do not move). Allocation-free.
+    pub fn step(&mut self, frame: &SignalFrame, dt_s: f64) -> &Evaluation {
+        let dt = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            0.0
+        };
+        let Evaluation {
+            program,
+            slots,
+            raw_scores,
+            scores,
+            steps,
+            dt_s: last_dt,
+        } = &mut self.eval;
+        for l in &program.loads {
+            let v = frame.get(l.id);
+            slots[s(l.slot)] = if l.is_bool { ops::truthy(v) } else { v };
+        }
+        for ins in &program.instrs {
+            exec(ins, slots, dt);
+        }
+        for (i, plan) in program.plans.iter().enumerate() {
+            let (raw, score) = combine(plan, slots);
+            raw_scores[i] = raw;
+            scores[i] = score;
+        }
+        *steps += 1;
+        *last_dt = dt;
+        &self.eval
+    }
+
+    /// The result of the last step.
+    pub fn evaluation(&self) -> &Evaluation {
+        &self.eval
+    }
+
+    /// Sets a timer (e.g. to replay from a recorded state); takes effect from the next step.
+    pub fn set_accumulator(
+        &mut self,
+        stakeholder: &str,
+        name: &str,
+        value_s: f64,
+    ) -> Result<(), EvalError> {
+        if !(value_s.is_finite() && value_s >= 0.0) {
+            return Err(EvalError::BadValue { value_s });
+        }
+        let p = &self.eval.program;
+        let Some(si) = p.info.iter().position(|s| s.name == stakeholder) else {
+            let hint = did_you_mean(stakeholder, p.info.iter().map(|s| s.name.as_str()))
+                .map(|h| format!("; {h}"))
+                .unwrap_or_default();
+            return Err(EvalError::UnknownStakeholder {
+                name: stakeholder.to_string(),
+                hint,
+            });
+        };
+        let info = &p.info[si];
+        let Some(ai) = info.accumulators.iter().position(|a| a.name == name) else {
+            let hint = did_you_mean(name, info.accumulators.iter().map(|a| a.name.as_str()))
+                .map(|h| format!("; {h}"))
+                .unwrap_or_default();
+            return Err(EvalError::UnknownAccumulator {
+                stakeholder: stakeholder.to_string(),
+                name: name.to_string(),
+                hint,
+            });
+        };
+        let slot = p.plans[si].acc_slots[ai];
+        self.eval.slots[s(slot)] = value_s;
+        Ok(())
+    }
+
+    /// Back to the fresh state: timers at 0, no step taken.
+    pub fn reset(&mut self) {
+        let e = &mut self.eval;
+        e.slots.copy_from_slice(&e.program.init);
+        e.raw_scores.fill(f64::NAN);
+        e.scores.fill(0.0);
+        e.steps = 0;
+        e.dt_s = 0.0;
+    }
+}
+
+/// (raw, published) score of one stakeholder from its term slots.
+#[inline]
+fn combine(plan: &ScorePlan, slots: &[f64]) -> (f64, f64) {
+    let terms = plan.term_slots.iter().map(|&t| slots[s(t)]);
+    let (raw, score) = match plan.rule {
+        CombinationRule::Product => {
+            terms.fold((1.0, 1.0), |(r, c), v| (r * v, c * ops::clamp01(v)))
+        }
+        CombinationRule::Min => terms.fold((f64::INFINITY, f64::INFINITY), |(r, c), v| {
+            (ops::min(r, v), ops::min(c, ops::clamp01(v)))
+        }),
+        CombinationRule::GeometricMean => terms
+            .zip(&plan.weights)
+            .fold((1.0, 1.0), |(r, c), (v, &w)| {
+                (r * v.powf(w), c * ops::clamp01(v).powf(w))
+            }),
+        CombinationRule::ArithmeticMean => terms
+            .zip(&plan.weights)
+            .fold((0.0, 0.0), |(r, c), (v, &w)| {
+                (r + w * v, c + w * ops::clamp01(v))
+            }),
+    };
+    (raw, ops::clamp01(score))
+}
+
+/// Read-only view of the last step.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    program: Arc<Compiled>,
+    slots: Vec<f64>,
+    raw_scores: Vec<f64>,
+    scores: Vec<f64>,
+    steps: u64,
+    dt_s: f64,
+}
+
+impl Evaluation {
+    /// The stakeholder's score in [0, 1]: its terms clamped to [0, 1] (NaN → 0), combined,
+    /// clamped again. 0 before the first step and for an index out of range.
+    pub fn score(&self, stakeholder: usize) -> f64 {
+        self.scores.get(stakeholder).copied().unwrap_or(0.0)
+    }
+
+    /// The combination of the unclamped terms (may be outside [0, 1] or NaN); for diagnosis.
+    pub fn raw_score(&self, stakeholder: usize) -> f64 {
+        self.raw_scores
+            .get(stakeholder)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    /// A term's value in [0, 1] (clamped as it enters the score; NaN → 0).
+    pub fn term(&self, stakeholder: usize, term: usize) -> f64 {
+        ops::clamp01(self.raw_term(stakeholder, term))
+    }
+
+    /// A term's value as computed, before clamping.
+    pub fn raw_term(&self, stakeholder: usize, term: usize) -> f64 {
+        self.program
+            .plans
+            .get(stakeholder)
+            .and_then(|p| p.term_slots.get(term))
+            .and_then(|&slot| self.slots.get(s(slot)))
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    /// What the term read this step (signals, parameters, lets, timers; transitively), with
+    /// values in SI and their types: the raw material for explanations.
+    pub fn input_values(
+        &self,
+        stakeholder: usize,
+        term: usize,
+    ) -> impl Iterator<Item = InputValue<'_>> {
+        self.program
+            .info
+            .get(stakeholder)
+            .and_then(|i| i.terms.get(term))
+            .into_iter()
+            .flat_map(|t| t.inputs.iter())
+            .map(|i| InputValue {
+                name: &i.name,
+                kind: i.kind,
+                value: self.slots.get(s(i.slot)).copied().unwrap_or(f64::NAN),
+                ty: i.ty,
+            })
+    }
+
+    /// The stakeholder's timers and their values in seconds.
+    pub fn accumulators(&self, stakeholder: usize) -> impl Iterator<Item = (&str, f64)> {
+        let info = self.program.info.get(stakeholder);
+        let plan = self.program.plans.get(stakeholder);
+        info.into_iter()
+            .zip(plan)
+            .flat_map(|(i, p)| i.accumulators.iter().zip(&p.acc_slots))
+            .map(|(a, &slot)| {
+                (
+                    a.name.as_str(),
+                    self.slots.get(s(slot)).copied().unwrap_or(f64::NAN),
+                )
+            })
+    }
+
+    /// Steps taken since the evaluator was created or reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The time step the last step actually applied (0 if the given one was invalid).
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+}
+
+/// One input of a term at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputValue<'a> {
+    pub name: &'a str,
+    pub kind: InputKind,
+    /// SI units; bools are 0 or 1; NaN when a signal was not provided.
+    pub value: f64,
+    pub ty: ValueType,
+}
+
+impl InputValue<'_> {
+    /// The unit of a number (dimensionless for bools).
+    pub fn unit(&self) -> Unit {
+        match self.ty {
+            ValueType::Number(u) => u,
+            ValueType::Bool => Unit::DIMENSIONLESS,
+        }
+    }
+
+    /// "12 m", "11.8 s", "yes".
+    pub fn display(&self) -> String {
+        format_value(self.value, self.ty, None, None)
+    }
+}

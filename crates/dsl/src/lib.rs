@@ -1,0 +1,176 @@
+//! The stakeholder-reasons language: `.reasons` files declare stakeholders, their reason
+//! terms and how the terms combine into a score in [0, 1] (docs/dsl.md is the reference).
+//!
+//! One-way pipeline, parse once and evaluate many times:
+//!
+//! ```text
+//! Source --source::prescan--> chunks --parser (pest)--> ast --check--> ir
+//!        --interval (warnings)--> compile --> Program --evaluator()--> Evaluator::step
+//! ```
+//!
+//! `dsl` knows nothing of the simulator, planner or HTTP: it reads [`SignalFrame`]s filled by
+//! whoever drives it. pest types never leave `parser`.
+//!
+//! ```
+//! use reasonable_base::text::Source;
+//! use reasonable_dsl::{compile, SignalFrame, Vocabulary};
+//! let vocab = Vocabulary::standard();
+//! let src = Source::new("driver.reasons", r#"
+//!     stakeholder driver "the driver" {
+//!         param d_th = 12 m
+//!         param t_th = 10 s
+//!         param k4 = 0.2 /s
+//!         let following = behind_vru and vru_distance < d_th
+//!         timer t_behind while following
+//!         reason efficiency "time efficiency" =
+//!             if following then decay(t_behind, above: t_th, rate: k4) else 1
+//!         score = product(efficiency)
+//!     }"#);
+//! let compiled = compile(std::slice::from_ref(&src), &vocab);
+//! let program = compiled.program.expect("compiles");
+//! let mut ev = program.evaluator();
+//! let mut frame = SignalFrame::new(&vocab);
+//! frame.set_by_name(&vocab, "vru_distance", 9.7).unwrap();
+//! frame.set_by_name(&vocab, "behind_vru", 1.0).unwrap();
+//! assert_eq!(ev.step(&frame, 0.1).score(0), 1.0);
+//! ```
+
+mod ast;
+mod check;
+mod compile;
+mod diag;
+mod eval;
+mod interval;
+mod ir;
+mod ops;
+mod parser;
+mod source;
+mod units;
+mod vocab;
+
+pub use ast::AccumulatorKind;
+pub use check::DEFAULT_THRESHOLD;
+pub use eval::{
+    AccumulatorInfo, EvalError, Evaluation, Evaluator, InputInfo, InputKind, InputValue, ParamInfo,
+    Program, StakeholderInfo, TermInfo, UsedSignal,
+};
+pub use ir::CombinationRule;
+pub use source::{
+    MAX_NESTING, MAX_SOURCE_BYTES, RejectedSource, check_source_size, source_from_bytes,
+};
+pub use units::{Unit, format_number, format_quantity};
+pub use vocab::{SignalFrame, SignalId, SignalSpec, ValueType, Vocabulary, VocabularyError};
+
+use std::collections::HashMap;
+
+use reasonable_base::text::{Diagnostic, Source, line_col, render_all};
+
+use crate::diag::DiagSink;
+
+/// The result of [`compile`]: a program when there is no error, and every diagnostic.
+#[derive(Debug, Clone)]
+pub struct Compilation {
+    /// `Some` iff `diagnostics` holds no error (warnings allowed).
+    pub program: Option<Program>,
+    /// Sorted by source, then position.
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl Compilation {
+    pub fn has_errors(&self) -> bool {
+        self.diagnostics.iter().any(Diagnostic::is_error)
+    }
+
+    pub fn error_count(&self) -> usize {
+        self.diagnostics.iter().filter(|d| d.is_error()).count()
+    }
+
+    pub fn warning_count(&self) -> usize {
+        self.diagnostics.len() - self.error_count()
+    }
+
+    /// Every diagnostic, rendered against `sources`.
+    pub fn render(&self, sources: &[Source]) -> String {
+        render_all(&self.diagnostics, sources)
+    }
+}
+
+/// Compiles every source into one program. Stakeholder names are unique across all sources.
+/// Never panics on any input; all problems become diagnostics.
+pub fn compile(sources: &[Source], vocabulary: &Vocabulary) -> Compilation {
+    let mut diagnostics = Vec::new();
+    let mut checked = Vec::new();
+    // Name → "file:line:col" of its first declaration.
+    let mut seen: HashMap<String, String> = HashMap::new();
+    for (index, src) in sources.iter().enumerate() {
+        if let Some(d) = source::size_error(&src.name, src.text.len()) {
+            diagnostics.push(d);
+            continue;
+        }
+        let mut sink = DiagSink::new(&src.name, &src.text);
+        let file = parser::parse_file(&mut sink);
+        if !sink.has_errors() && file.stakeholders.is_empty() {
+            sink.error(
+                "E0005",
+                ast::Span::new(0, 0),
+                "the file declares no stakeholder",
+            )
+            .label("empty")
+            .hint(
+                "a file holds one or more blocks like\n\
+                 stakeholder driver \"the driver\" {\n    \
+                 reason efficiency \"time efficiency\" = 1\n    \
+                 score = product(efficiency)\n}",
+            );
+        }
+        for decl in &file.stakeholders {
+            let name = &decl.name.name;
+            let here = {
+                let (l, c) = line_col(&src.text, decl.name.span.start);
+                format!("{}:{l}:{c}", src.name)
+            };
+            let duplicate = match seen.get(name) {
+                Some(first) => {
+                    sink.error(
+                        "E0101",
+                        decl.name.span,
+                        format!("stakeholder `{name}` is declared twice"),
+                    )
+                    .label("second declaration")
+                    .hint(format!(
+                        "the first is at {first}; stakeholder names must be unique across all \
+                         files"
+                    ));
+                    true
+                }
+                None => {
+                    seen.insert(name.clone(), here);
+                    false
+                }
+            };
+            let ir = check::check_stakeholder(decl, index, vocabulary, &mut sink);
+            if let Some(ir) = ir
+                && !duplicate
+            {
+                interval::warn_ranges(&ir, vocabulary, &mut sink);
+                checked.push(ir);
+            }
+        }
+        let mut out = sink.out;
+        out.sort_by(|a, b| {
+            (a.span.start, a.severity, &a.code).cmp(&(b.span.start, b.severity, &b.code))
+        });
+        diagnostics.extend(out);
+    }
+    let has_errors = diagnostics.iter().any(Diagnostic::is_error);
+    let program = if has_errors {
+        None
+    } else {
+        let names: Vec<String> = sources.iter().map(|s| s.name.clone()).collect();
+        Some(compile::build(&checked, &names, vocabulary))
+    };
+    Compilation {
+        program,
+        diagnostics,
+    }
+}

@@ -1,0 +1,542 @@
+//! What a run records, as users read it: a [`StepView`] per control step (`steps.jsonl`, the
+//! SSE `step` event, `GET /v1/runs/{id}/steps`), a [`ReplanView`] per replan
+//! (`replans.jsonl`, the `replan` event, `GET /v1/runs/{id}/replans`) and the [`SummaryView`]
+//! (`summary.json`, the run's `summary`).
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use reasonable_control::MpcStatus;
+use reasonable_plan::PlanStatus;
+use reasonable_supervisor::Mode;
+use reasonable_supervisor::records::{
+    EndReason, Explanation, NamedValues, ReplanRecord, ReplanStatus, SolverStatus,
+    StakeholderScore, StepRecord, Summary,
+};
+use reasonable_supervisor::trigger::{Decision, HeldBack};
+
+/// `supervised` (scores below their thresholds trigger replans) or `baseline` (scores are
+/// recorded, never acted on: the paper's baseline controller).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeView {
+    Supervised,
+    Baseline,
+}
+
+impl From<Mode> for ModeView {
+    fn from(m: Mode) -> ModeView {
+        match m {
+            Mode::Supervised => ModeView::Supervised,
+            Mode::Baseline => ModeView::Baseline,
+        }
+    }
+}
+
+impl From<ModeView> for Mode {
+    fn from(m: ModeView) -> Mode {
+        match m {
+            ModeView::Supervised => Mode::Supervised,
+            ModeView::Baseline => Mode::Baseline,
+        }
+    }
+}
+
+/// A pose and speed (the ego's reference point: its rear axle).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct EgoView {
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Counter-clockwise from +x.
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
+/// The VRU's reference point (a cyclist's rear wheel).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct VruView {
+    pub x_m: f64,
+    pub y_m: f64,
+}
+
+/// The input applied from this step to the next.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct InputView {
+    pub accel_mps2: f64,
+    pub steer_rad: f64,
+}
+
+/// One stakeholder's evaluation at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ScoreView {
+    pub name: String,
+    /// In [0, 1].
+    pub score: f64,
+    pub threshold: f64,
+    /// Every reason term, in declaration order.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub terms: NamedValues,
+    /// Every accumulator (timer), s.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub accumulators: NamedValues,
+}
+
+impl From<&StakeholderScore> for ScoreView {
+    fn from(s: &StakeholderScore) -> ScoreView {
+        ScoreView {
+            name: s.name.clone(),
+            score: s.score,
+            threshold: s.threshold,
+            terms: s.terms.clone(),
+            accumulators: s.accumulators.clone(),
+        }
+    }
+}
+
+/// How the tracker's solve went: `idle` (no solve: the run's last step), `solved`,
+/// `almost_solved` (the QP's input is used), or a failure for which the fallback (brake,
+/// hold the steering) was applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverStatusView {
+    Idle,
+    Solved,
+    AlmostSolved,
+    MaxIterations,
+    MaxTime,
+    Infeasible,
+    Unbounded,
+    InsufficientProgress,
+    NumericalError,
+    InvalidReference,
+    InvalidState,
+    UpdateRejected,
+}
+
+impl SolverStatusView {
+    /// As written in `steps.csv`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolverStatusView::Idle => "idle",
+            SolverStatusView::Solved => "solved",
+            SolverStatusView::AlmostSolved => "almost_solved",
+            SolverStatusView::MaxIterations => "max_iterations",
+            SolverStatusView::MaxTime => "max_time",
+            SolverStatusView::Infeasible => "infeasible",
+            SolverStatusView::Unbounded => "unbounded",
+            SolverStatusView::InsufficientProgress => "insufficient_progress",
+            SolverStatusView::NumericalError => "numerical_error",
+            SolverStatusView::InvalidReference => "invalid_reference",
+            SolverStatusView::InvalidState => "invalid_state",
+            SolverStatusView::UpdateRejected => "update_rejected",
+        }
+    }
+}
+
+impl From<SolverStatus> for SolverStatusView {
+    fn from(s: SolverStatus) -> SolverStatusView {
+        match s {
+            SolverStatus::Idle => SolverStatusView::Idle,
+            SolverStatus::Mpc(m) => match m {
+                MpcStatus::Solved => SolverStatusView::Solved,
+                MpcStatus::AlmostSolved => SolverStatusView::AlmostSolved,
+                MpcStatus::MaxIterations => SolverStatusView::MaxIterations,
+                MpcStatus::MaxTime => SolverStatusView::MaxTime,
+                MpcStatus::Infeasible => SolverStatusView::Infeasible,
+                MpcStatus::Unbounded => SolverStatusView::Unbounded,
+                MpcStatus::InsufficientProgress => SolverStatusView::InsufficientProgress,
+                MpcStatus::NumericalError => SolverStatusView::NumericalError,
+                MpcStatus::InvalidReference => SolverStatusView::InvalidReference,
+                MpcStatus::InvalidState => SolverStatusView::InvalidState,
+                MpcStatus::UpdateRejected => SolverStatusView::UpdateRejected,
+            },
+        }
+    }
+}
+
+/// The tracker's solve at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct SolverView {
+    pub status: SolverStatusView,
+    pub iterations: u32,
+    /// The safe fallback (brake, hold the steering) was applied.
+    pub fallback: bool,
+}
+
+/// The reference the tracker followed.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ReferenceView {
+    /// 0 = the initial plan, n = the plan of replan n.
+    pub path: u32,
+    pub progress_m: f64,
+    pub lateral_error_m: f64,
+    pub stop_at_m: f64,
+    pub conflict_predicted: bool,
+}
+
+/// The trigger's decision at one step: `aligned` (every score at or above its threshold),
+/// `replan`, or `held:<why>` (a score is below its threshold but no replan is made:
+/// `held:disarmed`, already replanned for this misalignment; `held:too_soon`, inside the
+/// minimum interval; `held:max_replans`, the budget is used up; `held:supervision_off`, a
+/// baseline run; `held:run_ended`, the run ended at this step).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+pub enum DecisionView {
+    #[serde(rename = "aligned")]
+    Aligned,
+    #[serde(rename = "replan")]
+    Replan,
+    #[serde(rename = "held:disarmed")]
+    HeldDisarmed,
+    #[serde(rename = "held:too_soon")]
+    HeldTooSoon,
+    #[serde(rename = "held:max_replans")]
+    HeldMaxReplans,
+    #[serde(rename = "held:supervision_off")]
+    HeldSupervisionOff,
+    #[serde(rename = "held:run_ended")]
+    HeldRunEnded,
+}
+
+impl DecisionView {
+    /// As written in records: `aligned`, `replan`, or `held:<why>`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DecisionView::Aligned => "aligned",
+            DecisionView::Replan => "replan",
+            DecisionView::HeldDisarmed => "held:disarmed",
+            DecisionView::HeldTooSoon => "held:too_soon",
+            DecisionView::HeldMaxReplans => "held:max_replans",
+            DecisionView::HeldSupervisionOff => "held:supervision_off",
+            DecisionView::HeldRunEnded => "held:run_ended",
+        }
+    }
+}
+
+impl From<Decision> for DecisionView {
+    fn from(d: Decision) -> DecisionView {
+        match d {
+            Decision::Aligned => DecisionView::Aligned,
+            Decision::Replan => DecisionView::Replan,
+            Decision::Held { because } => match because {
+                HeldBack::Disarmed => DecisionView::HeldDisarmed,
+                HeldBack::TooSoon => DecisionView::HeldTooSoon,
+                HeldBack::MaxReplans => DecisionView::HeldMaxReplans,
+                HeldBack::SupervisionOff => DecisionView::HeldSupervisionOff,
+                HeldBack::RunEnded => DecisionView::HeldRunEnded,
+            },
+        }
+    }
+}
+
+/// One control step: the state at its start, every stakeholder's score and terms, the
+/// trigger's decision, and the input then applied.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct StepView {
+    pub step: u64,
+    pub t_s: f64,
+    pub ego: EgoView,
+    pub vru: VruView,
+    pub input: InputView,
+    /// The signals of the DSL vocabulary, with their units in the names' docs (docs/dsl.md).
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub signals: NamedValues,
+    pub stakeholders: Vec<ScoreView>,
+    #[schema(example = "aligned")]
+    pub decision: DecisionView,
+    pub solver: SolverView,
+    pub reference: ReferenceView,
+}
+
+impl From<&StepRecord> for StepView {
+    fn from(r: &StepRecord) -> StepView {
+        StepView {
+            step: r.step,
+            t_s: r.t_s,
+            ego: EgoView {
+                x_m: r.ego.x_m,
+                y_m: r.ego.y_m,
+                heading_rad: r.ego.heading_rad,
+                speed_mps: r.ego.speed_mps,
+            },
+            vru: VruView {
+                x_m: r.vru_x_m,
+                y_m: r.vru_y_m,
+            },
+            input: InputView {
+                accel_mps2: r.input.accel_mps2,
+                steer_rad: r.input.steer_rad,
+            },
+            signals: r.signals.clone(),
+            stakeholders: r.stakeholders.iter().map(ScoreView::from).collect(),
+            decision: r.decision.into(),
+            solver: SolverView {
+                status: r.solver.status.into(),
+                iterations: r.solver.iterations,
+                fallback: r.solver.fallback,
+            },
+            reference: ReferenceView {
+                path: r.reference.path,
+                progress_m: r.reference.progress_m,
+                lateral_error_m: r.reference.lateral_error_m,
+                stop_at_m: r.reference.stop_at_m,
+                conflict_predicted: r.reference.conflict_predicted,
+            },
+        }
+    }
+}
+
+/// A value a reason term read, with its unit.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct InputValueView {
+    pub name: String,
+    pub value: f64,
+    pub unit: String,
+}
+
+/// Another stakeholder below its threshold at the moment.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct BelowView {
+    pub stakeholder: String,
+    pub score: f64,
+    pub threshold: f64,
+}
+
+/// How a replan's search went: `found`, `no_path`, `budget_exhausted`, `start_blocked`, or
+/// `invalid_request` (the planner refused the request; `detail` says why).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ReplanStatusView {
+    Found,
+    NoPath,
+    BudgetExhausted,
+    StartBlocked,
+    InvalidRequest,
+}
+
+impl From<ReplanStatus> for ReplanStatusView {
+    fn from(s: ReplanStatus) -> ReplanStatusView {
+        match s {
+            ReplanStatus::InvalidRequest => ReplanStatusView::InvalidRequest,
+            ReplanStatus::Search(PlanStatus::Found) => ReplanStatusView::Found,
+            ReplanStatus::Search(PlanStatus::NoPath) => ReplanStatusView::NoPath,
+            ReplanStatus::Search(PlanStatus::BudgetExhausted) => ReplanStatusView::BudgetExhausted,
+            ReplanStatus::Search(PlanStatus::StartBlocked) => ReplanStatusView::StartBlocked,
+        }
+    }
+}
+
+/// What the planner was asked to change and what came of it.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct PlannerChangeView {
+    pub status: ReplanStatusView,
+    /// Why the planner refused the request (only with `invalid_request`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+    /// The traffic-rule weight w4 before and after (`null` = infinite: the oncoming lane
+    /// forbidden).
+    pub traffic_rule_weight_before: Option<f64>,
+    pub traffic_rule_weight_after: Option<f64>,
+    /// The VRU's predicted occupancy was made an obstacle.
+    pub vru_as_obstacle: bool,
+    pub nodes_expanded: u64,
+    /// The new path's cost terms, when one was found.
+    #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
+    pub cost: Option<NamedValues>,
+    /// The new path was adopted (else the old one is kept: the safe fallback).
+    pub adopted: bool,
+}
+
+/// Who and why: the stakeholder and reason term responsible for a misalignment, the values
+/// that drove it, and one plain-language sentence.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ExplanationView {
+    /// The stakeholder whose score fell below its threshold.
+    #[schema(example = "driver")]
+    pub stakeholder: String,
+    pub stakeholder_title: String,
+    /// The reason term responsible.
+    #[schema(example = "efficiency")]
+    pub term: String,
+    pub term_title: String,
+    pub score: f64,
+    pub threshold: f64,
+    pub term_value: f64,
+    /// The signals, accumulators, lets and parameters the term read.
+    pub inputs: Vec<InputValueView>,
+    /// Since when the score had been falling, s (`null`: it dropped at once).
+    pub falling_since_s: Option<f64>,
+    /// The other stakeholders below their thresholds then.
+    pub also_below: Vec<BelowView>,
+    /// Every stakeholder's score then.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub scores: NamedValues,
+    /// One plain-language sentence.
+    pub sentence: String,
+}
+
+impl From<&Explanation> for ExplanationView {
+    fn from(e: &Explanation) -> ExplanationView {
+        ExplanationView {
+            stakeholder: e.stakeholder.clone(),
+            stakeholder_title: e.stakeholder_title.clone(),
+            term: e.term.clone(),
+            term_title: e.term_title.clone(),
+            score: e.score,
+            threshold: e.threshold,
+            term_value: e.term_value,
+            inputs: e
+                .inputs
+                .iter()
+                .map(|i| InputValueView {
+                    name: i.name.clone(),
+                    value: i.value,
+                    unit: i.unit.clone(),
+                })
+                .collect(),
+            falling_since_s: e.falling_since_s,
+            also_below: e
+                .also_below
+                .iter()
+                .map(|b| BelowView {
+                    stakeholder: b.stakeholder.clone(),
+                    score: b.score,
+                    threshold: b.threshold,
+                })
+                .collect(),
+            scores: e.scores.clone(),
+            sentence: e.sentence.clone(),
+        }
+    }
+}
+
+/// Why the supervisor replanned: who, which reason, the numbers, and what changed.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ReplanView {
+    /// 1 for the run's first replan.
+    pub index: u32,
+    pub step: u64,
+    pub t_s: f64,
+    /// Who and why (its fields appear at the top level).
+    #[serde(flatten)]
+    pub reason: ExplanationView,
+    pub planner: PlannerChangeView,
+    /// The path followed before and after, sampled about every metre, `[x_m, y_m]`.
+    pub old_path: Vec<[f64; 2]>,
+    pub new_path: Vec<[f64; 2]>,
+}
+
+impl From<&ReplanRecord> for ReplanView {
+    fn from(r: &ReplanRecord) -> ReplanView {
+        ReplanView {
+            index: r.index,
+            step: r.step,
+            t_s: r.t_s,
+            reason: (&r.reason).into(),
+            planner: PlannerChangeView {
+                status: r.planner.status.into(),
+                detail: r.planner.detail.clone(),
+                traffic_rule_weight_before: r.planner.traffic_rule_weight_before,
+                traffic_rule_weight_after: r.planner.traffic_rule_weight_after,
+                vru_as_obstacle: r.planner.vru_as_obstacle,
+                nodes_expanded: r.planner.nodes_expanded,
+                cost: r.planner.cost.clone(),
+                adopted: r.planner.adopted,
+            },
+            old_path: r.old_path.clone(),
+            new_path: r.new_path.clone(),
+        }
+    }
+}
+
+/// A replan, briefly.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ReplanBriefView {
+    pub t_s: f64,
+    pub stakeholder: String,
+    pub term: String,
+    pub score: f64,
+    pub threshold: f64,
+}
+
+/// How a run ended: `goal` (in the goal region and stopped), `collision`, `time_limit`, or
+/// `cancelled` (stopped from outside).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReasonView {
+    Goal,
+    Collision,
+    TimeLimit,
+    Cancelled,
+}
+
+impl From<EndReason> for EndReasonView {
+    fn from(e: EndReason) -> EndReasonView {
+        match e {
+            EndReason::Goal => EndReasonView::Goal,
+            EndReason::Collision => EndReasonView::Collision,
+            EndReason::TimeLimit => EndReasonView::TimeLimit,
+            EndReason::Cancelled => EndReasonView::Cancelled,
+        }
+    }
+}
+
+/// A run's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct SummaryView {
+    pub scenario: String,
+    pub mode: ModeView,
+    #[schema(example = "goal")]
+    pub end: EndReasonView,
+    pub reached_goal: bool,
+    /// Simulated time at which the goal was reached, s.
+    pub time_to_goal_s: Option<f64>,
+    pub collision: bool,
+    /// Some body corner left the carriageway.
+    pub off_road: bool,
+    pub steps: u64,
+    pub simulated_s: f64,
+    pub replans: Vec<ReplanBriefView>,
+    /// Each stakeholder's lowest score.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub min_score: NamedValues,
+    /// Each stakeholder's score at the last step.
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub final_score: NamedValues,
+    /// How far the body went into the oncoming lane, m (0 = never).
+    pub max_oncoming_intrusion_m: f64,
+    pub min_distance_to_vru_m: f64,
+    /// Steps whose tracker solve failed and used the fallback.
+    pub mpc_fallbacks: u64,
+}
+
+impl From<&Summary> for SummaryView {
+    fn from(s: &Summary) -> SummaryView {
+        SummaryView {
+            scenario: s.scenario.clone(),
+            mode: s.mode.into(),
+            end: s.end.into(),
+            reached_goal: s.reached_goal,
+            time_to_goal_s: s.time_to_goal_s,
+            collision: s.collision,
+            off_road: s.off_road,
+            steps: s.steps,
+            simulated_s: s.simulated_s,
+            replans: s
+                .replans
+                .iter()
+                .map(|r| ReplanBriefView {
+                    t_s: r.t_s,
+                    stakeholder: r.stakeholder.clone(),
+                    term: r.term.clone(),
+                    score: r.score,
+                    threshold: r.threshold,
+                })
+                .collect(),
+            min_score: s.min_score.clone(),
+            final_score: s.final_score.clone(),
+            max_oncoming_intrusion_m: s.max_oncoming_intrusion_m,
+            min_distance_to_vru_m: s.min_distance_to_vru_m,
+            mpc_fallbacks: s.mpc_fallbacks,
+        }
+    }
+}

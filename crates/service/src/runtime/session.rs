@@ -1,0 +1,290 @@
+//! One run's thread: build the episode, store the run, step it with pacing and control,
+//! record and publish its events.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::sync::{Arc, mpsc};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{OwnedSemaphorePermit, broadcast, oneshot, watch};
+
+use super::{Control, Inner, LiveRun, Pace, RunSpec, StartError, now_ms};
+use crate::store::{Event, EventData, NewRun, Progress, RunEnd, RunId, RunStatus, StoreError};
+use reasonable_supervisor::episode::Episode;
+
+/// Removes the run from the live map and signals `done` when the thread ends, however it
+/// ends (a panic included), so that cancels and shutdowns never wait for a dead run.
+struct LiveGuard {
+    inner: Arc<Inner>,
+    id: RunId,
+    done: watch::Sender<bool>,
+}
+
+impl Drop for LiveGuard {
+    fn drop(&mut self) {
+        self.inner.live().remove(&self.id);
+        let _ = self.done.send(true);
+    }
+}
+
+pub(super) fn run(
+    inner: Arc<Inner>,
+    spec: RunSpec,
+    permit: OwnedSemaphorePermit,
+    reply: oneshot::Sender<Result<RunId, StartError>>,
+) {
+    // The slot is held until the thread ends.
+    let _permit = permit;
+    let RunSpec {
+        scenario,
+        scenario_file,
+        scenario_text,
+        stakeholder_sources,
+        default_stakeholders,
+        program,
+        mode,
+        pace,
+    } = spec;
+    let stakeholders: Vec<String> = program
+        .stakeholders()
+        .iter()
+        .map(|s| s.name.clone())
+        .collect();
+    let dt_s = scenario.time.dt_s;
+    let limit_s = scenario.time.limit_s;
+    let new_run = NewRun {
+        created_ms: now_ms(),
+        mode,
+        pace: pace.to_string(),
+        scenario_name: scenario.scenario.name.clone(),
+        scenario_file,
+        scenario_text,
+        default_stakeholders,
+        stakeholders,
+        sources: stakeholder_sources,
+        dt_s,
+    };
+    let mut episode = match Episode::new(scenario, Some(program), mode) {
+        Ok(e) => e,
+        Err(errors) => {
+            let _ = reply.send(Err(StartError::Invalid(errors)));
+            return;
+        }
+    };
+    let id = match inner.store.create_run(&new_run) {
+        Ok(id) => id,
+        Err(e) => {
+            let _ = reply.send(Err(StartError::Store(e)));
+            return;
+        }
+    };
+    let (events, _) = broadcast::channel(inner.settings.broadcast_capacity);
+    let (control_tx, control) = mpsc::channel();
+    let (done_tx, done_rx) = watch::channel(false);
+    let t_s_bits = Arc::new(AtomicU64::new(0.0f64.to_bits()));
+    inner.live().insert(
+        id,
+        LiveRun {
+            events: events.clone(),
+            control: control_tx,
+            done: done_rx,
+            pace,
+            limit_s,
+            t_s_bits: t_s_bits.clone(),
+        },
+    );
+    let _guard = LiveGuard {
+        inner: inner.clone(),
+        id,
+        done: done_tx,
+    };
+    // The client may have gone; the run is stored and goes on regardless.
+    let _ = reply.send(Ok(id));
+    tracing::info!(run = id, mode = mode.as_str(), %pace, "run started");
+
+    let zero = Progress {
+        last_seq: 0,
+        steps: 0,
+        replans: 0,
+        last_t_s: None,
+        now_ms: 0,
+    };
+    let mut recorder = Recorder {
+        inner: &inner,
+        id,
+        events,
+        pending: Vec::with_capacity(inner.settings.batch_events),
+        oldest_pending: None,
+        progress: zero,
+        stored: zero,
+    };
+    let end = step_until_end(&mut episode, &mut recorder, &control, pace, dt_s, &t_s_bits);
+    match end {
+        Ok(end) => tracing::info!(
+            run = id,
+            status = end.status.as_str(),
+            steps = recorder.progress.steps,
+            replans = recorder.progress.replans,
+            "run ended"
+        ),
+        Err(e) => {
+            tracing::error!(run = id, error = %e, "run failed: its records could not be stored");
+            recorder.fail(&e);
+        }
+    }
+}
+
+/// Steps the episode to its end (or a stop), recording every event.
+fn step_until_end(
+    episode: &mut Episode,
+    recorder: &mut Recorder<'_>,
+    control: &Receiver<Control>,
+    pace: Pace,
+    dt_s: f64,
+    t_s_bits: &AtomicU64,
+) -> Result<RunEnd, StoreError> {
+    let started = Instant::now();
+    let mut stop = None;
+    let mut steps_done: u64 = 0;
+    loop {
+        if stop.is_none() {
+            stop = match control.try_recv() {
+                Ok(Control::Stop { status, detail }) => Some((status, detail)),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => None,
+            };
+        }
+        if let Some((status, detail)) = stop.take() {
+            let end = RunEnd {
+                status,
+                summary: Some(episode.cancel()),
+                detail: Some(detail),
+            };
+            recorder.push(EventData::End(end.clone()));
+            recorder.flush()?;
+            return Ok(end);
+        }
+        let Some(outcome) = episode.step() else {
+            // Unreachable: the outcome that ends the episode returns below.
+            let end = RunEnd {
+                status: RunStatus::Finished,
+                summary: None,
+                detail: Some("the episode ended without a summary".to_owned()),
+            };
+            recorder.push(EventData::End(end.clone()));
+            recorder.flush()?;
+            return Ok(end);
+        };
+        steps_done += 1;
+        t_s_bits.store(outcome.record.t_s.to_bits(), Ordering::Relaxed);
+        recorder.push(EventData::Step(outcome.record));
+        if let Some(replan) = outcome.replan {
+            recorder.push(EventData::Replan(Box::new(replan)));
+        }
+        if let Some(summary) = outcome.end {
+            let end = RunEnd {
+                status: RunStatus::Finished,
+                summary: Some(summary),
+                detail: None,
+            };
+            recorder.push(EventData::End(end.clone()));
+            recorder.flush()?;
+            return Ok(end);
+        }
+        match pace {
+            Pace::Max => {
+                if recorder.due() {
+                    recorder.flush()?;
+                }
+            }
+            Pace::RealTime(factor) => {
+                // Live viewers see each step as it happens; the next one is due at an absolute
+                // time, so pacing does not drift.
+                recorder.flush()?;
+                let due = started + Duration::from_secs_f64(steps_done as f64 * dt_s / factor);
+                let wait = due.saturating_duration_since(Instant::now());
+                stop = match control.recv_timeout(wait) {
+                    Ok(Control::Stop { status, detail }) => Some((status, detail)),
+                    Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
+                };
+            }
+        }
+    }
+}
+
+/// Batches events, commits them, then publishes them (in that order: see the module docs).
+struct Recorder<'a> {
+    inner: &'a Inner,
+    id: RunId,
+    events: broadcast::Sender<Arc<Event>>,
+    pending: Vec<Event>,
+    oldest_pending: Option<Instant>,
+    progress: Progress,
+    /// The counters as last committed.
+    stored: Progress,
+}
+
+impl Recorder<'_> {
+    fn push(&mut self, data: EventData) {
+        self.progress.last_seq += 1;
+        match &data {
+            EventData::Step(r) => {
+                self.progress.steps += 1;
+                self.progress.last_t_s = Some(r.t_s);
+            }
+            EventData::Replan(_) => self.progress.replans += 1,
+            EventData::End(_) => {}
+        }
+        self.pending.push(Event {
+            seq: self.progress.last_seq,
+            data,
+        });
+        self.oldest_pending.get_or_insert_with(Instant::now);
+    }
+
+    fn due(&self) -> bool {
+        self.pending.len() >= self.inner.settings.batch_events
+            || self.oldest_pending.is_some_and(|t| {
+                t.elapsed() >= Duration::from_millis(self.inner.settings.batch_interval_ms)
+            })
+    }
+
+    fn flush(&mut self) -> Result<(), StoreError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        self.progress.now_ms = now_ms();
+        let batch: Vec<&Event> = self.pending.iter().collect();
+        self.inner.store.append(self.id, &batch, self.progress)?;
+        self.stored = self.progress;
+        for event in self.pending.drain(..) {
+            // No receiver is not an error: nobody is watching.
+            let _ = self.events.send(Arc::new(event));
+        }
+        self.oldest_pending = None;
+        Ok(())
+    }
+
+    /// After a failed write: try to close the run as `failed`, and tell live subscribers
+    /// (with an `end` event numbered after the last one they could have seen).
+    fn fail(&mut self, error: &StoreError) {
+        let first_unstored = self.stored.last_seq + 1;
+        self.pending.clear();
+        let end = Event {
+            seq: first_unstored,
+            data: EventData::End(RunEnd {
+                status: RunStatus::Failed,
+                summary: None,
+                detail: Some(format!("the run's records could not be stored: {error}")),
+            }),
+        };
+        let progress = Progress {
+            last_seq: first_unstored,
+            now_ms: now_ms(),
+            ..self.stored
+        };
+        if let Err(e) = self.inner.store.append(self.id, &[&end], progress) {
+            tracing::error!(run = self.id, error = %e, "could not mark the run failed");
+        }
+        let _ = self.events.send(Arc::new(end));
+    }
+}

@@ -1,0 +1,280 @@
+//! Endpoints that run nothing on the closed loop: checking stakeholder files, explaining a
+//! recorded step, scoring an external trajectory.
+
+// `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
+#![allow(unused_qualifications)]
+
+use axum::Json;
+use axum::extract::{FromRequest, Request, State};
+use serde::Deserialize;
+use utoipa::IntoParams;
+
+use super::AppState;
+use super::error::{ApiError, Problem};
+use super::extract::{ApiPath, ApiQuery, BodyKind, body_kind, form_parts, json_body};
+use super::wire::{CheckForm, CheckRequest, EvaluateRequest};
+use crate::store::{RunId, RunRow, RunStatus};
+use reasonable_base::settings::{SettingError, Validator};
+use reasonable_base::text::Source;
+use reasonable_dsl::{Vocabulary, compile};
+use reasonable_format::diagnostics::{CheckReport, CheckedFiles};
+use reasonable_format::explain::{EvaluationView, ExplainView};
+use reasonable_supervisor::Supervisor;
+use reasonable_supervisor::defaults;
+use reasonable_supervisor::offline::{TrajectoryPoint, evaluate_trajectory};
+use reasonable_supervisor::scenario::Scenario;
+use reasonable_supervisor::trigger::ReplanPolicy;
+
+/// Stakeholder files to check, however they were sent.
+#[derive(Debug, Default)]
+pub(super) struct CheckInput(CheckedFiles);
+
+impl FromRequest<AppState> for CheckInput {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        let mut files = CheckedFiles::default();
+        match body_kind(req.headers(), &[BodyKind::Json, BodyKind::Multipart])? {
+            BodyKind::Json => {
+                let body: CheckRequest = json_body(req, state).await?;
+                files.sources = body
+                    .stakeholders
+                    .into_iter()
+                    .map(|f| Source::new(f.name, f.text))
+                    .collect();
+            }
+            BodyKind::Multipart => {
+                for (i, part) in form_parts(req, state).await?.into_iter().enumerate() {
+                    if part.name != "stakeholders" {
+                        return Err(ApiError::invalid("unknown form field").with_errors(vec![
+                            SettingError::new(part.name, "unknown form field")
+                                .with_allowed("stakeholders"),
+                        ]));
+                    }
+                    let name = part
+                        .file_name
+                        .unwrap_or_else(|| format!("stakeholders[{i}]"));
+                    files.add_bytes(&name, &part.bytes);
+                }
+            }
+        }
+        if files.is_empty() {
+            return Err(
+                ApiError::invalid("no stakeholder file was sent").with_errors(vec![
+                    SettingError::new("stakeholders", "required: one or more stakeholder files"),
+                ]),
+            );
+        }
+        Ok(CheckInput(files))
+    }
+}
+
+impl CheckInput {
+    fn report(self) -> CheckReport {
+        let compiled = compile(&self.0.sources, &Vocabulary::standard());
+        CheckReport::new(&self.0, &compiled)
+    }
+}
+
+/// Check stakeholder files.
+///
+/// Compiles them as `reasonable check` does and reports every diagnostic (file, line,
+/// column, message, hint, and the rendering with a caret); runs nothing. A file with errors
+/// is a successful check with `ok: false`.
+#[utoipa::path(
+    post,
+    path = "/v1/stakeholders/check",
+    tag = "stakeholders",
+    request_body(content(
+        (CheckRequest = "application/json"),
+        (CheckForm = "multipart/form-data"),
+    )),
+    responses(
+        (status = 200, description = "The diagnostics, and the stakeholders found", body = CheckReport),
+        (status = 400, description = "The body is not JSON or not a multipart form", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Neither JSON nor multipart", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "No file, or an unknown field", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn check_stakeholders(
+    State(app): State<AppState>,
+    input: CheckInput,
+) -> Result<Json<CheckReport>, ApiError> {
+    Ok(Json(app.compute(move || input.report()).await?))
+}
+
+/// The time of `GET /v1/runs/{id}/explain`.
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct ExplainParams {
+    /// Simulated time, s: the recorded step nearest to it is explained.
+    pub t: f64,
+    /// How far ahead to project "if nothing changed", s (default 30).
+    pub horizon_s: Option<f64>,
+}
+
+/// Explain a run at a time: why it replanned, or why not.
+///
+/// Every stakeholder's state at the recorded step nearest to `t` (score, threshold, margin,
+/// terms, timers) and, when no replan happened then, why not: the stakeholder nearest its
+/// threshold, by how much, and when it would cross if nothing changed. Works for finished,
+/// running and earlier (stored) runs alike.
+#[utoipa::path(
+    get,
+    path = "/v1/runs/{id}/explain",
+    tag = "explanations",
+    params(("id" = u64, Path, description = "The run's id"), ExplainParams),
+    responses(
+        (status = 200, description = "The explanation", body = ExplainView),
+        (status = 400, description = "`t` is missing or not a number", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "`t` is outside the recorded run, or `horizon_s` out of range", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn explain_run(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+    ApiQuery(params): ApiQuery<ExplainParams>,
+) -> Result<Json<ExplainView>, ApiError> {
+    let row = app.run_row(id).await?;
+    let (t, horizon_s) = params.checked(&row, app.settings().explain_horizon_s)?;
+    let program = app.program(id).await?;
+    let (record, replans) = app
+        .db(move |s| Ok((s.step_nearest(id, t)?, s.replans(id)?)))
+        .await?;
+    let record = record.ok_or_else(|| ApiError::invalid(format!("run {id} has no step yet")))?;
+    let dt_s = row.dt_s;
+    let explained = app
+        .compute(move || {
+            // The decision is the recorded one; the supervisor's rule and reasons explain it.
+            Supervisor::new((*program).clone(), ReplanPolicy::default(), row.mode)
+                .explain_step(&record, dt_s, horizon_s)
+        })
+        .await?;
+    let replan = replans.iter().find(|r| r.step == explained.step);
+    Ok(Json(ExplainView::new(id, t, &explained, replan)))
+}
+
+impl ExplainParams {
+    /// `t` within the recorded run (half a step of slack) and the horizon in range.
+    fn checked(&self, row: &RunRow, default_horizon_s: f64) -> Result<(f64, f64), ApiError> {
+        let horizon_s = self.horizon_s.unwrap_or(default_horizon_s);
+        let mut v = Validator::new();
+        v.check_range("horizon_s", horizon_s, 0.1, 3600.0);
+        if let Err(errors) = v.finish() {
+            return Err(ApiError::invalid("`horizon_s` is out of range").with_errors(errors));
+        }
+        if !self.t.is_finite() {
+            return Err(ApiError::malformed(
+                "`t` must be a finite number of seconds",
+            ));
+        }
+        let last_s = row.last_t_s.unwrap_or(0.0);
+        let slack_s = row.dt_s / 2.0;
+        if row.steps == 0 || self.t < -slack_s || self.t > last_s + slack_s {
+            return Err(ApiError::invalid(format!(
+                "t = {} s is outside run {}: it has recorded 0 ..= {last_s} s{}",
+                self.t,
+                row.id,
+                if row.status == RunStatus::Running {
+                    " so far"
+                } else {
+                    ""
+                }
+            ))
+            .with_errors(vec![
+                SettingError::new("t", "outside the recorded run")
+                    .with_allowed(format!("0 ..= {last_s}")),
+            ]));
+        }
+        Ok((self.t, horizon_s))
+    }
+}
+
+/// A trajectory to score.
+#[derive(Debug)]
+pub(super) struct EvaluateInput(EvaluateRequest);
+
+impl FromRequest<AppState> for EvaluateInput {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        body_kind(req.headers(), &[BodyKind::Json])?;
+        Ok(EvaluateInput(json_body(req, state).await?))
+    }
+}
+
+impl EvaluateInput {
+    fn evaluate(self) -> Result<EvaluationView, ApiError> {
+        let request = self.0;
+        let mut notes = Vec::new();
+        let scenario_source = match request.scenario {
+            Some(text) => Source::new("scenario.toml", text),
+            None => {
+                notes.push(
+                    "no scenario was sent: the paper's road, vehicle and goal are used".into(),
+                );
+                Source::new(defaults::SCENARIO_NAME, defaults::SCENARIO_TOML)
+            }
+        };
+        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text)
+            .map_err(|d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)))?;
+        let sources: Vec<Source> = if request.stakeholders.is_empty() {
+            notes.push(
+                "no stakeholder file was sent: the paper's stakeholders are used \
+                 (policymaker, cyclist, driver)"
+                    .into(),
+            );
+            defaults::stakeholder_sources()
+        } else {
+            request
+                .stakeholders
+                .into_iter()
+                .map(|f| Source::new(f.name, f.text))
+                .collect()
+        };
+        let compiled = compile(&sources, &Vocabulary::standard());
+        let Some(program) = compiled.program else {
+            return Err(ApiError::invalid_stakeholders(
+                &compiled.diagnostics,
+                &sources,
+            ));
+        };
+        let points: Vec<TrajectoryPoint> = request
+            .trajectory
+            .iter()
+            .map(TrajectoryPoint::from)
+            .collect();
+        let evaluated = evaluate_trajectory(&program, &scenario, &points).map_err(|message| {
+            ApiError::invalid(format!("the trajectory is invalid: {message}"))
+        })?;
+        Ok(EvaluationView::new(&evaluated, notes))
+    }
+}
+
+/// Score a trajectory from any planner.
+///
+/// Given stakeholder files and the ego's and the VRU's states over time, every instant's
+/// signals, scores and terms, and where (and why) the supervisor would trigger a replan,
+/// with the same trigger policy as the closed loop. This is how to supervise your own
+/// planner. Without a scenario or stakeholder files, the paper's are used (see `notes`).
+#[utoipa::path(
+    post,
+    path = "/v1/evaluate",
+    tag = "evaluation",
+    request_body(content = EvaluateRequest, content_type = "application/json"),
+    responses(
+        (status = 200, description = "The evaluation", body = EvaluationView),
+        (status = 400, description = "The body is not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "An invalid scenario, stakeholder file or trajectory (with diagnostics)", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn evaluate(
+    State(app): State<AppState>,
+    input: EvaluateInput,
+) -> Result<Json<EvaluationView>, ApiError> {
+    Ok(Json(app.compute(move || input.evaluate()).await??))
+}

@@ -1,0 +1,298 @@
+//! The browser dashboard: `GET /` and its static assets under `/dashboard/`, embedded in the
+//! binary (no build step, nothing loaded from elsewhere, so it works offline), plus one
+//! helper the page needs and the JSON API does not offer: a run's scene geometry (road,
+//! bodies, goal) from its stored scenario, at `GET /dashboard/runs/{id}/scene`.
+//!
+//! None of this is part of the OpenAPI document: the page is a client of the JSON API
+//! (`/v1/...`) like any other, and the scene is shaped for drawing, not a stable contract.
+
+use axum::Json;
+use axum::Router;
+use axum::extract::State;
+use axum::http::{HeaderValue, Method, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use serde::Serialize;
+
+use super::AppState;
+use super::error::{self, ApiError};
+use super::extract::ApiPath;
+use crate::store::RunId;
+use reasonable_supervisor::scenario::Scenario;
+
+/// One embedded file of the page.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Asset {
+    /// The file name under `/dashboard/`.
+    pub name: &'static str,
+    pub content_type: &'static str,
+    pub body: &'static str,
+}
+
+const HTML: &str = "text/html; charset=utf-8";
+const JS: &str = "text/javascript; charset=utf-8";
+const CSS: &str = "text/css; charset=utf-8";
+const SVG: &str = "image/svg+xml";
+
+/// The page itself (served at `/`).
+pub(super) const INDEX: Asset = Asset {
+    name: "index.html",
+    content_type: HTML,
+    body: include_str!("dashboard/index.html"),
+};
+
+/// Everything served under `/dashboard/`: the page's ES modules, its style sheet and icon.
+pub(super) const ASSETS: &[Asset] = &[
+    Asset {
+        name: "app.js",
+        content_type: JS,
+        body: include_str!("dashboard/app.js"),
+    },
+    Asset {
+        name: "api.js",
+        content_type: JS,
+        body: include_str!("dashboard/api.js"),
+    },
+    Asset {
+        name: "chart.js",
+        content_type: JS,
+        body: include_str!("dashboard/chart.js"),
+    },
+    Asset {
+        name: "road.js",
+        content_type: JS,
+        body: include_str!("dashboard/road.js"),
+    },
+    Asset {
+        name: "views.js",
+        content_type: JS,
+        body: include_str!("dashboard/views.js"),
+    },
+    Asset {
+        name: "style.css",
+        content_type: CSS,
+        body: include_str!("dashboard/style.css"),
+    },
+    Asset {
+        name: "icon.svg",
+        content_type: SVG,
+        body: include_str!("dashboard/icon.svg"),
+    },
+];
+
+/// The browser may load the page's parts from this server only: a mechanical guarantee
+/// that the page works offline (no CDN, no inline script).
+const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; \
+     style-src 'self'; img-src 'self' data:; connect-src 'self'; base-uri 'none'; \
+     form-action 'self'; frame-ancestors 'none'";
+
+/// The dashboard's routes: `GET /`, `GET /dashboard/{file}`, `GET /dashboard/runs/{id}/scene`.
+pub(super) fn routes() -> Router<AppState> {
+    Router::new()
+        .route("/", get(index).fallback(get_only))
+        .route("/dashboard/{file}", get(asset).fallback(get_only))
+        .route("/dashboard/runs/{id}/scene", get(scene).fallback(get_only))
+}
+
+fn serve(asset: &Asset) -> Response {
+    let mut response = asset.body.into_response();
+    let headers = response.headers_mut();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(asset.content_type),
+    );
+    // The files change with the binary: revalidate rather than keep a stale page.
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    if asset.content_type == HTML {
+        headers.insert(
+            header::CONTENT_SECURITY_POLICY,
+            HeaderValue::from_static(CONTENT_SECURITY_POLICY),
+        );
+    }
+    response
+}
+
+async fn index() -> Response {
+    serve(&INDEX)
+}
+
+async fn asset(ApiPath(file): ApiPath<String>) -> Result<Response, ApiError> {
+    ASSETS
+        .iter()
+        .find(|a| a.name == file)
+        .map(serve)
+        .ok_or_else(|| {
+            ApiError::new(
+                error::NOT_FOUND,
+                format!("the dashboard has no file `{file}`"),
+            )
+        })
+}
+
+async fn get_only(method: Method) -> ApiError {
+    let mut err = ApiError::new(
+        error::METHOD_NOT_ALLOWED,
+        format!("the dashboard does not accept {method}; it accepts GET, HEAD"),
+    );
+    err.allow = Some("GET, HEAD".to_owned());
+    err
+}
+
+/// The road, m: a straight two-way road along +y (see `sim::road`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(super) struct SceneRoad {
+    pub centre_line_x_m: f64,
+    pub lane_width_m: f64,
+    pub lanes_each_way: u32,
+    pub start_y_m: f64,
+    pub length_m: f64,
+    pub pavement_width_m: f64,
+}
+
+/// A body box relative to its reference point, m.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(super) struct SceneBody {
+    pub width_m: f64,
+    pub length_m: f64,
+    /// How far the box's centre lies ahead of the reference point along the heading, m (the
+    /// ego's rear axle; the VRU's rear wheel, at the middle of its box's rear edge).
+    pub centre_ahead_m: f64,
+}
+
+/// The VRU: its box and its (constant) heading, which the step records do not repeat.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(super) struct SceneVru {
+    pub kind: String,
+    pub body: SceneBody,
+    pub heading_rad: f64,
+}
+
+/// The goal region: a box centred on the goal pose, aligned with its heading, m and rad.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(super) struct SceneGoal {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub width_m: f64,
+    pub length_m: f64,
+}
+
+/// What the page needs to draw a run's road, from the run's stored scenario.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(super) struct Scene {
+    pub run: u64,
+    pub scenario: String,
+    pub road: SceneRoad,
+    pub ego: SceneBody,
+    pub vru: SceneVru,
+    pub goal: SceneGoal,
+}
+
+impl Scene {
+    pub(super) fn new(run: RunId, s: &Scenario) -> Scene {
+        Scene {
+            run,
+            scenario: s.scenario.name.clone(),
+            road: SceneRoad {
+                centre_line_x_m: s.road.centre_line_x_m,
+                lane_width_m: s.road.lane_width_m,
+                lanes_each_way: s.road.lanes_each_way,
+                start_y_m: s.road.start_y_m,
+                length_m: s.road.length_m,
+                pavement_width_m: s.road.pavement_width_m,
+            },
+            ego: SceneBody {
+                width_m: s.ego.vehicle.width_m,
+                length_m: s.ego.vehicle.length_m,
+                centre_ahead_m: s.ego.vehicle.body_centre_ahead_of_rear_axle_m,
+            },
+            vru: SceneVru {
+                kind: s.vru.kind.clone(),
+                body: SceneBody {
+                    width_m: s.vru.width_m,
+                    length_m: s.vru.length_m,
+                    centre_ahead_m: s.vru.length_m / 2.0,
+                },
+                heading_rad: s.vru.heading_deg.to_radians(),
+            },
+            goal: SceneGoal {
+                x_m: s.goal.x_m,
+                y_m: s.goal.y_m,
+                heading_rad: s.goal.heading_deg.to_radians(),
+                width_m: s.goal.region_width_m,
+                length_m: s.goal.region_length_m,
+            },
+        }
+    }
+}
+
+async fn scene(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+) -> Result<Json<Scene>, ApiError> {
+    let sources = app
+        .db(move |s| s.sources(id))
+        .await?
+        .ok_or_else(|| ApiError::run_not_found(id))?;
+    // The scenario was validated when the run was created; failing now means the stored
+    // copy no longer parses (e.g. written by another version).
+    let scenario = app
+        .compute(move || Scenario::parse(&sources.scenario_file, &sources.scenario_text))
+        .await?
+        .map_err(|d| {
+            ApiError::internal(format!(
+                "the stored scenario of run {id} does not parse: {}",
+                d.first().map(|d| d.message.as_str()).unwrap_or("no detail")
+            ))
+        })?;
+    Ok(Json(Scene::new(id, &scenario)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn assets_load_nothing_from_elsewhere_and_every_import_is_served() {
+        let names: Vec<&str> = ASSETS.iter().map(|a| a.name).collect();
+        for a in ASSETS.iter().chain([&INDEX]) {
+            // The SVG namespace is a name, never fetched.
+            let body = a.body.replace("\"http://www.w3.org/2000/svg\"", "");
+            for needle in ["http://", "https://", "//cdn", "@import", "<script>"] {
+                assert!(!body.contains(needle), "{} refers to `{needle}`", a.name);
+            }
+            // Every module import and every `/dashboard/` reference names a served file.
+            for piece in a.body.split(['"', '\'']) {
+                let file = piece
+                    .strip_prefix("./")
+                    .or_else(|| piece.strip_prefix("/dashboard/"));
+                if let Some(file) = file.filter(|f| f.ends_with(".js") || f.ends_with(".css")) {
+                    assert!(names.contains(&file), "{} refers to `{piece}`", a.name);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_paper_scene_matches_the_scenario_defaults() {
+        let scenario = Scenario::parse("scenario.toml", "").expect("the empty scenario parses");
+        let scene = Scene::new(7, &scenario);
+        assert_eq!(scene.run, 7);
+        // The paper's road: one 4 m lane each way, 3 m pavements, y from -22 m to 22 m.
+        assert_eq!(scene.road.lane_width_m, 4.0);
+        assert_eq!(scene.road.lanes_each_way, 1);
+        assert_eq!((scene.road.start_y_m, scene.road.length_m), (-22.0, 44.0));
+        assert_eq!(scene.road.pavement_width_m, 3.0);
+        // The car 2.0 m x 3.5 m, its centre 1.43 m ahead of the rear axle; the cyclist
+        // 0.45 m x 1.64 m heading along +y (pi/2 within 1e-12 rad).
+        assert_eq!((scene.ego.width_m, scene.ego.length_m), (2.0, 3.5));
+        assert_eq!(scene.ego.centre_ahead_m, 1.43);
+        assert_eq!(scene.vru.body.centre_ahead_m, 0.82);
+        assert!((scene.vru.heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!((scene.goal.x_m, scene.goal.y_m), (2.0, 22.0));
+    }
+}

@@ -1,0 +1,283 @@
+//! The API's one error type and its mapping to HTTP: every failure is an
+//! `application/problem+json` document (RFC 9457) with a `type` from [`PROBLEMS`], and, where
+//! they apply, the DSL or scenario diagnostics (file, line, column, message, hint) or the
+//! invalid settings.
+
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::runtime::StartError;
+use crate::store::{RunId, StoreError};
+use reasonable_base::settings::SettingError;
+use reasonable_base::text::{Diagnostic, Source};
+
+use reasonable_format::diagnostics::{DiagnosticView, SettingErrorView};
+
+/// The media type of every error body.
+pub const PROBLEM_JSON: &str = "application/problem+json";
+
+/// One kind of problem. Its `type` URI is `/docs#problem-<slug>`: relative to the server, so
+/// it resolves to the problem's entry on the API reference page.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProblemType {
+    pub slug: &'static str,
+    pub status: StatusCode,
+    pub title: &'static str,
+    /// When it happens and what to do, for the reference page.
+    pub description: &'static str,
+}
+
+macro_rules! problems {
+    ($($name:ident = ($slug:literal, $status:ident, $title:literal, $description:literal);)*) => {
+        $(pub const $name: ProblemType = ProblemType {
+            slug: $slug,
+            status: StatusCode::$status,
+            title: $title,
+            description: $description,
+        };)*
+        /// Every problem type the API returns, for the reference page.
+        pub const PROBLEMS: &[ProblemType] = &[$($name),*];
+    };
+}
+
+problems! {
+    MALFORMED_REQUEST = ("malformed-request", BAD_REQUEST, "The request cannot be read",
+        "The body is not valid JSON (the detail gives its line and column), a multipart form \
+         cannot be parsed, a query parameter or header has the wrong form, or a required part \
+         is missing. Fix the request; retrying it unchanged fails again.");
+    NOT_FOUND = ("not-found", NOT_FOUND, "No such resource",
+        "No run has this id, the run has no replan of this number, or the path is not part \
+         of the API.");
+    METHOD_NOT_ALLOWED = ("method-not-allowed", METHOD_NOT_ALLOWED, "Method not allowed",
+        "The path exists but not with this method; the `Allow` header lists the methods it \
+         accepts.");
+    NOT_ACCEPTABLE = ("not-acceptable", NOT_ACCEPTABLE, "No acceptable representation",
+        "The `Accept` header names no media type this resource can produce (JSON, and CSV \
+         for steps).");
+    RUN_ENDED = ("run-ended", CONFLICT, "The run has already ended",
+        "A cancel of a run that is no longer running: there is nothing to stop. Its records \
+         are kept.");
+    PAYLOAD_TOO_LARGE = ("payload-too-large", PAYLOAD_TOO_LARGE, "The body is too large",
+        "The request body exceeds the server's limit (`--max-body-bytes`); the detail gives \
+         the limit. Stakeholder and scenario files are each limited to 1 MiB as well.");
+    UNSUPPORTED_MEDIA_TYPE = ("unsupported-media-type", UNSUPPORTED_MEDIA_TYPE,
+        "Unsupported content type",
+        "The `Content-Type` is not one this endpoint reads: `application/json`, or \
+         `multipart/form-data` where documented.");
+    INVALID_REQUEST = ("invalid-request", UNPROCESSABLE_ENTITY, "The request is invalid",
+        "The body was read but does not describe a valid request: a field is missing, \
+         unknown or out of range (see `errors`), or a time is outside the run.");
+    INVALID_SCENARIO = ("invalid-scenario", UNPROCESSABLE_ENTITY, "The scenario is invalid",
+        "The scenario file is not valid TOML, has an unknown key, or a value out of range; \
+         `diagnostics` locates each problem (file, line, column) with a hint.");
+    INVALID_STAKEHOLDERS = ("invalid-stakeholders", UNPROCESSABLE_ENTITY,
+        "The stakeholder files have errors",
+        "A stakeholder file does not compile; `diagnostics` lists every error and warning \
+         with its file, line, column and a hint, as `reasonable check` prints them.");
+    AT_CAPACITY = ("at-capacity", SERVICE_UNAVAILABLE, "Too many runs at once",
+        "As many runs are executing as the server allows (`--max-runs`); `Retry-After` says \
+         when a slot should be free.");
+    SHUTTING_DOWN = ("shutting-down", SERVICE_UNAVAILABLE, "The server is shutting down",
+        "The server is stopping and starts no new run; retry against its next instance.");
+    INTERNAL = ("internal", INTERNAL_SERVER_ERROR, "Internal error",
+        "The server failed (e.g. its database refused a write); the detail says how. The \
+         request may be retried.");
+}
+
+/// The error of every handler (boxed: it travels through many `Result`s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApiError(Box<ErrorParts>);
+
+/// What an [`ApiError`] says.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorParts {
+    pub problem: ProblemType,
+    pub detail: String,
+    pub diagnostics: Vec<DiagnosticView>,
+    pub errors: Vec<SettingError>,
+    pub retry_after_s: Option<u64>,
+    /// For 405: the methods the path accepts.
+    pub allow: Option<String>,
+}
+
+/// An RFC 9457 problem document.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Problem {
+    /// `/docs#problem-<slug>`: which kind of problem (documented on the reference page).
+    #[serde(rename = "type")]
+    pub type_uri: String,
+    /// The kind's summary, the same for every occurrence.
+    pub title: String,
+    /// The HTTP status code.
+    pub status: u16,
+    /// What went wrong in this case.
+    pub detail: String,
+    /// Located findings in the submitted scenario or stakeholder files.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub diagnostics: Vec<DiagnosticView>,
+    /// Invalid fields or settings, by dotted key.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<SettingErrorView>,
+}
+
+impl std::ops::Deref for ApiError {
+    type Target = ErrorParts;
+
+    fn deref(&self) -> &ErrorParts {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for ApiError {
+    fn deref_mut(&mut self) -> &mut ErrorParts {
+        &mut self.0
+    }
+}
+
+impl ApiError {
+    pub fn new(problem: ProblemType, detail: impl Into<String>) -> ApiError {
+        ApiError(Box::new(ErrorParts {
+            problem,
+            detail: detail.into(),
+            diagnostics: Vec::new(),
+            errors: Vec::new(),
+            retry_after_s: None,
+            allow: None,
+        }))
+    }
+
+    pub fn malformed(detail: impl Into<String>) -> ApiError {
+        ApiError::new(MALFORMED_REQUEST, detail)
+    }
+
+    pub fn invalid(detail: impl Into<String>) -> ApiError {
+        ApiError::new(INVALID_REQUEST, detail)
+    }
+
+    pub fn run_not_found(id: RunId) -> ApiError {
+        ApiError::new(NOT_FOUND, format!("no run has id {id}"))
+    }
+
+    /// With the diagnostics, each rendered against `sources` (the files it points into).
+    pub fn with_diagnostics(mut self, diagnostics: &[Diagnostic], sources: &[Source]) -> ApiError {
+        self.diagnostics = diagnostics
+            .iter()
+            .map(|d| DiagnosticView::rendered(d, sources))
+            .collect();
+        self
+    }
+
+    pub fn with_errors(mut self, errors: Vec<SettingError>) -> ApiError {
+        self.errors = errors;
+        self
+    }
+
+    /// 422 with the scenario's diagnostics.
+    pub fn invalid_scenario(diagnostics: &[Diagnostic], sources: &[Source]) -> ApiError {
+        let n = diagnostics.len();
+        ApiError::new(
+            INVALID_SCENARIO,
+            format!(
+                "the scenario has {n} error{}",
+                if n == 1 { "" } else { "s" }
+            ),
+        )
+        .with_diagnostics(diagnostics, sources)
+    }
+
+    /// 422 with every diagnostic of the stakeholder files (warnings included).
+    pub fn invalid_stakeholders(diagnostics: &[Diagnostic], sources: &[Source]) -> ApiError {
+        let n = diagnostics.iter().filter(|d| d.is_error()).count();
+        ApiError::new(
+            INVALID_STAKEHOLDERS,
+            format!(
+                "the stakeholder files have {n} error{}",
+                if n == 1 { "" } else { "s" }
+            ),
+        )
+        .with_diagnostics(diagnostics, sources)
+    }
+
+    pub fn too_large(limit_bytes: usize) -> ApiError {
+        ApiError::new(
+            PAYLOAD_TOO_LARGE,
+            format!("the request body exceeds the limit of {limit_bytes} bytes"),
+        )
+    }
+
+    pub fn internal(detail: impl std::fmt::Display) -> ApiError {
+        ApiError::new(INTERNAL, detail.to_string())
+    }
+
+    fn body(&self) -> Problem {
+        Problem {
+            type_uri: format!("/docs#problem-{}", self.problem.slug),
+            title: self.problem.title.to_owned(),
+            status: self.problem.status.as_u16(),
+            detail: self.detail.clone(),
+            diagnostics: self.diagnostics.clone(),
+            errors: self.errors.iter().map(SettingErrorView::from).collect(),
+        }
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> ApiError {
+        tracing::error!(error = %e, "store error");
+        ApiError::internal(e)
+    }
+}
+
+impl From<StartError> for ApiError {
+    fn from(e: StartError) -> ApiError {
+        match e {
+            StartError::AtCapacity { retry_after_s, .. } => {
+                let mut err = ApiError::new(AT_CAPACITY, e.to_string());
+                err.retry_after_s = Some(retry_after_s);
+                err
+            }
+            StartError::ShuttingDown => {
+                let mut err = ApiError::new(SHUTTING_DOWN, e.to_string());
+                err.retry_after_s = Some(5);
+                err
+            }
+            StartError::Invalid(errors) => {
+                ApiError::new(INVALID_SCENARIO, "the scenario's settings are invalid")
+                    .with_errors(errors)
+            }
+            StartError::TooLong { .. } => ApiError::new(INVALID_SCENARIO, e.to_string())
+                .with_errors(vec![
+                    SettingError::new("time.limit_s", e.to_string())
+                        .with_allowed("a shorter time limit or a longer time step"),
+                ]),
+            StartError::Store(s) => s.into(),
+            StartError::Internal(_) => ApiError::internal(e),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = self.problem.status;
+        if status.is_server_error() {
+            tracing::warn!(status = status.as_u16(), detail = %self.detail, "request failed");
+        }
+        let body = serde_json::to_vec(&self.body()).unwrap_or_default();
+        let mut response = (status, body).into_response();
+        let headers = response.headers_mut();
+        headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+        if let Some(s) = self.retry_after_s {
+            headers.insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        if let Some(allow) = self
+            .allow
+            .as_deref()
+            .and_then(|a| HeaderValue::from_str(a).ok())
+        {
+            headers.insert(header::ALLOW, allow);
+        }
+        response
+    }
+}

@@ -1,0 +1,342 @@
+//! The HTTP service: the only layer that knows HTTP, SSE, OpenAPI and the JSON wire types.
+//!
+//! - [`router`] builds the whole app as a value (tests may drive it with `oneshot`); the
+//!   routes and the OpenAPI document come from the same `#[utoipa::path]` handlers, so they
+//!   cannot drift ([`openapi`]).
+//! - Handlers are short: read the request ([`extract`]), call the runtime or the store, map
+//!   the result to a wire type ([`wire`]). Every failure is an [`ApiError`], turned into
+//!   `application/problem+json` in one place ([`error`]).
+//! - Blocking work (the store, compiling, scoring) runs on the blocking pool, runs on their
+//!   own threads (the runtime): async workers only move bytes.
+
+mod analysis;
+mod dashboard;
+mod docs;
+pub mod error;
+mod events;
+pub mod extract;
+mod runs;
+pub mod wire;
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{Method, Uri};
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+pub use error::{ApiError, PROBLEMS, Problem, ProblemType};
+
+use crate::runtime::Runtime;
+use crate::store::{RunId, RunRow, Store, StoreError};
+use reasonable_base::settings::{SettingError, Validator};
+use reasonable_dsl::{Program, Vocabulary, compile};
+
+/// The service's settings (the runtime has its own: [`crate::runtime::RuntimeSettings`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerSettings {
+    /// Largest accepted request body, bytes (413 beyond). Default 8 MiB.
+    pub max_body_bytes: usize,
+    /// How long `DELETE /v1/runs/{id}` waits for the run to stop, ms. Default 5000.
+    pub cancel_wait_ms: u64,
+    /// Interval of SSE keep-alive comments, s. Default 15.
+    pub sse_keep_alive_s: u64,
+    /// Largest page of `GET /v1/runs`. Default 100.
+    pub max_page: u32,
+    /// How far ahead `explain` projects a stakeholder's score by default, s. Default 30.
+    pub explain_horizon_s: f64,
+}
+
+impl Default for ServerSettings {
+    fn default() -> Self {
+        Self {
+            max_body_bytes: 8 << 20,
+            cancel_wait_ms: 5000,
+            sse_keep_alive_s: 15,
+            max_page: 100,
+            explain_horizon_s: 30.0,
+        }
+    }
+}
+
+impl ServerSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_count("max_body_bytes", self.max_body_bytes, 1024, 1 << 30);
+        v.check_count(
+            "cancel_wait_ms",
+            usize::try_from(self.cancel_wait_ms).unwrap_or(usize::MAX),
+            0,
+            600_000,
+        );
+        v.check_count(
+            "sse_keep_alive_s",
+            usize::try_from(self.sse_keep_alive_s).unwrap_or(usize::MAX),
+            1,
+            3600,
+        );
+        v.check_count("max_page", self.max_page as usize, 1, 10_000);
+        v.check_range("explain_horizon_s", self.explain_horizon_s, 0.1, 3600.0);
+        v.finish()
+    }
+}
+
+#[derive(Debug)]
+struct Inner {
+    runtime: Runtime,
+    settings: ServerSettings,
+    shutdown: watch::Sender<bool>,
+    /// Compiled stakeholders of recently explained runs.
+    programs: Mutex<HashMap<RunId, Arc<Program>>>,
+}
+
+/// Programs kept for `explain`; the cache is emptied when full (compiling takes a few ms).
+const PROGRAM_CACHE: usize = 64;
+
+/// What every handler shares. Cheap to clone.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    inner: Arc<Inner>,
+}
+
+impl AppState {
+    pub fn new(runtime: Runtime, settings: ServerSettings) -> Result<AppState, Vec<SettingError>> {
+        settings.validate()?;
+        let (shutdown, _) = watch::channel(false);
+        Ok(AppState {
+            inner: Arc::new(Inner {
+                runtime,
+                settings,
+                shutdown,
+                programs: Mutex::new(HashMap::new()),
+            }),
+        })
+    }
+
+    pub fn runtime(&self) -> &Runtime {
+        &self.inner.runtime
+    }
+
+    pub fn settings(&self) -> &ServerSettings {
+        &self.inner.settings
+    }
+
+    fn store(&self) -> Arc<Store> {
+        self.inner.runtime.store().clone()
+    }
+
+    /// Runs a store call on the blocking pool.
+    async fn db<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Store) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let store = self.store();
+        tokio::task::spawn_blocking(move || f(&store))
+            .await
+            .map_err(|e| ApiError::internal(format!("store task failed: {e}")))?
+            .map_err(ApiError::from)
+    }
+
+    /// Runs CPU-bound work (compiling, scoring) on the blocking pool.
+    async fn compute<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        tokio::task::spawn_blocking(f)
+            .await
+            .map_err(|e| ApiError::internal(format!("task failed: {e}")))
+    }
+
+    /// The run, or 404.
+    async fn run_row(&self, id: RunId) -> Result<RunRow, ApiError> {
+        self.db(move |s| s.run(id))
+            .await?
+            .ok_or_else(|| ApiError::run_not_found(id))
+    }
+
+    /// The run's compiled stakeholders (from the files stored with it).
+    async fn program(&self, id: RunId) -> Result<Arc<Program>, ApiError> {
+        if let Some(p) = self.programs().get(&id) {
+            return Ok(p.clone());
+        }
+        let sources = self
+            .db(move |s| s.sources(id))
+            .await?
+            .ok_or_else(|| ApiError::run_not_found(id))?;
+        let compiled = self
+            .compute(move || compile(&sources.stakeholders, &Vocabulary::standard()).program)
+            .await?;
+        let program = Arc::new(compiled.ok_or_else(|| {
+            ApiError::internal(format!(
+                "the stored stakeholder files of run {id} do not compile"
+            ))
+        })?);
+        let mut cache = self.programs();
+        if cache.len() >= PROGRAM_CACHE {
+            cache.clear();
+        }
+        cache.insert(id, program.clone());
+        Ok(program)
+    }
+
+    fn programs(&self) -> MutexGuard<'_, HashMap<RunId, Arc<Program>>> {
+        self.inner
+            .programs
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Resolves (to `true`) once the server is shutting down: long-lived streams end.
+    fn shutdown_signal(&self) -> watch::Receiver<bool> {
+        self.inner.shutdown.subscribe()
+    }
+
+    /// Stops the runs (as `interrupted`) and ends every event stream.
+    pub async fn shut_down(&self, grace: std::time::Duration) {
+        self.inner.runtime.shutdown(grace).await;
+        let _ = self.inner.shutdown.send(true);
+    }
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "reasonable",
+        description = "Human reasons-based supervision of an automated vehicle, as a service: \
+            start closed-loop runs from a scenario plus stakeholder files, stream every \
+            stakeholder's score over SSE, ask why the vehicle replanned (or why not), check \
+            stakeholder files, and score trajectories from your own planner.\n\n\
+            Errors are `application/problem+json` (RFC 9457); their `type` links to the \
+            problem's entry on `/docs`. Numbers are SI, with the unit in the field name.",
+        license(name = "MIT OR Apache-2.0"),
+    ),
+    tags(
+        (name = "runs", description = "Closed-loop runs: create, follow, cancel, read back."),
+        (name = "explanations", description = "Why a run replanned, and why it did not."),
+        (name = "stakeholders", description = "The stakeholder DSL."),
+        (name = "evaluation", description = "Scoring trajectories from any planner."),
+        (name = "service", description = "Health and documentation."),
+    )
+)]
+struct ApiDoc;
+
+/// The documented routes, with their OpenAPI operations.
+fn api_routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(runs::create_run, runs::list_runs))
+        .routes(routes!(runs::get_run, runs::cancel_run))
+        .routes(routes!(runs::run_steps))
+        .routes(routes!(events::run_events))
+        .routes(routes!(runs::run_replans))
+        .routes(routes!(runs::run_replan))
+        .routes(routes!(analysis::explain_run))
+        .routes(routes!(analysis::check_stakeholders))
+        .routes(routes!(analysis::evaluate))
+        .routes(routes!(docs::healthz))
+        .routes(routes!(docs::openapi_json))
+        .routes(routes!(docs::docs_page))
+}
+
+/// The OpenAPI document of the API (what `GET /openapi.json` serves).
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    api_routes().into_openapi()
+}
+
+/// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
+pub fn openapi_json() -> String {
+    let mut text = openapi()
+        .to_pretty_json()
+        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    text.push('\n');
+    text
+}
+
+/// The whole app: the JSON API and the dashboard page (`GET /`).
+pub fn router(state: AppState) -> Router {
+    let limit = state.settings().max_body_bytes;
+    let (router, _) = api_routes().split_for_parts();
+    router
+        .merge(dashboard::routes())
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn not_found(uri: Uri) -> ApiError {
+    ApiError::new(
+        error::NOT_FOUND,
+        format!("`{}` is not part of the API", uri.path()),
+    )
+}
+
+async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
+    let allow = allowed_methods(uri.path());
+    let mut err = ApiError::new(
+        error::METHOD_NOT_ALLOWED,
+        format!(
+            "`{}` does not accept {method}; it accepts {allow}",
+            uri.path()
+        ),
+    );
+    err.allow = Some(allow);
+    err
+}
+
+/// The methods the documented path matching `path` accepts (from the OpenAPI document).
+fn allowed_methods(path: &str) -> String {
+    let spec = openapi();
+    let segments: Vec<&str> = path.trim_matches('/').split('/').collect();
+    for (template, item) in &spec.paths.paths {
+        let t: Vec<&str> = template.trim_matches('/').split('/').collect();
+        let matches = t.len() == segments.len()
+            && t.iter()
+                .zip(&segments)
+                .all(|(a, b)| a.starts_with('{') || a == b);
+        if matches {
+            let mut methods = Vec::new();
+            for (name, op) in [
+                ("GET", &item.get),
+                ("POST", &item.post),
+                ("PUT", &item.put),
+                ("DELETE", &item.delete),
+                ("PATCH", &item.patch),
+            ] {
+                if op.is_some() {
+                    methods.push(name);
+                }
+            }
+            return methods.join(", ");
+        }
+    }
+    String::new()
+}
+
+/// Serves `state` on `listener` until `shutdown` resolves; then stops the runs (recorded as
+/// `interrupted`, waiting up to `grace`), ends the event streams and drains the connections.
+pub async fn serve(
+    listener: TcpListener,
+    state: AppState,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    grace: std::time::Duration,
+) -> std::io::Result<()> {
+    let app = router(state.clone());
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            tracing::info!("shutting down: stopping the runs");
+            state.shut_down(grace).await;
+        })
+        .await
+}
+
+#[cfg(test)]
+mod tests;

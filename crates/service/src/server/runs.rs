@@ -1,0 +1,483 @@
+//! `/v1/runs`: create, list, get, cancel; steps and replans.
+
+// `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
+#![allow(unused_qualifications)]
+
+use std::time::Duration;
+
+use axum::Json;
+use axum::extract::{FromRequest, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use utoipa::IntoParams;
+
+use super::AppState;
+use super::error::{ApiError, NOT_FOUND, Problem, RUN_ENDED};
+use super::extract::{
+    ApiPath, ApiQuery, BodyKind, FormPart, Representation, body_kind, form_parts, json_body,
+    negotiate,
+};
+use super::wire::{
+    CreateRunForm, CreateRunRequest, PaceWire, RunCreated, RunPage, RunView, StepPage,
+};
+use crate::runtime::{CancelOutcome, Pace, RunSpec};
+use crate::store::{RunId, RunQuery, RunRow, RunStatus};
+use reasonable_base::settings::SettingError;
+use reasonable_base::text::{Diagnostic, Source};
+use reasonable_dsl::{Vocabulary, compile, source_from_bytes};
+use reasonable_format::diagnostics::{CheckedFiles, DiagnosticView};
+use reasonable_format::records::{ReplanView, StepView};
+use reasonable_format::table::steps_csv;
+use reasonable_supervisor::Mode;
+use reasonable_supervisor::defaults;
+use reasonable_supervisor::scenario::Scenario;
+
+/// The name a scenario sent as JSON text goes by in diagnostics.
+const JSON_SCENARIO_NAME: &str = "scenario.toml";
+
+/// A run request, however it was sent, before it is checked.
+#[derive(Debug, Default)]
+pub(super) struct RunInput {
+    pub scenario: Option<Source>,
+    /// The stakeholder files (those refused as not text, with their diagnostics).
+    pub stakeholders: CheckedFiles,
+    pub mode: Option<Mode>,
+    pub pace: Option<Pace>,
+    /// Fields with bad values.
+    pub errors: Vec<SettingError>,
+}
+
+impl FromRequest<AppState> for RunInput {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        match body_kind(req.headers(), &[BodyKind::Json, BodyKind::Multipart])? {
+            BodyKind::Json => {
+                let body: CreateRunRequest = json_body(req, state).await?;
+                Ok(RunInput::from_json(body))
+            }
+            BodyKind::Multipart => RunInput::from_form(form_parts(req, state).await?),
+        }
+    }
+}
+
+impl RunInput {
+    fn from_json(body: CreateRunRequest) -> RunInput {
+        let mut input = RunInput {
+            scenario: Some(Source::new(JSON_SCENARIO_NAME, body.scenario)),
+            stakeholders: CheckedFiles {
+                sources: body
+                    .stakeholders
+                    .into_iter()
+                    .map(|f| Source::new(f.name, f.text))
+                    .collect(),
+                ..CheckedFiles::default()
+            },
+            mode: body.mode.map(Mode::from),
+            ..RunInput::default()
+        };
+        match body.pace {
+            None => {}
+            Some(PaceWire::Factor(f)) => match Pace::real_time(f) {
+                Ok(p) => input.pace = Some(p),
+                Err(e) => input.errors.push(e),
+            },
+            Some(PaceWire::Word(w)) => match Pace::parse(&w) {
+                Ok(p) => input.pace = Some(p),
+                Err(e) => input.errors.push(e),
+            },
+        }
+        input
+    }
+
+    fn from_form(parts: Vec<FormPart>) -> Result<RunInput, ApiError> {
+        let mut input = RunInput::default();
+        for (i, part) in parts.iter().enumerate() {
+            match part.name.as_str() {
+                "scenario" => {
+                    if input.scenario.is_some() {
+                        input
+                            .errors
+                            .push(SettingError::new("scenario", "sent more than once"));
+                        continue;
+                    }
+                    let name = part.file_name.as_deref().unwrap_or(JSON_SCENARIO_NAME);
+                    match source_from_bytes(name, &part.bytes) {
+                        Ok(s) => input.scenario = Some(s),
+                        Err(rejected) => {
+                            return Err(ApiError::invalid_scenario(
+                                &[rejected.diagnostic],
+                                &[rejected.lossy],
+                            ));
+                        }
+                    }
+                }
+                "stakeholders" => {
+                    let default_name = format!("stakeholders[{i}]");
+                    let name = part.file_name.as_deref().unwrap_or(&default_name);
+                    input.stakeholders.add_bytes(name, &part.bytes);
+                }
+                "mode" => match part.text()? {
+                    "supervised" => input.mode = Some(Mode::Supervised),
+                    "baseline" => input.mode = Some(Mode::Baseline),
+                    other => input.errors.push(
+                        SettingError::new("mode", format!("`{other}` is not a mode"))
+                            .with_allowed("supervised, baseline"),
+                    ),
+                },
+                "pace" => match Pace::parse(part.text()?) {
+                    Ok(p) => input.pace = Some(p),
+                    Err(e) => input.errors.push(e),
+                },
+                other => input.errors.push(
+                    SettingError::new(other, "unknown form field")
+                        .with_allowed("scenario, stakeholders, mode, pace"),
+                ),
+            }
+        }
+        Ok(input)
+    }
+
+    /// Parses the scenario and compiles the stakeholders (the paper's when none were sent):
+    /// every problem becomes a 4xx with its diagnostics. Returns the spec and the warnings.
+    pub(super) fn into_spec(self) -> Result<(RunSpec, Vec<DiagnosticView>), ApiError> {
+        if !self.errors.is_empty() {
+            return Err(
+                ApiError::invalid("some fields have invalid values").with_errors(self.errors)
+            );
+        }
+        let Some(scenario_source) = self.scenario else {
+            return Err(
+                ApiError::invalid("the scenario is missing").with_errors(vec![SettingError::new(
+                    "scenario",
+                    "required: the scenario file (TOML)",
+                )]),
+            );
+        };
+        let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text)
+            .map_err(|d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)))?;
+        let default_stakeholders = self.stakeholders.is_empty();
+        let mut files = self.stakeholders;
+        if default_stakeholders {
+            files.sources = defaults::stakeholder_sources();
+        }
+        let compiled = compile(&files.sources, &Vocabulary::standard());
+        let all_sources = files.all_sources();
+        let diagnostics: Vec<Diagnostic> = files.diagnostics(&compiled).cloned().collect();
+        let program = match compiled.program {
+            Some(p) if files.is_ok(&compiled) => p,
+            _ => return Err(ApiError::invalid_stakeholders(&diagnostics, &all_sources)),
+        };
+        let warnings = diagnostics
+            .iter()
+            .map(|d| DiagnosticView::rendered(d, &all_sources))
+            .collect();
+        let sources = files.sources;
+        let mode = self.mode.unwrap_or(if scenario.supervision.enabled {
+            Mode::Supervised
+        } else {
+            Mode::Baseline
+        });
+        let spec = RunSpec {
+            scenario,
+            scenario_file: scenario_source.name,
+            scenario_text: scenario_source.text,
+            stakeholder_sources: sources,
+            default_stakeholders,
+            program,
+            mode,
+            pace: self.pace.unwrap_or(Pace::Max),
+        };
+        Ok((spec, warnings))
+    }
+}
+
+/// Start a run.
+///
+/// The scenario plus stakeholder files, as JSON or as a multipart form
+/// (`curl -F scenario=@scenario.toml -F stakeholders=@driver.reasons`). Without stakeholder
+/// files the paper's three are used (`stakeholder_files: embedded`, and a note). The run
+/// executes in the background; follow it with `GET /v1/runs/{id}/events`.
+#[utoipa::path(
+    post,
+    path = "/v1/runs",
+    tag = "runs",
+    request_body(content(
+        (CreateRunRequest = "application/json"),
+        (CreateRunForm = "multipart/form-data"),
+    )),
+    responses(
+        (status = 201, description = "The run was started", body = RunCreated,
+            headers(("Location" = String, description = "The run's URL"))),
+        (status = 400, description = "The body is not JSON or not a multipart form", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Neither JSON nor multipart", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A field, the scenario or a stakeholder file is invalid (with diagnostics)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "At capacity or shutting down; see Retry-After", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds until a slot should be free"))),
+    )
+)]
+pub(super) async fn create_run(
+    State(app): State<AppState>,
+    input: RunInput,
+) -> Result<Response, ApiError> {
+    let (spec, warnings) = input.into_spec()?;
+    let id = app.runtime().start(spec).await?;
+    let row = app
+        .db(move |s| s.run(id))
+        .await?
+        .ok_or_else(|| ApiError::run_not_found(id))?;
+    let body = RunCreated {
+        run: RunView::from(&row),
+        warnings,
+    };
+    let location = body.run.links.self_.clone();
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        Json(body),
+    )
+        .into_response())
+}
+
+/// Paging of `GET /v1/runs`.
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct ListParams {
+    /// Runs per page, 1 ..= 100 (default 20).
+    pub limit: Option<u32>,
+    /// Only runs older than this id: the cursor from the previous page's `next`.
+    pub before: Option<u64>,
+    /// Only runs with this status.
+    pub status: Option<String>,
+}
+
+/// List runs, newest first.
+#[utoipa::path(
+    get,
+    path = "/v1/runs",
+    tag = "runs",
+    params(ListParams),
+    responses(
+        (status = 200, description = "A page of runs", body = RunPage),
+        (status = 400, description = "A bad parameter", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn list_runs(
+    State(app): State<AppState>,
+    ApiQuery(params): ApiQuery<ListParams>,
+) -> Result<Json<RunPage>, ApiError> {
+    let query = params.query(app.settings().max_page)?;
+    let rows = app.db(move |s| s.runs(query)).await?;
+    Ok(Json(RunPage::new(&rows, query)))
+}
+
+impl ListParams {
+    fn query(&self, max_page: u32) -> Result<RunQuery, ApiError> {
+        let limit = self.limit.unwrap_or(20);
+        if limit == 0 || limit > max_page {
+            return Err(ApiError::malformed(format!(
+                "`limit` must be 1 ..= {max_page}"
+            )));
+        }
+        let status = match self.status.as_deref() {
+            None => None,
+            Some(s) => Some(RunStatus::parse(s).ok_or_else(|| {
+                ApiError::malformed(format!(
+                    "`status` must be one of running, finished, cancelled, interrupted, \
+                     failed, not `{s}`"
+                ))
+            })?),
+        };
+        Ok(RunQuery {
+            before: self.before,
+            limit,
+            status,
+        })
+    }
+}
+
+impl RunPage {
+    /// The page, and the link to the next one when this one is full.
+    fn new(rows: &[RunRow], query: RunQuery) -> RunPage {
+        let next = (rows.len() == query.limit as usize).then(|| {
+            let last = rows.last().map_or(0, |r| r.id);
+            let status = query
+                .status
+                .map(|s| format!("&status={}", s.as_str()))
+                .unwrap_or_default();
+            format!("/v1/runs?limit={}&before={last}{status}", query.limit)
+        });
+        RunPage {
+            runs: rows.iter().map(RunView::from).collect(),
+            next,
+        }
+    }
+}
+
+/// A run: status, progress and, once ended, its summary.
+#[utoipa::path(
+    get,
+    path = "/v1/runs/{id}",
+    tag = "runs",
+    params(("id" = u64, Path, description = "The run's id")),
+    responses(
+        (status = 200, description = "The run", body = RunView),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn get_run(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+) -> Result<Json<RunView>, ApiError> {
+    Ok(Json(RunView::from(&app.run_row(id).await?)))
+}
+
+/// Cancel a run.
+///
+/// Stops it between two steps and waits until its log is closed (an `end` event with status
+/// `cancelled`). What was recorded stays: steps, replans, events and the summary so far.
+#[utoipa::path(
+    delete,
+    path = "/v1/runs/{id}",
+    tag = "runs",
+    params(("id" = u64, Path, description = "The run's id")),
+    responses(
+        (status = 200, description = "The run, cancelled (or `running` if it has not confirmed yet: it stops at its next step)", body = RunView),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The run has already ended", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn cancel_run(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+) -> Result<Json<RunView>, ApiError> {
+    let wait = Duration::from_millis(app.settings().cancel_wait_ms);
+    if app.runtime().cancel(id, wait).await == CancelOutcome::NotRunning {
+        let row = app.run_row(id).await?;
+        return Err(ApiError::new(
+            RUN_ENDED,
+            format!("run {id} has already ended ({})", row.status.as_str()),
+        ));
+    }
+    Ok(Json(RunView::from(&app.run_row(id).await?)))
+}
+
+/// The time range of `GET /v1/runs/{id}/steps`.
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct StepsParams {
+    /// Only steps at or after this simulated time, s.
+    pub from_s: Option<f64>,
+    /// Only steps at or before this simulated time, s.
+    pub to_s: Option<f64>,
+}
+
+/// A run's step records.
+///
+/// JSON, or with `Accept: text/csv` the CSV that `reasonable run` writes (`steps.csv`: one
+/// row per step, one column per scalar).
+#[utoipa::path(
+    get,
+    path = "/v1/runs/{id}/steps",
+    tag = "runs",
+    params(("id" = u64, Path, description = "The run's id"), StepsParams),
+    responses(
+        (status = 200, description = "The steps recorded (so far)", content(
+            (StepPage = "application/json"),
+            (String = "text/csv"),
+        )),
+        (status = 400, description = "A bad time range", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Neither JSON nor CSV is acceptable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn run_steps(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+    ApiQuery(range): ApiQuery<StepsParams>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let representation = negotiate(&headers, &[Representation::Json, Representation::Csv])?;
+    let (from_s, to_s) = (
+        range.from_s.unwrap_or(f64::NEG_INFINITY),
+        range.to_s.unwrap_or(f64::INFINITY),
+    );
+    if from_s.is_nan() || to_s.is_nan() || from_s > to_s {
+        return Err(ApiError::malformed("`from_s` must not be after `to_s`"));
+    }
+    app.run_row(id).await?;
+    // Half a microsecond of slack: recorded times are sums of `dt` and not exact decimals.
+    let steps = app
+        .db(move |s| s.steps(id, from_s - 5e-7, to_s + 5e-7))
+        .await?;
+    Ok(match representation {
+        Representation::Csv => (
+            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
+            steps_csv(&steps),
+        )
+            .into_response(),
+        Representation::Json => Json(StepPage {
+            run: id,
+            count: steps.len(),
+            steps: steps.iter().map(StepView::from).collect(),
+        })
+        .into_response(),
+    })
+}
+
+/// Why a run replanned, every time it did.
+#[utoipa::path(
+    get,
+    path = "/v1/runs/{id}/replans",
+    tag = "explanations",
+    params(("id" = u64, Path, description = "The run's id")),
+    responses(
+        (status = 200, description = "The replans so far, in order", body = Vec<ReplanView>),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn run_replans(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+) -> Result<Json<Vec<ReplanView>>, ApiError> {
+    app.run_row(id).await?;
+    let replans = app.db(move |s| s.replans(id)).await?;
+    Ok(Json(replans.iter().map(ReplanView::from).collect()))
+}
+
+/// Why a run replanned the `n`-th time.
+///
+/// The stakeholder and reason term, the score against the threshold, the signal and
+/// accumulator values, since when the score had been falling, the other stakeholders' scores,
+/// what the planner changed, and one plain-language sentence.
+#[utoipa::path(
+    get,
+    path = "/v1/runs/{id}/replans/{n}",
+    tag = "explanations",
+    params(
+        ("id" = u64, Path, description = "The run's id"),
+        ("n" = u32, Path, description = "1 for the first replan"),
+    ),
+    responses(
+        (status = 200, description = "The replan's explanation", body = ReplanView),
+        (status = 404, description = "No such run or replan", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn run_replan(
+    State(app): State<AppState>,
+    ApiPath((id, n)): ApiPath<(RunId, u32)>,
+) -> Result<Json<ReplanView>, ApiError> {
+    let row = app.run_row(id).await?;
+    let replan = app.db(move |s| s.replan(id, n)).await?.ok_or_else(|| {
+        ApiError::new(
+            NOT_FOUND,
+            format!(
+                "run {id} has {} replan(s); there is no replan {n}",
+                row.replans
+            ),
+        )
+    })?;
+    Ok(Json(ReplanView::from(&replan)))
+}

@@ -1,0 +1,370 @@
+//! The HTTP-only parts of the JSON: request bodies, runs as resources, pages, the `end`
+//! event and health. Records, explanations and diagnostics are the public format shared with
+//! the command line (`reasonable-format`); nothing here is written to a file.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use reasonable_format::diagnostics::DiagnosticView;
+use reasonable_format::records::{ModeView, StepView, SummaryView};
+use reasonable_supervisor::offline::{EgoSample, TrajectoryPoint, VruSample};
+
+use crate::store::{RunEnd, RunRow, RunStatus};
+
+// ---------------------------------------------------------------- requests
+
+/// A file: its name (shown in diagnostics) and its text.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SourceFile {
+    /// E.g. `driver.reasons`.
+    #[schema(example = "driver.reasons")]
+    pub name: String,
+    pub text: String,
+}
+
+/// `"max"` (as fast as possible) or a real-time factor (`1` = real time, `2` = twice as
+/// fast), 0.01 ..= 1000.
+#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum PaceWire {
+    Factor(f64),
+    Word(String),
+}
+
+/// Start a run (JSON form).
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CreateRunRequest {
+    /// The scenario file's text (TOML, docs/scenario.md); diagnostics call it `scenario.toml`.
+    pub scenario: String,
+    /// Stakeholder files (the DSL, docs/dsl.md). Left out or empty: the paper's three
+    /// (policymaker, cyclist, driver), and the response says so in `notes`.
+    #[serde(default)]
+    pub stakeholders: Vec<SourceFile>,
+    /// Default: `supervised`, unless the scenario sets `supervision.enabled = false`.
+    pub mode: Option<ModeView>,
+    /// Default: `"max"`.
+    #[schema(value_type = Option<PaceWire>)]
+    pub pace: Option<PaceWire>,
+}
+
+/// Start a run (multipart form, as `curl -F`): the same fields as the JSON form, files as
+/// file parts.
+#[derive(Debug, ToSchema)]
+#[allow(dead_code)] // Documents the form; the parts are read one by one.
+pub struct CreateRunForm {
+    /// The scenario file (TOML).
+    #[schema(value_type = String, format = Binary)]
+    pub scenario: Vec<u8>,
+    /// A stakeholder file; repeat the part for each file. Its file name is used in
+    /// diagnostics. None: the paper's three.
+    #[schema(value_type = Option<Vec<String>>, format = Binary)]
+    pub stakeholders: Option<Vec<Vec<u8>>>,
+    /// `supervised` or `baseline`.
+    pub mode: Option<ModeView>,
+    /// `max` or a real-time factor.
+    pub pace: Option<String>,
+}
+
+/// Check stakeholder files (JSON form).
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CheckRequest {
+    pub stakeholders: Vec<SourceFile>,
+}
+
+/// Check stakeholder files (multipart form): repeat the `stakeholders` file part.
+#[derive(Debug, ToSchema)]
+#[allow(dead_code)] // Documents the form.
+pub struct CheckForm {
+    #[schema(value_type = Vec<String>, format = Binary)]
+    pub stakeholders: Vec<Vec<u8>>,
+}
+
+// ---------------------------------------------------------------- runs
+
+/// Where to find a run's parts.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RunLinks {
+    #[serde(rename = "self")]
+    pub self_: String,
+    pub events: String,
+    pub steps: String,
+    pub replans: String,
+    pub explain: String,
+}
+
+/// `running`, or how the run ended: `finished` (goal, collision or time limit: see the
+/// summary), `cancelled`, `interrupted` (the server stopped), `failed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatusWire {
+    Running,
+    Finished,
+    Cancelled,
+    Interrupted,
+    Failed,
+}
+
+impl From<RunStatus> for RunStatusWire {
+    fn from(s: RunStatus) -> RunStatusWire {
+        match s {
+            RunStatus::Running => RunStatusWire::Running,
+            RunStatus::Finished => RunStatusWire::Finished,
+            RunStatus::Cancelled => RunStatusWire::Cancelled,
+            RunStatus::Interrupted => RunStatusWire::Interrupted,
+            RunStatus::Failed => RunStatusWire::Failed,
+        }
+    }
+}
+
+/// A run: what it runs, how far it got, and how it ended.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RunView {
+    #[schema(example = 1)]
+    pub id: u64,
+    pub status: RunStatusWire,
+    pub mode: ModeView,
+    /// `max` or the real-time factor.
+    #[schema(example = "max")]
+    pub pace: String,
+    /// RFC 3339, UTC.
+    pub created_at: String,
+    pub updated_at: String,
+    /// `scenario.name` from the file.
+    pub scenario: String,
+    /// The scenario's file name as submitted.
+    pub scenario_file: String,
+    /// The stakeholders, in declaration order.
+    pub stakeholders: Vec<String>,
+    /// `submitted`, or `embedded` when no stakeholder file was sent and the paper's three
+    /// were used.
+    pub stakeholder_files: String,
+    /// Steps recorded so far.
+    pub steps: u64,
+    pub replans: u64,
+    /// Simulated time of the last recorded step, s.
+    pub t_s: Option<f64>,
+    /// The id of the last event recorded (for `Last-Event-ID`).
+    pub last_event_id: u64,
+    /// Once ended (absent when a crash cut the run off).
+    pub summary: Option<SummaryView>,
+    /// Why it ended, when not `finished`.
+    pub detail: Option<String>,
+    /// Plain-language remarks, e.g. that the paper's stakeholders were used.
+    pub notes: Vec<String>,
+    pub links: RunLinks,
+}
+
+/// A created run, with the stakeholder files' warnings.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RunCreated {
+    #[serde(flatten)]
+    pub run: RunView,
+    /// Warnings of the stakeholder compiler (the run started regardless).
+    pub warnings: Vec<DiagnosticView>,
+}
+
+/// A page of runs, newest first.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RunPage {
+    pub runs: Vec<RunView>,
+    /// The next page (older runs), when there may be one.
+    pub next: Option<String>,
+}
+
+/// Formats ms since the Unix epoch as RFC 3339 UTC with milliseconds.
+pub fn rfc3339(ms: i64) -> String {
+    let secs = ms.div_euclid(1000);
+    let millis = ms.rem_euclid(1000);
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    // Civil date from days since 1970-01-01 (proleptic Gregorian; H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{millis:03}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+impl From<&RunRow> for RunView {
+    fn from(r: &RunRow) -> RunView {
+        let base = format!("/v1/runs/{}", r.id);
+        let mut notes = Vec::new();
+        if r.default_stakeholders {
+            notes.push(format!(
+                "no stakeholder file was sent: the paper's stakeholders are used ({})",
+                r.stakeholders.join(", ")
+            ));
+        }
+        RunView {
+            id: r.id,
+            status: r.status.into(),
+            mode: r.mode.into(),
+            pace: r.pace.clone(),
+            created_at: rfc3339(r.created_ms),
+            updated_at: rfc3339(r.updated_ms),
+            scenario: r.scenario_name.clone(),
+            scenario_file: r.scenario_file.clone(),
+            stakeholders: r.stakeholders.clone(),
+            stakeholder_files: if r.default_stakeholders {
+                "embedded"
+            } else {
+                "submitted"
+            }
+            .to_owned(),
+            steps: r.steps,
+            replans: r.replans,
+            t_s: r.last_t_s,
+            last_event_id: r.last_seq,
+            summary: r.summary.as_ref().map(SummaryView::from),
+            detail: r.detail.clone(),
+            notes,
+            links: RunLinks {
+                events: format!("{base}/events"),
+                steps: format!("{base}/steps"),
+                replans: format!("{base}/replans"),
+                explain: format!("{base}/explain?t="),
+                self_: base,
+            },
+        }
+    }
+}
+
+/// Step records of a run.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StepPage {
+    pub run: u64,
+    pub count: usize,
+    pub steps: Vec<StepView>,
+}
+
+/// The `end` event: how the run ended.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct EndView {
+    pub status: RunStatusWire,
+    pub summary: Option<SummaryView>,
+    pub detail: Option<String>,
+}
+
+impl From<&RunEnd> for EndView {
+    fn from(e: &RunEnd) -> EndView {
+        EndView {
+            status: e.status.into(),
+            summary: e.summary.as_ref().map(SummaryView::from),
+            detail: e.detail.clone(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- evaluate
+
+/// The ego at one instant (reference point: the rear axle).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EgoSampleWire {
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Counter-clockwise from +x.
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+    /// Default 0.
+    #[serde(default)]
+    pub accel_mps2: f64,
+    /// Default 0.
+    #[serde(default)]
+    pub steer_rad: f64,
+}
+
+/// The VRU at one instant (reference point: a cyclist's rear wheel).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VruSampleWire {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
+/// One instant of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryPointWire {
+    /// Time since the start, s; strictly increasing.
+    pub t_s: f64,
+    pub ego: EgoSampleWire,
+    pub vru: VruSampleWire,
+}
+
+impl From<&TrajectoryPointWire> for TrajectoryPoint {
+    fn from(p: &TrajectoryPointWire) -> TrajectoryPoint {
+        TrajectoryPoint {
+            t_s: p.t_s,
+            ego: EgoSample {
+                x_m: p.ego.x_m,
+                y_m: p.ego.y_m,
+                heading_rad: p.ego.heading_rad,
+                speed_mps: p.ego.speed_mps,
+                accel_mps2: p.ego.accel_mps2,
+                steer_rad: p.ego.steer_rad,
+            },
+            vru: VruSample {
+                x_m: p.vru.x_m,
+                y_m: p.vru.y_m,
+                heading_rad: p.vru.heading_rad,
+                speed_mps: p.vru.speed_mps,
+            },
+        }
+    }
+}
+
+/// Score a trajectory from any planner.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluateRequest {
+    /// The scenario (TOML) for the road, the ego's body, the goal and the replan policy.
+    /// Default: the paper's experiment.
+    pub scenario: Option<String>,
+    /// Stakeholder files. Default: the paper's three.
+    #[serde(default)]
+    pub stakeholders: Vec<SourceFile>,
+    /// The states over time (at most 100 000 points).
+    pub trajectory: Vec<TrajectoryPointWire>,
+}
+
+// ---------------------------------------------------------------- health
+
+/// Liveness and load.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Health {
+    #[schema(example = "ok")]
+    pub status: String,
+    pub version: String,
+    /// Runs executing now.
+    pub runs_executing: usize,
+    pub max_runs: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rfc3339_matches_known_instants() {
+        assert_eq!(rfc3339(0), "1970-01-01T00:00:00.000Z");
+        // 2024-02-29T12:34:56.789Z (a leap day), from `date -u -d @1709210096`.
+        assert_eq!(rfc3339(1_709_210_096_789), "2024-02-29T12:34:56.789Z");
+        assert_eq!(rfc3339(-1), "1969-12-31T23:59:59.999Z");
+    }
+}

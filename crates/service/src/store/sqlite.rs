@@ -1,0 +1,626 @@
+//! The SQLite implementation of [`super::Store`] (rusqlite, bundled SQLite).
+//!
+//! One writer connection and, for a file, a few reader connections: in WAL mode readers do
+//! not wait for the writer, so SSE catch-up and GETs proceed while runs are being recorded.
+//! An in-memory database is private to its connection, so it uses the writer for reads too.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+use rusqlite::{Connection, OptionalExtension, Row, params};
+
+use super::{
+    Event, EventData, Location, NewRun, Progress, RunEnd, RunId, RunQuery, RunRow, RunSources,
+    RunStatus, StoreError,
+};
+use reasonable_base::text::Source;
+use reasonable_supervisor::Mode;
+use reasonable_supervisor::records::{ReplanRecord, StepRecord};
+
+/// Bumped when the tables change; an older database is migrated at open, a newer one refused.
+/// 1: the first; 2: every stored record carries its encoding's version (`events.v`,
+/// `runs.summary_v`).
+const SCHEMA_VERSION: i64 = 2;
+
+/// The version of the record encoding this build writes: CBOR of the core records' serde
+/// form (`reasonable-supervisor::records`, `RunEnd`). A build reads every version up to its
+/// own, so an older database stays readable (`tests/data/store/v1.db` is kept to prove it);
+/// when the records change shape, this is bumped and the old shape gets a decoder here.
+const RECORD_VERSION: i64 = 1;
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    status TEXT NOT NULL,
+    mode TEXT NOT NULL,
+    pace TEXT NOT NULL,
+    created_ms INTEGER NOT NULL,
+    updated_ms INTEGER NOT NULL,
+    scenario_name TEXT NOT NULL,
+    scenario_file TEXT NOT NULL,
+    scenario_text TEXT NOT NULL,
+    default_stakeholders INTEGER NOT NULL,
+    stakeholders TEXT NOT NULL,
+    dt_s REAL NOT NULL,
+    last_seq INTEGER NOT NULL DEFAULT 0,
+    steps INTEGER NOT NULL DEFAULT 0,
+    replans INTEGER NOT NULL DEFAULT 0,
+    last_t_s REAL,
+    summary BLOB,
+    detail TEXT,
+    summary_v INTEGER
+);
+CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, id);
+CREATE TABLE IF NOT EXISTS sources (
+    run_id INTEGER NOT NULL REFERENCES runs (id),
+    idx INTEGER NOT NULL,
+    name TEXT NOT NULL,
+    text TEXT NOT NULL,
+    PRIMARY KEY (run_id, idx)
+) WITHOUT ROWID;
+-- kind: step | replan | end; num: the step number or the replan index; data: the record in
+-- CBOR (serde), which keeps NaN and infinities (JSON cannot); v: the record encoding's
+-- version (RECORD_VERSION).
+CREATE TABLE IF NOT EXISTS events (
+    run_id INTEGER NOT NULL REFERENCES runs (id),
+    seq INTEGER NOT NULL,
+    kind TEXT NOT NULL,
+    t_s REAL,
+    num INTEGER,
+    data BLOB NOT NULL,
+    v INTEGER NOT NULL DEFAULT 1,
+    PRIMARY KEY (run_id, seq)
+) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS events_by_kind ON events (run_id, kind, t_s);
+";
+
+const READERS_FOR_FILE: usize = 3;
+
+#[derive(Debug)]
+pub(super) struct Db {
+    writer: Mutex<Connection>,
+    readers: Vec<Mutex<Connection>>,
+    next_reader: AtomicUsize,
+}
+
+fn db_err(e: rusqlite::Error) -> StoreError {
+    StoreError::Database(e.to_string())
+}
+
+fn corrupt(what: &str, e: impl std::fmt::Display) -> StoreError {
+    StoreError::Corrupt(format!("{what}: {e}"))
+}
+
+fn to_sql_id(id: RunId) -> i64 {
+    // Ids come from SQLite's rowids, so they fit; a larger one simply matches nothing.
+    i64::try_from(id).unwrap_or(i64::MAX)
+}
+
+fn lock(m: &Mutex<Connection>) -> MutexGuard<'_, Connection> {
+    // A panic while holding the lock leaves the connection usable (SQLite rolls back an
+    // unfinished transaction when the next one begins), so poisoning is not fatal.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn configure(conn: &Connection, file: bool) -> Result<(), StoreError> {
+    conn.busy_timeout(Duration::from_secs(5)).map_err(db_err)?;
+    conn.pragma_update(None, "foreign_keys", "ON")
+        .map_err(db_err)?;
+    if file {
+        // WAL: readers never block the writer; NORMAL sync is durable across process crashes
+        // (an OS crash may lose the last transactions, never corrupt the file).
+        conn.pragma_update(None, "journal_mode", "WAL")
+            .map_err(db_err)?;
+        conn.pragma_update(None, "synchronous", "NORMAL")
+            .map_err(db_err)?;
+    }
+    Ok(())
+}
+
+impl Db {
+    pub(super) fn open(location: &Location) -> Result<Db, StoreError> {
+        let (writer, readers) = match location {
+            Location::Memory => (Connection::open_in_memory().map_err(db_err)?, Vec::new()),
+            Location::File(path) => {
+                let writer = Connection::open(path).map_err(|e| {
+                    StoreError::Database(format!("cannot open `{}`: {e}", path.display()))
+                })?;
+                configure(&writer, true)?;
+                migrate(&writer)?;
+                let mut readers = Vec::new();
+                for _ in 0..READERS_FOR_FILE {
+                    let r = Connection::open(path).map_err(db_err)?;
+                    configure(&r, true)?;
+                    readers.push(Mutex::new(r));
+                }
+                (writer, readers)
+            }
+        };
+        if matches!(location, Location::Memory) {
+            configure(&writer, false)?;
+            migrate(&writer)?;
+        }
+        Ok(Db {
+            writer: Mutex::new(writer),
+            readers,
+            next_reader: AtomicUsize::new(0),
+        })
+    }
+
+    fn reader(&self) -> MutexGuard<'_, Connection> {
+        if self.readers.is_empty() {
+            return lock(&self.writer);
+        }
+        // Try every reader without waiting before queueing on one.
+        let start = self.next_reader.fetch_add(1, Ordering::Relaxed);
+        for i in 0..self.readers.len() {
+            if let Ok(guard) = self.readers[(start + i) % self.readers.len()].try_lock() {
+                return guard;
+            }
+        }
+        lock(&self.readers[start % self.readers.len()])
+    }
+
+    pub(super) fn recover_interrupted(&self, now_ms: i64) -> Result<Vec<RunId>, StoreError> {
+        let mut conn = lock(&self.writer);
+        let tx = conn.transaction().map_err(db_err)?;
+        let open: Vec<(i64, i64)> = {
+            let mut stmt = tx
+                .prepare("SELECT id, last_seq FROM runs WHERE status = 'running' ORDER BY id")
+                .map_err(db_err)?;
+            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+                .map_err(db_err)?
+                .collect::<Result<_, _>>()
+                .map_err(db_err)?
+        };
+        let detail = "the server stopped before the run ended (a crash or a kill); the \
+                      records up to that point are kept";
+        let end = RunEnd {
+            status: RunStatus::Interrupted,
+            summary: None,
+            detail: Some(detail.to_owned()),
+        };
+        let data = encode(&end, "end event")?;
+        for (id, last_seq) in &open {
+            tx.execute(
+                "INSERT INTO events (run_id, seq, kind, t_s, num, data, v) \
+                 VALUES (?1, ?2, 'end', NULL, NULL, ?3, ?4)",
+                params![id, last_seq + 1, data, RECORD_VERSION],
+            )
+            .map_err(db_err)?;
+            tx.execute(
+                "UPDATE runs SET status = 'interrupted', detail = ?2, last_seq = ?3, \
+                 updated_ms = ?4 WHERE id = ?1",
+                params![id, detail, last_seq + 1, now_ms],
+            )
+            .map_err(db_err)?;
+        }
+        tx.commit().map_err(db_err)?;
+        Ok(open.into_iter().map(|(id, _)| id as RunId).collect())
+    }
+
+    pub(super) fn create_run(&self, run: &NewRun) -> Result<RunId, StoreError> {
+        let stakeholders =
+            serde_json::to_string(&run.stakeholders).map_err(|e| corrupt("stakeholders", e))?;
+        let mut conn = lock(&self.writer);
+        let tx = conn.transaction().map_err(db_err)?;
+        tx.execute(
+            "INSERT INTO runs (status, mode, pace, created_ms, updated_ms, scenario_name, \
+             scenario_file, scenario_text, default_stakeholders, stakeholders, dt_s) \
+             VALUES ('running', ?1, ?2, ?3, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            params![
+                run.mode.as_str(),
+                run.pace,
+                run.created_ms,
+                run.scenario_name,
+                run.scenario_file,
+                run.scenario_text,
+                run.default_stakeholders,
+                stakeholders,
+                run.dt_s,
+            ],
+        )
+        .map_err(db_err)?;
+        let id = tx.last_insert_rowid();
+        for (idx, source) in run.sources.iter().enumerate() {
+            tx.execute(
+                "INSERT INTO sources (run_id, idx, name, text) VALUES (?1, ?2, ?3, ?4)",
+                params![id, idx as i64, source.name, source.text],
+            )
+            .map_err(db_err)?;
+        }
+        tx.commit().map_err(db_err)?;
+        Ok(id as RunId)
+    }
+
+    pub(super) fn append(
+        &self,
+        id: RunId,
+        events: &[&Event],
+        progress: Progress,
+    ) -> Result<(), StoreError> {
+        // Serialise outside the lock: other runs' writers wait only for the inserts.
+        let mut rows = Vec::with_capacity(events.len());
+        let mut end = None;
+        for event in events {
+            let (t_s, num, data) = match &event.data {
+                EventData::Step(r) => (Some(r.t_s), Some(r.step as i64), encode(r, "step record")?),
+                EventData::Replan(r) => (
+                    Some(r.t_s),
+                    Some(i64::from(r.index)),
+                    encode(r, "replan record")?,
+                ),
+                EventData::End(e) => {
+                    end = Some(e);
+                    (None, None, encode(e, "end event")?)
+                }
+            };
+            rows.push((event.seq as i64, event.data.kind(), t_s, num, data));
+        }
+        let sql_id = to_sql_id(id);
+        let mut conn = lock(&self.writer);
+        let tx = conn.transaction().map_err(db_err)?;
+        let status: Option<String> = tx
+            .query_row("SELECT status FROM runs WHERE id = ?1", [sql_id], |r| {
+                r.get(0)
+            })
+            .optional()
+            .map_err(db_err)?;
+        if status.as_deref() != Some(RunStatus::Running.as_str()) {
+            return Err(StoreError::NotRunning(id));
+        }
+        {
+            let mut insert = tx
+                .prepare_cached(
+                    "INSERT INTO events (run_id, seq, kind, t_s, num, data, v) \
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                )
+                .map_err(db_err)?;
+            for (seq, kind, t_s, num, data) in &rows {
+                insert
+                    .execute(params![sql_id, seq, kind, t_s, num, data, RECORD_VERSION])
+                    .map_err(db_err)?;
+            }
+        }
+        tx.execute(
+            "UPDATE runs SET last_seq = ?2, steps = ?3, replans = ?4, last_t_s = ?5, \
+             updated_ms = ?6 WHERE id = ?1",
+            params![
+                sql_id,
+                progress.last_seq as i64,
+                progress.steps as i64,
+                progress.replans as i64,
+                progress.last_t_s,
+                progress.now_ms,
+            ],
+        )
+        .map_err(db_err)?;
+        if let Some(end) = end {
+            let summary = end
+                .summary
+                .as_ref()
+                .map(|s| encode(s, "summary"))
+                .transpose()?;
+            tx.execute(
+                "UPDATE runs SET status = ?2, summary = ?3, detail = ?4, summary_v = ?5 \
+                 WHERE id = ?1",
+                params![
+                    sql_id,
+                    end.status.as_str(),
+                    summary,
+                    end.detail,
+                    RECORD_VERSION
+                ],
+            )
+            .map_err(db_err)?;
+        }
+        tx.commit().map_err(db_err)
+    }
+
+    pub(super) fn run(&self, id: RunId) -> Result<Option<RunRow>, StoreError> {
+        let conn = self.reader();
+        let mut stmt = conn
+            .prepare_cached(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1"))
+            .map_err(db_err)?;
+        let raw = stmt
+            .query_row([to_sql_id(id)], RawRun::from_row)
+            .optional()
+            .map_err(db_err)?;
+        raw.map(RawRun::into_row).transpose()
+    }
+
+    pub(super) fn runs(&self, query: RunQuery) -> Result<Vec<RunRow>, StoreError> {
+        let conn = self.reader();
+        let before = query.before.map(to_sql_id).unwrap_or(i64::MAX);
+        let status = query.status.map(RunStatus::as_str);
+        let mut stmt = conn
+            .prepare_cached(&format!(
+                "SELECT {RUN_COLUMNS} FROM runs WHERE id < ?1 AND (?2 IS NULL OR status = ?2) \
+                 ORDER BY id DESC LIMIT ?3"
+            ))
+            .map_err(db_err)?;
+        let raws: Vec<RawRun> = stmt
+            .query_map(
+                params![before, status, i64::from(query.limit)],
+                RawRun::from_row,
+            )
+            .map_err(db_err)?
+            .collect::<Result<_, _>>()
+            .map_err(db_err)?;
+        raws.into_iter().map(RawRun::into_row).collect()
+    }
+
+    pub(super) fn events_after(
+        &self,
+        id: RunId,
+        after_seq: u64,
+        limit: u32,
+    ) -> Result<Vec<Event>, StoreError> {
+        let conn = self.reader();
+        let mut stmt = conn
+            .prepare_cached(
+                "SELECT seq, kind, data, v FROM events WHERE run_id = ?1 AND seq > ?2 \
+                 ORDER BY seq LIMIT ?3",
+            )
+            .map_err(db_err)?;
+        let raws: Vec<(i64, String, Vec<u8>, i64)> = stmt
+            .query_map(
+                params![
+                    to_sql_id(id),
+                    i64::try_from(after_seq).unwrap_or(i64::MAX),
+                    i64::from(limit)
+                ],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)),
+            )
+            .map_err(db_err)?
+            .collect::<Result<_, _>>()
+            .map_err(db_err)?;
+        drop(stmt);
+        drop(conn);
+        raws.into_iter()
+            .map(|(seq, kind, data, v)| {
+                let data = match kind.as_str() {
+                    "step" => EventData::Step(decode(v, &data, "step record")?),
+                    "replan" => EventData::Replan(Box::new(decode(v, &data, "replan record")?)),
+                    "end" => EventData::End(decode(v, &data, "end event")?),
+                    other => return Err(corrupt("event kind", other)),
+                };
+                Ok(Event {
+                    seq: seq as u64,
+                    data,
+                })
+            })
+            .collect()
+    }
+
+    /// `(v, data)` of the rows `sql` selects (`SELECT v, data ...`).
+    fn kind_data(
+        &self,
+        sql: &str,
+        params: impl rusqlite::Params,
+    ) -> Result<Vec<(i64, Vec<u8>)>, StoreError> {
+        let conn = self.reader();
+        let mut stmt = conn.prepare_cached(sql).map_err(db_err)?;
+        stmt.query_map(params, |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(db_err)?
+            .collect::<Result<_, _>>()
+            .map_err(db_err)
+    }
+
+    pub(super) fn steps(
+        &self,
+        id: RunId,
+        from_s: f64,
+        to_s: f64,
+    ) -> Result<Vec<StepRecord>, StoreError> {
+        let rows = self.kind_data(
+            "SELECT v, data FROM events WHERE run_id = ?1 AND kind = 'step' AND t_s >= ?2 \
+             AND t_s <= ?3 ORDER BY seq",
+            params![to_sql_id(id), from_s, to_s],
+        )?;
+        rows.iter()
+            .map(|(v, d)| decode(*v, d, "step record"))
+            .collect()
+    }
+
+    pub(super) fn step_nearest(
+        &self,
+        id: RunId,
+        t_s: f64,
+    ) -> Result<Option<StepRecord>, StoreError> {
+        let rows = self.kind_data(
+            "SELECT v, data FROM events WHERE run_id = ?1 AND kind = 'step' \
+             ORDER BY abs(t_s - ?2), t_s LIMIT 1",
+            params![to_sql_id(id), t_s],
+        )?;
+        rows.first()
+            .map(|(v, d)| decode(*v, d, "step record"))
+            .transpose()
+    }
+
+    pub(super) fn replans(&self, id: RunId) -> Result<Vec<ReplanRecord>, StoreError> {
+        let rows = self.kind_data(
+            "SELECT v, data FROM events WHERE run_id = ?1 AND kind = 'replan' ORDER BY seq",
+            params![to_sql_id(id)],
+        )?;
+        rows.iter()
+            .map(|(v, d)| decode(*v, d, "replan record"))
+            .collect()
+    }
+
+    pub(super) fn replan(&self, id: RunId, index: u32) -> Result<Option<ReplanRecord>, StoreError> {
+        let rows = self.kind_data(
+            "SELECT v, data FROM events WHERE run_id = ?1 AND kind = 'replan' AND num = ?2",
+            params![to_sql_id(id), i64::from(index)],
+        )?;
+        rows.first()
+            .map(|(v, d)| decode(*v, d, "replan record"))
+            .transpose()
+    }
+
+    pub(super) fn sources(&self, id: RunId) -> Result<Option<RunSources>, StoreError> {
+        let conn = self.reader();
+        let head: Option<(String, String)> = conn
+            .query_row(
+                "SELECT scenario_file, scenario_text FROM runs WHERE id = ?1",
+                [to_sql_id(id)],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(db_err)?;
+        let Some((scenario_file, scenario_text)) = head else {
+            return Ok(None);
+        };
+        let mut stmt = conn
+            .prepare_cached("SELECT name, text FROM sources WHERE run_id = ?1 ORDER BY idx")
+            .map_err(db_err)?;
+        let stakeholders = stmt
+            .query_map([to_sql_id(id)], |r| {
+                Ok(Source::new(r.get::<_, String>(0)?, r.get::<_, String>(1)?))
+            })
+            .map_err(db_err)?
+            .collect::<Result<_, _>>()
+            .map_err(db_err)?;
+        Ok(Some(RunSources {
+            scenario_file,
+            scenario_text,
+            stakeholders,
+        }))
+    }
+}
+
+fn encode<T: serde::Serialize>(value: &T, what: &str) -> Result<Vec<u8>, StoreError> {
+    let mut out = Vec::new();
+    ciborium::into_writer(value, &mut out).map_err(|e| corrupt(what, e))?;
+    Ok(out)
+}
+
+/// Decodes a record stored with encoding version `v`.
+fn decode<T: serde::de::DeserializeOwned>(
+    v: i64,
+    data: &[u8],
+    what: &str,
+) -> Result<T, StoreError> {
+    match v {
+        // Version 1 is today's shape.
+        RECORD_VERSION => ciborium::from_reader(data).map_err(|e| corrupt(what, e)),
+        other => Err(StoreError::Corrupt(format!(
+            "{what}: stored with record version {other}; this build reads up to \
+             {RECORD_VERSION} (a newer build wrote it)"
+        ))),
+    }
+}
+
+fn migrate(conn: &Connection) -> Result<(), StoreError> {
+    let version: i64 = conn
+        .pragma_query_value(None, "user_version", |r| r.get(0))
+        .map_err(db_err)?;
+    match version {
+        0 | SCHEMA_VERSION => {}
+        // Schema 1 stored records without their version: they are version 1.
+        1 => conn
+            .execute_batch(
+                "BEGIN;
+                 ALTER TABLE events ADD COLUMN v INTEGER NOT NULL DEFAULT 1;
+                 ALTER TABLE runs ADD COLUMN summary_v INTEGER;
+                 UPDATE runs SET summary_v = 1 WHERE summary IS NOT NULL;
+                 COMMIT;",
+            )
+            .map_err(db_err)?,
+        _ => {
+            return Err(StoreError::Schema(format!(
+                "the database has schema version {version}; this build reads versions up to \
+                 {SCHEMA_VERSION} (a newer build wrote it; use that build or another file)"
+            )));
+        }
+    }
+    conn.execute_batch(SCHEMA).map_err(db_err)?;
+    conn.pragma_update(None, "user_version", SCHEMA_VERSION)
+        .map_err(db_err)
+}
+
+const RUN_COLUMNS: &str = "id, status, mode, pace, created_ms, updated_ms, scenario_name, \
+    scenario_file, default_stakeholders, stakeholders, dt_s, last_seq, steps, replans, \
+    last_t_s, summary, detail, summary_v";
+
+/// A `runs` row as SQLite returns it, before its text columns are decoded.
+struct RawRun {
+    id: i64,
+    status: String,
+    mode: String,
+    pace: String,
+    created_ms: i64,
+    updated_ms: i64,
+    scenario_name: String,
+    scenario_file: String,
+    default_stakeholders: bool,
+    stakeholders: String,
+    dt_s: f64,
+    last_seq: i64,
+    steps: i64,
+    replans: i64,
+    last_t_s: Option<f64>,
+    summary: Option<Vec<u8>>,
+    detail: Option<String>,
+    summary_v: Option<i64>,
+}
+
+impl RawRun {
+    fn from_row(r: &Row<'_>) -> rusqlite::Result<RawRun> {
+        Ok(RawRun {
+            id: r.get(0)?,
+            status: r.get(1)?,
+            mode: r.get(2)?,
+            pace: r.get(3)?,
+            created_ms: r.get(4)?,
+            updated_ms: r.get(5)?,
+            scenario_name: r.get(6)?,
+            scenario_file: r.get(7)?,
+            default_stakeholders: r.get(8)?,
+            stakeholders: r.get(9)?,
+            dt_s: r.get(10)?,
+            last_seq: r.get(11)?,
+            steps: r.get(12)?,
+            replans: r.get(13)?,
+            last_t_s: r.get(14)?,
+            summary: r.get(15)?,
+            detail: r.get(16)?,
+            summary_v: r.get(17)?,
+        })
+    }
+
+    fn into_row(self) -> Result<RunRow, StoreError> {
+        let status =
+            RunStatus::parse(&self.status).ok_or_else(|| corrupt("run status", &self.status))?;
+        let mode = match self.mode.as_str() {
+            "supervised" => Mode::Supervised,
+            "baseline" => Mode::Baseline,
+            other => return Err(corrupt("run mode", other)),
+        };
+        Ok(RunRow {
+            id: self.id as RunId,
+            status,
+            mode,
+            pace: self.pace,
+            created_ms: self.created_ms,
+            updated_ms: self.updated_ms,
+            scenario_name: self.scenario_name,
+            scenario_file: self.scenario_file,
+            default_stakeholders: self.default_stakeholders,
+            stakeholders: serde_json::from_str(&self.stakeholders)
+                .map_err(|e| corrupt("stakeholder names", e))?,
+            dt_s: self.dt_s,
+            last_seq: self.last_seq as u64,
+            steps: self.steps as u64,
+            replans: self.replans as u64,
+            last_t_s: self.last_t_s,
+            summary: self
+                .summary
+                .as_deref()
+                .map(|s| decode(self.summary_v.unwrap_or(1), s, "summary"))
+                .transpose()?,
+            detail: self.detail,
+        })
+    }
+}

@@ -1,0 +1,165 @@
+//! The road: a straight two-way road along +y with the centre line at `centre_line_x_m`, the
+//! ego's own lane(s) on the +x side, oncoming lane(s) on the -x side and pavements (not
+//! drivable) beyond both edges. The road's ends are open: `start_y_m .. start_y_m + length_m`
+//! is the stretch of interest (vehicles may stand beyond it, as the goal pose does).
+
+use serde::{Deserialize, Serialize};
+
+use reasonable_base::geom::Aabb;
+use reasonable_base::settings::{SettingError, Validator};
+
+/// Road geometry, metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RoadSettings {
+    /// Width of every lane, m. Paper: 4.0.
+    pub lane_width_m: f64,
+    /// Lanes in each direction. Paper: 1.
+    pub lanes_each_way: u32,
+    /// Lateral position of the centre line, m. Paper: 0.
+    pub centre_line_x_m: f64,
+    /// Longitudinal start of the road, m. Paper: -22.
+    pub start_y_m: f64,
+    /// Length of the road, m. Paper: 44.
+    pub length_m: f64,
+    /// Width of the pavement beside each edge, m (not drivable). Paper: 3.
+    pub pavement_width_m: f64,
+}
+
+impl Default for RoadSettings {
+    fn default() -> Self {
+        Self {
+            lane_width_m: 4.0,
+            lanes_each_way: 1,
+            centre_line_x_m: 0.0,
+            start_y_m: -22.0,
+            length_m: 44.0,
+            pavement_width_m: 3.0,
+        }
+    }
+}
+
+impl RoadSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_range("lane_width_m", self.lane_width_m, 1.0, 10.0);
+        v.check_count("lanes_each_way", self.lanes_each_way as usize, 1, 4);
+        v.check_range("centre_line_x_m", self.centre_line_x_m, -1e4, 1e4);
+        v.check_range("start_y_m", self.start_y_m, -1e5, 1e5);
+        v.check_range("length_m", self.length_m, 1.0, 1e5);
+        v.check_range("pavement_width_m", self.pavement_width_m, 0.0, 50.0);
+        v.finish()
+    }
+}
+
+/// The road, derived from [`RoadSettings`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Road {
+    pub settings: RoadSettings,
+}
+
+/// Far enough beyond the road's ends to stand for "open" in boxes, m.
+const OPEN_END_M: f64 = 1e4;
+
+impl Road {
+    pub fn new(settings: RoadSettings) -> Self {
+        Self { settings }
+    }
+
+    pub fn centre_line_x_m(&self) -> f64 {
+        self.settings.centre_line_x_m
+    }
+
+    /// Half the carriageway width (all lanes of one direction), m.
+    pub fn half_width_m(&self) -> f64 {
+        self.settings.lane_width_m * f64::from(self.settings.lanes_each_way)
+    }
+
+    /// Lateral bounds of the drivable carriageway, m.
+    pub fn drivable_x_m(&self) -> (f64, f64) {
+        let c = self.centre_line_x_m();
+        (c - self.half_width_m(), c + self.half_width_m())
+    }
+
+    /// Longitudinal stretch of interest, m.
+    pub fn y_range_m(&self) -> (f64, f64) {
+        (
+            self.settings.start_y_m,
+            self.settings.start_y_m + self.settings.length_m,
+        )
+    }
+
+    /// The oncoming carriageway (open-ended along y): the traffic-rule region.
+    pub fn oncoming_lanes(&self) -> Aabb {
+        let (min_x, _) = self.drivable_x_m();
+        Aabb {
+            min_x_m: min_x,
+            max_x_m: self.centre_line_x_m(),
+            min_y_m: -OPEN_END_M,
+            max_y_m: OPEN_END_M,
+        }
+    }
+
+    /// The pavements beside both edges (open-ended along y).
+    pub fn pavements(&self) -> [Aabb; 2] {
+        let (min_x, max_x) = self.drivable_x_m();
+        let w = self.settings.pavement_width_m;
+        [
+            Aabb {
+                min_x_m: min_x - w,
+                max_x_m: min_x,
+                min_y_m: -OPEN_END_M,
+                max_y_m: OPEN_END_M,
+            },
+            Aabb {
+                min_x_m: max_x,
+                max_x_m: max_x + w,
+                min_y_m: -OPEN_END_M,
+                max_y_m: OPEN_END_M,
+            },
+        ]
+    }
+
+    /// Signed lateral displacement of a lateral position from the centre line, positive on
+    /// the ego's own (+x) side, m.
+    pub fn offset_from_centre_m(&self, x_m: f64) -> f64 {
+        x_m - self.centre_line_x_m()
+    }
+
+    /// Whether a lateral position is off the carriageway (on a pavement or beyond).
+    pub fn is_off_road(&self, x_m: f64) -> bool {
+        let (min_x, max_x) = self.drivable_x_m();
+        x_m < min_x || x_m > max_x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_road_geometry() {
+        let road = Road::new(RoadSettings::default());
+        assert_eq!(road.drivable_x_m(), (-4.0, 4.0));
+        assert_eq!(road.y_range_m(), (-22.0, 22.0));
+        let [left, right] = road.pavements();
+        assert_eq!((left.min_x_m, left.max_x_m), (-7.0, -4.0));
+        assert_eq!((right.min_x_m, right.max_x_m), (4.0, 7.0));
+        let oncoming = road.oncoming_lanes();
+        assert_eq!((oncoming.min_x_m, oncoming.max_x_m), (-4.0, 0.0));
+        assert!(road.is_off_road(4.01) && !road.is_off_road(3.99));
+        assert_eq!(road.offset_from_centre_m(-1.0), -1.0);
+    }
+
+    #[test]
+    fn invalid_settings_name_their_keys() {
+        let bad = RoadSettings {
+            lane_width_m: 0.0,
+            length_m: f64::NAN,
+            ..Default::default()
+        };
+        let errors = bad.validate().expect_err("two invalid settings");
+        let keys: Vec<_> = errors.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["lane_width_m", "length_m"]);
+    }
+}

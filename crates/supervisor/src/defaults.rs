@@ -1,0 +1,69 @@
+//! The paper's experiment, embedded in the binary so that `reasonable run` and the server
+//! work from any directory with no files at hand.
+
+use crate::scenario::Scenario;
+use reasonable_base::text::{Diagnostic, Source};
+
+/// The name the embedded scenario goes by in diagnostics and summaries.
+pub const SCENARIO_NAME: &str = "scenarios/cyclist_overtake.toml";
+
+/// `scenarios/cyclist_overtake.toml`.
+pub const SCENARIO_TOML: &str = include_str!("../../../scenarios/cyclist_overtake.toml");
+
+/// The paper's three stakeholder files, `(name, text)`.
+pub const STAKEHOLDERS: [(&str, &str); 3] = [
+    (
+        "stakeholders/policymaker.reasons",
+        include_str!("../../../stakeholders/policymaker.reasons"),
+    ),
+    (
+        "stakeholders/cyclist.reasons",
+        include_str!("../../../stakeholders/cyclist.reasons"),
+    ),
+    (
+        "stakeholders/driver.reasons",
+        include_str!("../../../stakeholders/driver.reasons"),
+    ),
+];
+
+/// The embedded scenario (a test keeps it valid).
+pub fn scenario() -> Result<Scenario, Vec<Diagnostic>> {
+    Scenario::parse(SCENARIO_NAME, SCENARIO_TOML)
+}
+
+/// The embedded stakeholder files as DSL sources.
+pub fn stakeholder_sources() -> Vec<Source> {
+    STAKEHOLDERS
+        .iter()
+        .map(|(name, text)| Source::new(*name, *text))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use reasonable_dsl::{Vocabulary, compile};
+
+    #[test]
+    fn the_embedded_experiment_is_valid_and_is_the_default() {
+        let scenario = scenario().expect("the embedded scenario parses");
+        let expected = Scenario {
+            scenario: scenario.scenario.clone(),
+            ..Scenario::default()
+        };
+        assert_eq!(
+            scenario, expected,
+            "the committed scenario states the documented defaults"
+        );
+        let compiled = compile(&stakeholder_sources(), &Vocabulary::standard());
+        assert!(!compiled.has_errors(), "{:?}", compiled.diagnostics);
+        let names: Vec<_> = compiled
+            .program
+            .expect("compiles")
+            .stakeholders()
+            .iter()
+            .map(|s| s.name.clone())
+            .collect();
+        assert_eq!(names, ["policymaker", "cyclist", "driver"]);
+    }
+}

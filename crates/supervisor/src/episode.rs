@@ -1,0 +1,581 @@
+//! One run of a scenario in the closed loop: simulator, planner, tracker and supervisor,
+//! stepped one control period at a time. Synchronous and deterministic: the same scenario,
+//! stakeholders and mode give the same records, bit for bit.
+
+use crate::records::{
+    EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief, ReplanRecord,
+    ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming, Summary,
+};
+use crate::scenario::Scenario;
+use crate::signals::{SignalWriter, Signals};
+use crate::supervisor::{Mode, Supervisor};
+use crate::trigger::Decision;
+use reasonable_base::geom::{Aabb, Point};
+use reasonable_base::settings::SettingError;
+use reasonable_control::reference::{ReferenceBuilder, ReferenceInfo, VruView};
+use reasonable_control::{Mpc, MpcOutcome, ReferencePoint};
+use reasonable_dsl::Program;
+use reasonable_plan::{
+    CostWeights, Obstacle, Path, PlanOutcome, PlanRequest, PlanStatus, Planner, TimingModel,
+};
+use reasonable_sim::vehicle::{BicycleModel, Input};
+use reasonable_sim::world::World;
+
+/// What one call of [`Episode::step`] produced.
+#[derive(Debug, Clone)]
+pub struct StepOutcome {
+    pub record: StepRecord,
+    pub timing: StepTiming,
+    /// The explanation, when this step replanned.
+    pub replan: Option<ReplanRecord>,
+    /// The summary, when the run ended at this step (its record is the terminal state).
+    pub end: Option<Summary>,
+}
+
+/// Running extremes for the summary.
+#[derive(Debug, Clone)]
+struct RunStats {
+    min_distance_to_vru_m: f64,
+    max_oncoming_intrusion_m: f64,
+    off_road: bool,
+    mpc_fallbacks: u64,
+    replans: Vec<ReplanBrief>,
+}
+
+/// A scenario being run.
+#[derive(Debug)]
+pub struct Episode {
+    scenario: Scenario,
+    mode: Mode,
+    world: World,
+    planner: Planner,
+    mpc: Mpc,
+    reference: ReferenceBuilder,
+    reference_points: Vec<ReferencePoint>,
+    path: Path,
+    path_index: u32,
+    /// The current path was planned with the VRU's predicted occupancy as an obstacle.
+    path_planned_around_vru: bool,
+    weights: CostWeights,
+    /// The stakeholders' supervisor, when the run has any.
+    supervisor: Option<Supervisor>,
+    signal_writer: SignalWriter,
+    stats: RunStats,
+    ended: bool,
+}
+
+/// Path points appended when a plan is extended to the goal pose, m apart.
+const EXTENSION_SPACING_M: f64 = 0.25;
+
+impl Episode {
+    /// Sets up the world, the planner, the tracker, and plans the initial path (with the
+    /// initial weights: the oncoming lane forbidden, the VRU not an obstacle). If that plan
+    /// fails, the ego follows a straight path to the goal (the safe fallback) and the status
+    /// is kept in the first step's record.
+    /// `stakeholders` must be compiled against the standard vocabulary; without any the run
+    /// records no scores and never replans.
+    pub fn new(
+        scenario: Scenario,
+        stakeholders: Option<Program>,
+        mode: Mode,
+    ) -> Result<Self, Vec<SettingError>> {
+        scenario.validate()?;
+        let dt_s = scenario.time.dt_s;
+        let model = BicycleModel::new(scenario.ego.vehicle.clone(), scenario.ego.limits.clone())?;
+        let mut planner = Planner::new(scenario.planner.clone(), model.geometry())?;
+        let mpc = Mpc::new(&scenario.mpc, &model, dt_s)?;
+        let reference = ReferenceBuilder::new(
+            scenario.speed_profile.clone(),
+            scenario.following.clone(),
+            model.limits().speed_max_mps(),
+        )?;
+        let world = World::new(
+            scenario.road(),
+            model,
+            scenario.ego.initial_state(),
+            &scenario.vru,
+            dt_s,
+        );
+        let weights = scenario.planner.weights;
+        let map = scenario.planning_map();
+        let request = PlanRequest {
+            start: world.ego.pose(),
+            start_speed_mps: world.ego.speed_mps,
+            goal: scenario.goal_region(),
+            map: &map,
+            obstacles: &[],
+            weights,
+            timing: timing_model(&scenario),
+        };
+        let path = match planner.plan(&request) {
+            Ok(PlanOutcome {
+                status: PlanStatus::Found,
+                path: Some(path),
+                ..
+            }) => extend_to_goal(path, &scenario),
+            _ => straight_to_goal(&scenario, &world),
+        };
+        let horizon = scenario.mpc.horizon_steps;
+        let supervisor = stakeholders
+            .map(|program| Supervisor::new(program, scenario.supervision.policy.clone(), mode));
+        Ok(Self {
+            mode,
+            world,
+            planner,
+            mpc,
+            reference,
+            reference_points: vec![
+                ReferencePoint {
+                    x_m: 0.0,
+                    y_m: 0.0,
+                    heading_rad: 0.0,
+                    speed_mps: 0.0
+                };
+                horizon
+            ],
+            path,
+            path_index: 0,
+            path_planned_around_vru: false,
+            weights,
+            supervisor,
+            signal_writer: SignalWriter::new(),
+            stats: RunStats {
+                min_distance_to_vru_m: f64::INFINITY,
+                max_oncoming_intrusion_m: 0.0,
+                off_road: false,
+                mpc_fallbacks: 0,
+                replans: Vec::new(),
+            },
+            ended: false,
+            scenario,
+        })
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The path being followed now.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.ended
+    }
+
+    /// Advances one control step. `None` once the run has ended.
+    pub fn step(&mut self) -> Option<StepOutcome> {
+        if self.ended {
+            return None;
+        }
+        let t_s = self.world.time_s();
+        let dt_s = self.world.dt_s;
+        let signals = Signals::of(&self.world, &self.scenario.goal);
+        self.observe(&signals);
+        let end = self.end_condition();
+        let frame = self.signal_writer.write(&signals);
+        let verdict = self.supervisor.as_mut().map(|supervisor| match end {
+            Some(_) => supervisor.final_step(frame, t_s, dt_s),
+            None => supervisor.step(frame, t_s, dt_s),
+        });
+        let (decision, explanation) = match verdict {
+            Some(v) => (v.decision, v.explanation),
+            None => (Decision::Aligned, None),
+        };
+
+        if let Some(end) = end {
+            let record = self.record(&signals, decision, None, None);
+            self.ended = true;
+            let summary = self.summary(end, &record);
+            return Some(StepOutcome {
+                timing: StepTiming {
+                    step: record.step,
+                    mpc_solve_s: 0.0,
+                    plan_s: None,
+                },
+                record,
+                replan: None,
+                end: Some(summary),
+            });
+        }
+
+        let (replan, plan_s) = if decision == Decision::Replan {
+            let (record, plan_s) = self.replan(&signals, explanation);
+            (Some(record), Some(plan_s))
+        } else {
+            (None, None)
+        };
+
+        let vru = VruView {
+            state: self.world.vru,
+            width_m: self.world.vru_width_m,
+            length_m: self.world.vru_length_m,
+            planned_around: self.path_planned_around_vru,
+        };
+        let info = self.reference.build(
+            &self.path,
+            &self.world.ego,
+            &self.world.model,
+            Some(&vru),
+            self.world.dt_s,
+            &mut self.reference_points,
+        );
+        let outcome = self
+            .mpc
+            .step(&self.world.ego, self.world.applied, &self.reference_points);
+        if outcome.fallback_used {
+            self.stats.mpc_fallbacks += 1;
+        }
+        let record_before_step = self.world.step;
+        self.world.step(outcome.input);
+        let mut record = self.record(&signals, decision, Some(&outcome), Some(&info));
+        record.step = record_before_step;
+        record.input = self.world.applied;
+        Some(StepOutcome {
+            timing: StepTiming {
+                step: record.step,
+                mpc_solve_s: outcome.solve_time_s,
+                plan_s,
+            },
+            record,
+            replan,
+            end: None,
+        })
+    }
+
+    /// Runs to the end, handing every outcome to `sink`; returns the summary.
+    pub fn run(&mut self, mut sink: impl FnMut(&StepOutcome)) -> Option<Summary> {
+        while let Some(outcome) = self.step() {
+            sink(&outcome);
+            if let Some(summary) = outcome.end {
+                return Some(summary);
+            }
+        }
+        None
+    }
+
+    /// Ends the run from outside (a cancel): the summary of what was recorded so far.
+    pub fn cancel(&mut self) -> Summary {
+        let signals = Signals::of(&self.world, &self.scenario.goal);
+        let record = self.record(&signals, self.terminal_decision(), None, None);
+        self.ended = true;
+        self.summary(EndReason::Cancelled, &record)
+    }
+
+    /// The decision recorded at the last step: aligned, or held back because the run ended.
+    fn terminal_decision(&self) -> Decision {
+        self.supervisor
+            .as_ref()
+            .map_or(Decision::Aligned, Supervisor::decision_at_end)
+    }
+
+    fn observe(&mut self, signals: &Signals) {
+        self.stats.min_distance_to_vru_m =
+            self.stats.min_distance_to_vru_m.min(signals.vru_distance);
+        self.stats.max_oncoming_intrusion_m = self
+            .stats
+            .max_oncoming_intrusion_m
+            .max(-signals.lateral_offset);
+        self.stats.off_road |= self.world.off_road();
+    }
+
+    fn end_condition(&self) -> Option<EndReason> {
+        let goal = &self.scenario.goal;
+        if self.world.collision() {
+            Some(EndReason::Collision)
+        } else if goal.contains(&self.world.ego.pose())
+            && self.world.ego.speed_mps.abs() <= goal.stop_speed_mps
+        {
+            Some(EndReason::Goal)
+        } else if self.world.step >= self.scenario.time.max_steps() {
+            Some(EndReason::TimeLimit)
+        } else {
+            None
+        }
+    }
+
+    /// Replans from the current state with the replan weights and, if set, the VRU's predicted
+    /// occupancy as an obstacle. A failed search keeps the old path (the safe fallback).
+    fn replan(
+        &mut self,
+        signals: &Signals,
+        explanation: Option<Explanation>,
+    ) -> (ReplanRecord, f64) {
+        let weights_before = self.weights;
+        let weights_after = self.planner.settings().replan_weights();
+        let vru_obstacle = self.scenario.supervision.vru_obstacle_on_replan;
+        let obstacles: Vec<Obstacle> = if vru_obstacle {
+            vec![self.vru_obstacle()]
+        } else {
+            Vec::new()
+        };
+        let map = self.scenario.planning_map();
+        let request = PlanRequest {
+            start: self.world.ego.pose(),
+            start_speed_mps: self.world.ego.speed_mps.max(0.0),
+            goal: self.scenario.goal_region(),
+            map: &map,
+            obstacles: &obstacles,
+            weights: weights_after,
+            timing: timing_model(&self.scenario),
+        };
+        let old_path = sample_path(&self.path);
+        let (status, detail, expanded, cost, plan_s, new_path) = match self.planner.plan(&request) {
+            Ok(outcome) => (
+                ReplanStatus::Search(outcome.status),
+                None,
+                outcome.stats.expanded as u64,
+                outcome.cost.map(|c| {
+                    NamedValues(vec![
+                        ("length_m".to_owned(), c.length_m),
+                        ("smoothness_rad".to_owned(), c.smoothness_rad),
+                        ("clearance".to_owned(), c.clearance),
+                        ("traffic_rule_m2".to_owned(), c.traffic_rule_m2),
+                        ("total".to_owned(), c.total),
+                    ])
+                }),
+                outcome.stats.elapsed_s,
+                outcome.path.filter(|_| outcome.status == PlanStatus::Found),
+            ),
+            // A request the planner refuses (e.g. a start speed it cannot time): recorded with
+            // the planner's reason, and the old path kept.
+            Err(e) => (
+                ReplanStatus::InvalidRequest,
+                Some(e.to_string()),
+                0,
+                None,
+                0.0,
+                None,
+            ),
+        };
+        let adopted = new_path.is_some();
+        if let Some(path) = new_path {
+            self.path = extend_to_goal(path, &self.scenario);
+            self.path_index += 1;
+            self.path_planned_around_vru = vru_obstacle;
+            self.weights = weights_after;
+            self.reference.reset();
+        }
+        let finite = |w: f64| w.is_finite().then_some(w);
+        let planner = PlannerChange {
+            status,
+            detail,
+            traffic_rule_weight_before: finite(weights_before.traffic_rule),
+            traffic_rule_weight_after: finite(weights_after.traffic_rule),
+            vru_as_obstacle: vru_obstacle,
+            nodes_expanded: expanded,
+            cost,
+            adopted,
+        };
+        let new_path = if adopted {
+            sample_path(&self.path)
+        } else {
+            Vec::new()
+        };
+        let index = self.supervisor.as_ref().map_or(0, Supervisor::replans);
+        // The trigger fires only on a score below its threshold, so there is always a
+        // stakeholder to blame; the fallback keeps the record well-formed regardless.
+        let mut reason = explanation.unwrap_or_else(|| Explanation {
+            stakeholder: String::new(),
+            stakeholder_title: String::new(),
+            term: String::new(),
+            term_title: String::new(),
+            score: f64::NAN,
+            threshold: f64::NAN,
+            term_value: f64::NAN,
+            inputs: Vec::new(),
+            falling_since_s: None,
+            also_below: Vec::new(),
+            scores: NamedValues::default(),
+            sentence: format!("Replanned at {:.1} s.", signals.t),
+        });
+        if !adopted {
+            let why = match &planner.detail {
+                Some(detail) => format!("{}: {detail}", planner.status.as_str()),
+                None => planner.status.as_str().to_owned(),
+            };
+            reason.sentence = format!(
+                "{} The planner found no new path ({why}); the old one was kept.",
+                reason.sentence
+            );
+        }
+        let record = ReplanRecord {
+            index,
+            step: self.world.step,
+            t_s: signals.t,
+            reason,
+            planner,
+            old_path,
+            new_path,
+        };
+        self.stats.replans.push(ReplanBrief {
+            t_s: record.t_s,
+            stakeholder: record.reason.stakeholder.clone(),
+            term: record.reason.term.clone(),
+            score: record.reason.score,
+            threshold: record.reason.threshold,
+        });
+        (record, plan_s)
+    }
+
+    /// The VRU's box now, moving at its velocity, known over its prediction horizon.
+    fn vru_obstacle(&self) -> Obstacle {
+        let corners = self.world.vru_corners();
+        Obstacle::Moving {
+            box_at_t0: bounding_box(&corners),
+            velocity_mps: self.world.vru.velocity_mps(),
+            horizon_s: self.scenario.vru.prediction_horizon_s,
+        }
+    }
+
+    fn record(
+        &self,
+        signals: &Signals,
+        decision: Decision,
+        outcome: Option<&MpcOutcome>,
+        info: Option<&ReferenceInfo>,
+    ) -> StepRecord {
+        let solver = match outcome {
+            Some(o) => SolverRecord {
+                status: SolverStatus::Mpc(o.status),
+                iterations: o.iterations,
+                fallback: o.fallback_used,
+            },
+            None => SolverRecord {
+                status: SolverStatus::Idle,
+                iterations: 0,
+                fallback: false,
+            },
+        };
+        let reference = match info {
+            Some(i) => ReferenceRecord {
+                path: self.path_index,
+                progress_m: i.progress_m,
+                lateral_error_m: i.lateral_error_m,
+                stop_at_m: i.stop_at_m,
+                conflict_predicted: i.conflict_predicted,
+            },
+            None => ReferenceRecord {
+                path: self.path_index,
+                progress_m: f64::NAN,
+                lateral_error_m: f64::NAN,
+                stop_at_m: f64::NAN,
+                conflict_predicted: false,
+            },
+        };
+        StepRecord {
+            step: self.world.step,
+            t_s: signals.t,
+            ego: self.world.ego,
+            vru_x_m: self.world.vru.pose.x_m,
+            vru_y_m: self.world.vru.pose.y_m,
+            input: Input::default(),
+            signals: signals.into(),
+            stakeholders: self
+                .supervisor
+                .as_ref()
+                .map(Supervisor::record)
+                .unwrap_or_default(),
+            decision,
+            solver,
+            reference,
+        }
+    }
+
+    fn summary(&self, end: EndReason, last: &StepRecord) -> Summary {
+        Summary {
+            scenario: self.scenario.scenario.name.clone(),
+            mode: self.mode,
+            end,
+            reached_goal: end == EndReason::Goal,
+            time_to_goal_s: (end == EndReason::Goal).then_some(last.t_s),
+            collision: end == EndReason::Collision,
+            off_road: self.stats.off_road,
+            steps: last.step + 1,
+            simulated_s: last.t_s,
+            replans: self.stats.replans.clone(),
+            min_score: self
+                .supervisor
+                .as_ref()
+                .map(Supervisor::min_scores)
+                .unwrap_or_default(),
+            final_score: self
+                .supervisor
+                .as_ref()
+                .map(Supervisor::scores)
+                .unwrap_or_default(),
+            max_oncoming_intrusion_m: self.stats.max_oncoming_intrusion_m,
+            min_distance_to_vru_m: self.stats.min_distance_to_vru_m,
+            mpc_fallbacks: self.stats.mpc_fallbacks,
+        }
+    }
+}
+
+fn timing_model(scenario: &Scenario) -> TimingModel {
+    // The planner estimates arrival times with the speed profile the tracker follows.
+    TimingModel {
+        acceleration_mps2: scenario.speed_profile.accel_mps2,
+        cruise_speed_mps: reasonable_base::geom::kmh_to_mps(
+            scenario.speed_profile.cruise_speed_kmh,
+        )
+        .min(scenario.ego.limits.speed_max_mps()),
+    }
+}
+
+fn bounding_box(corners: &[Point]) -> Aabb {
+    let mut b = Aabb {
+        min_x_m: f64::INFINITY,
+        max_x_m: f64::NEG_INFINITY,
+        min_y_m: f64::INFINITY,
+        max_y_m: f64::NEG_INFINITY,
+    };
+    for c in corners {
+        b.min_x_m = b.min_x_m.min(c.x);
+        b.max_x_m = b.max_x_m.max(c.x);
+        b.min_y_m = b.min_y_m.min(c.y);
+        b.max_y_m = b.max_y_m.max(c.y);
+    }
+    b
+}
+
+/// The path sampled about every metre, `[x_m, y_m]` (for explanations).
+fn sample_path(path: &Path) -> Vec<[f64; 2]> {
+    let n = path.length_m().ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|i| {
+            let p = path.sample_at(path.length_m() * i as f64 / n as f64);
+            [p.x_m, p.y_m]
+        })
+        .collect()
+}
+
+/// A planned path ends at its first sample inside the goal region; the tracker should stop
+/// at the goal pose, so the path is continued straight to it ([`Path::extended_to`]).
+fn extend_to_goal(path: Path, scenario: &Scenario) -> Path {
+    path.extended_to(scenario.goal.pose().position(), EXTENSION_SPACING_M)
+}
+
+/// The fallback when the initial plan fails: straight from the start to the goal (or, if
+/// they coincide, straight ahead).
+fn straight_to_goal(scenario: &Scenario, world: &World) -> Path {
+    let goal = scenario.goal.pose().position();
+    let start = world.ego.pose().position();
+    Path::straight(start, goal, EXTENSION_SPACING_M)
+        .or_else(|_| {
+            Path::straight(
+                start,
+                start + reasonable_base::geom::Vec2::new(0.0, 1.0),
+                EXTENSION_SPACING_M,
+            )
+        })
+        .unwrap_or_else(|_| Path::stationary(start))
+}

@@ -1,0 +1,301 @@
+//! What a run records: one [`StepRecord`] per control step, one [`ReplanRecord`] (the
+//! explanation) per replan, and the [`Summary`] at the end. These are the core's outputs; the
+//! public JSON and CSV a user reads are defined from them in `reasonable-format`, and their
+//! serde form here is only the store's encoding (versioned there). Everything here is
+//! deterministic: wall-clock measurements live in [`StepTiming`], apart.
+
+use serde::{Deserialize, Serialize};
+
+use reasonable_control::MpcStatus;
+use reasonable_plan::PlanStatus;
+use reasonable_sim::vehicle::{Input, VehicleState};
+
+use crate::signals::Signals;
+use crate::supervisor::Mode;
+use crate::trigger::Decision;
+
+/// Values keyed by name, in a meaningful order (declaration order), serialised as a JSON
+/// object whose keys keep that order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NamedValues(pub Vec<(String, f64)>);
+
+impl NamedValues {
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (&str, f64)> {
+        self.0.iter().map(|(n, v)| (n.as_str(), *v))
+    }
+}
+
+impl Serialize for NamedValues {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = serializer.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            map.serialize_entry(k, v)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for NamedValues {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = NamedValues;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("an object of numbers")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some((k, v)) = map.next_entry::<String, f64>()? {
+                    out.push((k, v));
+                }
+                Ok(NamedValues(out))
+            }
+        }
+        deserializer.deserialize_map(Visitor)
+    }
+}
+
+/// One stakeholder's evaluation at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StakeholderScore {
+    pub name: String,
+    /// The score in [0, 1] (clamped).
+    pub score: f64,
+    pub threshold: f64,
+    /// Every reason term's value, in declaration order.
+    pub terms: NamedValues,
+    /// Every accumulator's value, s.
+    pub accumulators: NamedValues,
+}
+
+/// What the tracker did at one step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverStatus {
+    /// No solve: the run's last step (or a run without control).
+    Idle,
+    /// The MPC's own status (`solved`, `max_iterations`, ...).
+    #[serde(untagged)]
+    Mpc(MpcStatus),
+}
+
+/// The MPC's outcome at one step (deterministic parts).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverRecord {
+    pub status: SolverStatus,
+    pub iterations: u32,
+    /// The safe fallback (brake, hold the steering) was applied instead of the solution.
+    pub fallback: bool,
+}
+
+/// The reference the tracker followed at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceRecord {
+    /// Which path was followed: 0 = the initial plan, n = the plan of replan n.
+    pub path: u32,
+    pub progress_m: f64,
+    pub lateral_error_m: f64,
+    pub stop_at_m: f64,
+    pub conflict_predicted: bool,
+}
+
+/// Everything recorded at one control step: the state at its start, the scores of that
+/// state, the trigger's decision, and the input then applied for `dt`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    pub step: u64,
+    pub t_s: f64,
+    pub ego: VehicleState,
+    pub vru_x_m: f64,
+    pub vru_y_m: f64,
+    /// The input applied from this step to the next (after the actuator's limits).
+    pub input: Input,
+    pub signals: SignalsRecord,
+    /// Empty in a run without stakeholders.
+    pub stakeholders: Vec<StakeholderScore>,
+    pub decision: Decision,
+    pub solver: SolverRecord,
+    pub reference: ReferenceRecord,
+}
+
+/// The signals as recorded (same names and units as the DSL vocabulary).
+pub type SignalsRecord = NamedValues;
+
+impl From<&Signals> for SignalsRecord {
+    fn from(s: &Signals) -> Self {
+        NamedValues(
+            s.named()
+                .iter()
+                .map(|(n, v)| ((*n).to_owned(), *v))
+                .collect(),
+        )
+    }
+}
+
+/// Wall-clock measurements of one step: useful, but not reproducible, so kept apart from
+/// [`StepRecord`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepTiming {
+    pub step: u64,
+    /// Clarabel's own solve time, s.
+    pub mpc_solve_s: f64,
+    /// A* time when the step replanned, s.
+    pub plan_s: Option<f64>,
+}
+
+/// A value a reason term read when it fired, with its unit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputValue {
+    pub name: String,
+    pub value: f64,
+    pub unit: String,
+}
+
+/// Another stakeholder below its threshold at the moment of a replan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BelowThreshold {
+    pub stakeholder: String,
+    pub score: f64,
+    pub threshold: f64,
+}
+
+/// How a replan's search went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReplanStatus {
+    /// The planner refused the request (see [`PlannerChange::detail`]).
+    InvalidRequest,
+    /// The search's own outcome (`found`, `no_path`, `budget_exhausted`, `start_blocked`).
+    #[serde(untagged)]
+    Search(PlanStatus),
+}
+
+impl ReplanStatus {
+    /// The status as written in records: `found`, `no_path`, `budget_exhausted`,
+    /// `start_blocked` or `invalid_request`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ReplanStatus::InvalidRequest => "invalid_request",
+            ReplanStatus::Search(PlanStatus::Found) => "found",
+            ReplanStatus::Search(PlanStatus::NoPath) => "no_path",
+            ReplanStatus::Search(PlanStatus::BudgetExhausted) => "budget_exhausted",
+            ReplanStatus::Search(PlanStatus::StartBlocked) => "start_blocked",
+        }
+    }
+}
+
+/// What the planner was asked to change, and what came of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannerChange {
+    pub status: ReplanStatus,
+    /// Why the planner refused the request, when it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+    /// The traffic-rule weight w4 before and after (`null` = infinite: forbidden).
+    pub traffic_rule_weight_before: Option<f64>,
+    pub traffic_rule_weight_after: Option<f64>,
+    /// The VRU's predicted occupancy was made an obstacle.
+    pub vru_as_obstacle: bool,
+    pub nodes_expanded: u64,
+    /// The new path's cost terms (when found).
+    pub cost: Option<NamedValues>,
+    /// Whether the new path was adopted (else the old one is kept: the safe fallback).
+    pub adopted: bool,
+}
+
+/// Why the supervisor found the behaviour misaligned at one step: the stakeholder and the
+/// reason term responsible, the values that drove it, and one plain-language sentence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Explanation {
+    pub stakeholder: String,
+    pub stakeholder_title: String,
+    pub term: String,
+    pub term_title: String,
+    pub score: f64,
+    pub threshold: f64,
+    pub term_value: f64,
+    /// The signals, accumulators, lets and parameters the responsible term read.
+    pub inputs: Vec<InputValue>,
+    /// Since when this stakeholder's score had been falling, s (None: it dropped at once).
+    pub falling_since_s: Option<f64>,
+    /// The other stakeholders below their thresholds at that moment.
+    pub also_below: Vec<BelowThreshold>,
+    /// Every stakeholder's score at that moment.
+    pub scores: NamedValues,
+    /// One plain-language sentence.
+    pub sentence: String,
+}
+
+/// The explanation of one replan: who triggered it, why, and what changed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanRecord {
+    /// 1 for the first replan of the run.
+    pub index: u32,
+    pub step: u64,
+    pub t_s: f64,
+    /// Who and why (its fields appear at the top level of the JSON).
+    #[serde(flatten)]
+    pub reason: Explanation,
+    pub planner: PlannerChange,
+    /// The path followed before and the one after, sampled about every metre, `[x_m, y_m]`.
+    pub old_path: Vec<[f64; 2]>,
+    pub new_path: Vec<[f64; 2]>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    /// In the goal region and stopped.
+    Goal,
+    /// The bodies of the ego and the VRU touched.
+    Collision,
+    /// The scenario's time limit passed first.
+    TimeLimit,
+    /// Stopped from outside (a cancel).
+    Cancelled,
+}
+
+/// A replan, briefly (for the summary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanBrief {
+    pub t_s: f64,
+    pub stakeholder: String,
+    pub term: String,
+    pub score: f64,
+    pub threshold: f64,
+}
+
+/// The run's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub mode: Mode,
+    pub end: EndReason,
+    pub reached_goal: bool,
+    /// Simulated time at which the goal was reached, s.
+    pub time_to_goal_s: Option<f64>,
+    pub collision: bool,
+    /// Some body corner left the carriageway at some step.
+    pub off_road: bool,
+    pub steps: u64,
+    pub simulated_s: f64,
+    pub replans: Vec<ReplanBrief>,
+    /// Each stakeholder's lowest score over the run.
+    pub min_score: NamedValues,
+    /// Each stakeholder's score at the last step.
+    pub final_score: NamedValues,
+    /// How far the body went into the oncoming lane at most, m (0 = never).
+    pub max_oncoming_intrusion_m: f64,
+    pub min_distance_to_vru_m: f64,
+    /// Steps whose MPC solve failed and used the fallback.
+    pub mpc_fallbacks: u64,
+}

@@ -1,0 +1,332 @@
+//! Scenario files (TOML): the whole experiment in one document — road, ego, VRU, goal, time,
+//! planner, tracker and supervision settings. Every section and key has a documented
+//! default (the paper's experiment), so a file states only what it changes; the committed
+//! `scenarios/cyclist_overtake.toml` states every number anyway.
+//!
+//! Parsing reports every problem at once as [`Diagnostic`]s (the DSL's type, so the CLI and
+//! the server show scenario and stakeholder errors alike): a TOML syntax error or an unknown
+//! key with its line and column, and every out-of-range value with its dotted key, what is
+//! wrong and what is allowed, pointed at the value in the file.
+
+use serde::{Deserialize, Serialize};
+
+use crate::trigger::ReplanPolicy;
+use reasonable_base::geom::Aabb;
+use reasonable_base::settings::{SettingError, Validator};
+use reasonable_base::text::{Diagnostic, Severity, line_col};
+use reasonable_control::MpcSettings;
+use reasonable_control::reference::{FollowingSettings, SpeedProfileSettings};
+use reasonable_plan::{GoalRegion, PlannerSettings, PlanningMap};
+use reasonable_sim::road::{Road, RoadSettings};
+use reasonable_sim::vru::VruSettings;
+use reasonable_sim::world::{EgoSettings, GoalSettings};
+
+/// Name and purpose of the scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioInfo {
+    pub name: String,
+    pub description: String,
+}
+
+impl Default for ScenarioInfo {
+    fn default() -> Self {
+        // Every section's defaults are the paper's experiment, and so is the name.
+        Self {
+            name: "cyclist_overtake".to_owned(),
+            description: "Follow or overtake a cyclist on a narrow two-way road (the paper's \
+                          experiment)."
+                .to_owned(),
+        }
+    }
+}
+
+/// Simulation time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSettings {
+    /// Control and simulation step, s. Paper: 0.1.
+    pub dt_s: f64,
+    /// The run stops (end reason `time_limit`) at this simulated time, s.
+    pub limit_s: f64,
+}
+
+impl Default for TimeSettings {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.1,
+            limit_s: 60.0,
+        }
+    }
+}
+
+impl TimeSettings {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_range("dt_s", self.dt_s, 0.001, 1.0);
+        v.check_range("limit_s", self.limit_s, 0.1, 3600.0);
+        v.finish()
+    }
+
+    /// The number of steps the time limit allows.
+    pub fn max_steps(&self) -> u64 {
+        (self.limit_s / self.dt_s).round() as u64
+    }
+}
+
+/// The human reasons-based supervision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionSettings {
+    /// Whether a score below its threshold triggers a replan. Off = the paper's baseline
+    /// controller (scores are still evaluated and recorded). `reasonable run --baseline`
+    /// turns it off whatever the file says.
+    pub enabled: bool,
+    /// Stakeholder files, relative to the scenario file.
+    pub stakeholders: Vec<String>,
+    /// On a replan the VRU's predicted occupancy becomes an obstacle for the planner.
+    pub vru_obstacle_on_replan: bool,
+    /// Anti-thrashing policy.
+    pub policy: ReplanPolicy,
+}
+
+impl Default for SupervisionSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            stakeholders: vec![
+                "../stakeholders/policymaker.reasons".to_owned(),
+                "../stakeholders/cyclist.reasons".to_owned(),
+                "../stakeholders/driver.reasons".to_owned(),
+            ],
+            vru_obstacle_on_replan: true,
+            policy: ReplanPolicy::default(),
+        }
+    }
+}
+
+/// A whole scenario. `Scenario::default()` is the paper's experiment.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub scenario: ScenarioInfo,
+    pub time: TimeSettings,
+    pub road: RoadSettings,
+    pub ego: EgoSettings,
+    pub vru: VruSettings,
+    pub goal: GoalSettings,
+    pub planner: PlannerSettings,
+    pub speed_profile: SpeedProfileSettings,
+    pub following: FollowingSettings,
+    pub mpc: MpcSettings,
+    pub supervision: SupervisionSettings,
+}
+
+/// Diagnostic codes of scenario files (the DSL uses `E0xxx`).
+pub const CODE_SYNTAX: &str = "S0001";
+pub const CODE_SCHEMA: &str = "S0002";
+pub const CODE_RANGE: &str = "S0003";
+
+impl Scenario {
+    /// Parses and validates a scenario file; `file` is the name shown in diagnostics.
+    pub fn parse(file: &str, text: &str) -> Result<Scenario, Vec<Diagnostic>> {
+        let scenario: Scenario = match toml::from_str(text) {
+            Ok(s) => s,
+            Err(e) => {
+                let span = e.span().unwrap_or(0..0);
+                let code = if toml::de::DeTable::parse(text).is_ok() {
+                    CODE_SCHEMA
+                } else {
+                    CODE_SYNTAX
+                };
+                return Err(vec![diagnostic(
+                    file,
+                    text,
+                    code,
+                    span,
+                    e.message().to_owned(),
+                    None,
+                )]);
+            }
+        };
+        match scenario.validate() {
+            Ok(()) => Ok(scenario),
+            Err(errors) => {
+                let table = toml::de::DeTable::parse(text).ok();
+                Err(errors
+                    .into_iter()
+                    .map(|e| {
+                        let span = table
+                            .as_ref()
+                            .and_then(|t| span_of_key(t.get_ref(), &e.key))
+                            .unwrap_or(0..0);
+                        let hint = e.allowed.as_ref().map(|a| format!("allowed: {a}"));
+                        diagnostic(
+                            file,
+                            text,
+                            CODE_RANGE,
+                            span,
+                            format!("`{}`: {}", e.key, e.message),
+                            hint,
+                        )
+                    })
+                    .collect())
+            }
+        }
+    }
+
+    /// Every invalid setting, with its dotted key (`mpc.weights.heading`).
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        let mut section = |name: &str, r: Result<(), Vec<SettingError>>| {
+            if let Err(errors) = r {
+                v.extend_prefixed(name, errors);
+            }
+        };
+        section("time", self.time.validate());
+        section("road", self.road.validate());
+        section("ego", self.ego.validate());
+        section("vru", self.vru.validate());
+        section("goal", self.goal.validate());
+        section("planner", self.planner.validate());
+        section("speed_profile", self.speed_profile.validate());
+        section("following", self.following.validate());
+        section("mpc", self.mpc.validate());
+        section("supervision.policy", self.supervision.policy.validate());
+        if self.ego.vehicle.reference_ahead_of_rear_axle_m != 0.0 {
+            // The planner's paths, the collision model and the signals are all defined at the
+            // rear axle (the paper's reference point).
+            v.push(
+                SettingError::new(
+                    "ego.vehicle.reference_ahead_of_rear_axle_m",
+                    "a scenario's reference point must be the rear axle",
+                )
+                .with_allowed("0"),
+            );
+        }
+        v.finish()
+    }
+
+    pub fn road(&self) -> Road {
+        Road::new(self.road.clone())
+    }
+
+    /// The planner's view of the road: drivable carriageway, pavements, the oncoming lanes as
+    /// the traffic-rule region, and search bounds covering the start, the road and the goal.
+    pub fn planning_map(&self) -> PlanningMap {
+        let road = self.road();
+        let (min_x, max_x) = road.drivable_x_m();
+        let (road_min_y, road_max_y) = road.y_range_m();
+        let goal = self.goal.region_bounds();
+        let margin_m = 10.0;
+        let min_y = road_min_y.min(self.ego.y_m).min(goal.min_y_m) - margin_m;
+        let max_y = road_max_y.max(self.ego.y_m).max(goal.max_y_m) + margin_m;
+        let clip = |b: Aabb| Aabb {
+            min_y_m: min_y,
+            max_y_m: max_y,
+            ..b
+        };
+        PlanningMap {
+            drivable_min_x_m: min_x,
+            drivable_max_x_m: max_x,
+            search_min_y_m: min_y,
+            search_max_y_m: max_y,
+            non_drivable: road.pavements().into_iter().map(clip).collect(),
+            traffic_rule_regions: vec![clip(road.oncoming_lanes())],
+        }
+    }
+
+    pub fn goal_region(&self) -> GoalRegion {
+        GoalRegion {
+            area: self.goal.region_bounds(),
+            heading_rad: self.goal.pose().heading_rad,
+            heading_tolerance_rad: self.goal.heading_tolerance_rad(),
+        }
+    }
+}
+
+fn diagnostic(
+    file: &str,
+    text: &str,
+    code: &str,
+    span: std::ops::Range<usize>,
+    message: String,
+    hint: Option<String>,
+) -> Diagnostic {
+    let (line, column) = line_col(text, span.start);
+    Diagnostic {
+        severity: Severity::Error,
+        code: code.to_owned(),
+        message,
+        file: file.to_owned(),
+        line,
+        column,
+        span,
+        label: String::new(),
+        hint,
+    }
+}
+
+/// The span of the value at a dotted key (`mpc.weights.heading`, `vehicle.offsets[1]`), or
+/// of the nearest enclosing table that is written in the file.
+fn span_of_key(table: &toml::de::DeTable<'_>, key: &str) -> Option<std::ops::Range<usize>> {
+    let mut current = table;
+    let mut found = None;
+    for part in key.split('.') {
+        let name = part.split('[').next().unwrap_or(part);
+        let (_, value) = current.iter().find(|(k, _)| k.get_ref().as_ref() == name)?;
+        found = Some(value.span());
+        match value.get_ref() {
+            toml::de::DeValue::Table(t) => current = t,
+            _ => break,
+        }
+    }
+    found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_file_is_the_paper_experiment() {
+        let s = Scenario::parse("empty.toml", "").expect("defaults are valid");
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.time.max_steps(), 600);
+        let map = s.planning_map();
+        assert_eq!((map.drivable_min_x_m, map.drivable_max_x_m), (-4.0, 4.0));
+        assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
+        let goal = s.goal_region();
+        assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+    }
+
+    #[test]
+    fn syntax_and_unknown_keys_point_at_the_line() {
+        let errors =
+            Scenario::parse("bad.toml", "[time]\ndt_s = = 0.1\n").expect_err("invalid scenario");
+        assert_eq!(errors.len(), 1);
+        assert_eq!((errors[0].line, errors[0].code.as_str()), (2, CODE_SYNTAX));
+        let errors = Scenario::parse("bad.toml", "[road]\nlane_widht_m = 3.5\n")
+            .expect_err("invalid scenario");
+        assert_eq!(
+            (errors[0].line, errors[0].column, errors[0].code.as_str()),
+            (2, 1, CODE_SCHEMA)
+        );
+        assert!(
+            errors[0].message.contains("lane_widht_m"),
+            "{}",
+            errors[0].message
+        );
+    }
+
+    #[test]
+    fn every_range_error_is_reported_at_its_value() {
+        let text =
+            "[time]\ndt_s = 0.0\n\n[mpc]\nhorizon_steps = 0\n[mpc.weights]\nheading = -1.0\n";
+        let errors = Scenario::parse("bad.toml", text).expect_err("invalid scenario");
+        let found: Vec<_> = errors.iter().map(|e| (e.line, e.column)).collect();
+        assert_eq!(found, [(2, 8), (5, 17), (7, 11)], "{errors:#?}");
+        assert!(errors[0].message.starts_with("`time.dt_s`"));
+        assert_eq!(errors[0].hint.as_deref(), Some("allowed: 0.001 ..= 1"));
+    }
+}

@@ -1,0 +1,231 @@
+//! The one decision path: a step's signals -> every stakeholder's reasons -> the trigger ->
+//! who is to blame -> the explanation. The closed loop ([`crate::episode`]), offline scoring
+//! ([`crate::offline`]), `reasonable eval` and the explain endpoint ([`crate::explain`]) all
+//! ask [`Supervisor`], so "why did it (not) replan?" has one answer everywhere.
+
+use serde::{Deserialize, Serialize};
+
+use reasonable_dsl::{Evaluation, Program, SignalFrame};
+
+use crate::reasons::Reasons;
+use crate::records::{Explanation, NamedValues, StakeholderScore};
+use crate::trigger::{Decision, HeldBack, ReplanPolicy, Trigger};
+
+/// Whether the supervisor may replan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Scores below their thresholds trigger replans.
+    Supervised,
+    /// The paper's baseline controller: scores are evaluated and recorded, never acted on.
+    Baseline,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Supervised => "supervised",
+            Mode::Baseline => "baseline",
+        }
+    }
+}
+
+/// The paper's misalignment test (eq. 8), `R_i < τ_i`, for one stakeholder. A score that is
+/// not a number counts as misaligned: a score that cannot be computed is not "fine". The only
+/// place this rule is written.
+pub fn is_misaligned(score: f64, threshold: f64) -> bool {
+    score.is_nan() || score < threshold
+}
+
+/// What the supervisor concluded at one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub decision: Decision,
+    /// Who and why, when the decision is [`Decision::Replan`].
+    pub explanation: Option<Explanation>,
+}
+
+/// The supervisor of one run: the stakeholders' compiled reasons with their history, and the
+/// trigger with its policy.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    reasons: Reasons,
+    trigger: Trigger,
+    mode: Mode,
+}
+
+impl Supervisor {
+    /// `program` must have been compiled against the vocabulary its frames are filled in.
+    pub fn new(program: Program, policy: ReplanPolicy, mode: Mode) -> Self {
+        Self {
+            reasons: Reasons::new(program),
+            trigger: Trigger::new(policy),
+            mode,
+        }
+    }
+
+    pub fn program(&self) -> &Program {
+        self.reasons.program()
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Replans decided so far.
+    pub fn replans(&self) -> u32 {
+        self.trigger.replans()
+    }
+
+    /// Evaluates every stakeholder on the signals of the step at `t_s` (which lasted `dt_s`)
+    /// and decides: aligned, replan (with the explanation), or held back and why.
+    pub fn step(&mut self, frame: &SignalFrame, t_s: f64, dt_s: f64) -> Verdict {
+        self.reasons.step(frame, t_s, dt_s);
+        let misaligned = self.any_misaligned();
+        let decision = match self.mode {
+            Mode::Supervised => self.trigger.update(t_s, misaligned),
+            Mode::Baseline if misaligned => Decision::Held {
+                because: HeldBack::SupervisionOff,
+            },
+            Mode::Baseline => Decision::Aligned,
+        };
+        let explanation = match decision {
+            Decision::Replan => self
+                .reasons
+                .blame()
+                .map(|blame| self.reasons.explain(blame, t_s)),
+            _ => None,
+        };
+        Verdict {
+            decision,
+            explanation,
+        }
+    }
+
+    /// The step at which the run ends (goal, collision or time limit): evaluated like any
+    /// other, but nothing is replanned.
+    pub fn final_step(&mut self, frame: &SignalFrame, t_s: f64, dt_s: f64) -> Verdict {
+        self.reasons.step(frame, t_s, dt_s);
+        Verdict {
+            decision: self.decision_at_end(),
+            explanation: None,
+        }
+    }
+
+    /// The decision recorded when a run stops on the scores as they are: aligned, or held
+    /// back because the run ended.
+    pub fn decision_at_end(&self) -> Decision {
+        if self.any_misaligned() {
+            Decision::Held {
+                because: HeldBack::RunEnded,
+            }
+        } else {
+            Decision::Aligned
+        }
+    }
+
+    fn any_misaligned(&self) -> bool {
+        self.reasons
+            .scores_and_thresholds()
+            .any(|(score, threshold)| is_misaligned(score, threshold))
+    }
+
+    /// The last step's evaluation (scores, terms, timers, the values terms read).
+    pub fn evaluation(&self) -> &Evaluation {
+        self.reasons.evaluation()
+    }
+
+    /// Every stakeholder's score, terms and timers at the last step (for the step record).
+    pub fn record(&self) -> Vec<StakeholderScore> {
+        self.reasons.record()
+    }
+
+    /// Every stakeholder's score at the last step.
+    pub fn scores(&self) -> NamedValues {
+        self.reasons.scores()
+    }
+
+    /// Every stakeholder's lowest score so far (NaN before the first step).
+    pub fn min_scores(&self) -> NamedValues {
+        self.reasons.min_scores()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::defaults;
+    use reasonable_dsl::{Vocabulary, compile};
+
+    fn paper(mode: Mode) -> (Supervisor, Vocabulary) {
+        let vocabulary = Vocabulary::standard();
+        let program = compile(&defaults::stakeholder_sources(), &vocabulary)
+            .program
+            .expect("the paper's stakeholders compile");
+        (
+            Supervisor::new(program, ReplanPolicy::default(), mode),
+            vocabulary,
+        )
+    }
+
+    /// Following the cyclist at 9.7 m: the driver's t_behind grows by dt each step.
+    fn following(vocabulary: &Vocabulary) -> SignalFrame {
+        let mut frame = SignalFrame::new(vocabulary);
+        for (name, value) in [
+            ("vru_distance", 9.7),
+            ("vru_gap", 9.7),
+            ("behind_vru", 1.0),
+            ("lateral_offset", 1.0),
+        ] {
+            frame
+                .set_by_name(vocabulary, name, value)
+                .expect("a signal");
+        }
+        frame
+    }
+
+    #[test]
+    fn the_rule_counts_nan_and_only_strictly_lower_scores() {
+        assert!(is_misaligned(0.69, 0.7));
+        assert!(!is_misaligned(0.7, 0.7));
+        assert!(is_misaligned(f64::NAN, 0.7));
+    }
+
+    #[test]
+    fn one_path_decides_replans_and_holds_and_explains_the_replan() {
+        let (mut supervised, vocabulary) = paper(Mode::Supervised);
+        let (mut baseline, _) = paper(Mode::Baseline);
+        let frame = following(&vocabulary);
+        let mut replans = Vec::new();
+        let mut held_by_baseline = 0;
+        for k in 0..150 {
+            let t_s = f64::from(k) * 0.1;
+            let verdict = supervised.step(&frame, t_s, 0.1);
+            if verdict.decision == Decision::Replan {
+                replans.push((t_s, verdict.explanation.expect("explained")));
+            }
+            let b = baseline.step(&frame, t_s, 0.1);
+            assert_ne!(b.decision, Decision::Replan);
+            if b.decision
+                == (Decision::Held {
+                    because: HeldBack::SupervisionOff,
+                })
+            {
+                held_by_baseline += 1;
+            }
+        }
+        // t_behind = (k + 1) 0.1 s passes 11.783 s at k = 117: one replan, then disarmed.
+        assert_eq!(replans.len(), 1);
+        let (t_s, why) = &replans[0];
+        assert!((t_s - 11.7).abs() < 1e-9, "{t_s}");
+        assert_eq!(why.stakeholder, "driver");
+        assert_eq!(why.term, "efficiency");
+        assert_eq!(held_by_baseline, 150 - 117);
+        assert_eq!(
+            supervised.decision_at_end(),
+            Decision::Held {
+                because: HeldBack::RunEnded
+            }
+        );
+    }
+}

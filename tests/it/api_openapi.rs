@@ -1,0 +1,64 @@
+//! `api/openapi.json` is the generated OpenAPI document, committed. This test fails when they
+//! differ; regenerate on purpose with `BLESS=1 cargo test --test it api_openapi`.
+
+use std::path::Path;
+
+#[test]
+fn the_committed_openapi_document_is_the_generated_one() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("api/openapi.json");
+    let generated = reasonable_service::server::openapi_json();
+    if std::env::var_os("BLESS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &generated).unwrap();
+        return;
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        committed == generated,
+        "api/openapi.json is stale (or missing): the API changed. Review the change, then \
+         regenerate it with `BLESS=1 cargo test --test it api_openapi` and commit it."
+    );
+}
+
+#[test]
+fn every_operation_is_documented_with_its_errors() {
+    let spec: serde_json::Value =
+        serde_json::from_str(&reasonable_service::server::openapi_json()).unwrap();
+    let mut operations = 0;
+    for (path, item) in spec["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            operations += 1;
+            let where_ = format!("{method} {path}");
+            assert!(
+                op["summary"].as_str().is_some_and(|s| !s.is_empty()),
+                "{where_}: summary"
+            );
+            assert!(op["tags"].is_array(), "{where_}: tag");
+            let responses = op["responses"].as_object().unwrap();
+            assert!(
+                responses.keys().any(|s| s.starts_with('2')),
+                "{where_}: a success"
+            );
+            if path.contains("{id}") {
+                assert!(
+                    responses.contains_key("404"),
+                    "{where_}: 404 for an unknown run"
+                );
+            }
+            if method == "post" {
+                for status in ["400", "413", "415", "422"] {
+                    assert!(responses.contains_key(status), "{where_}: {status}");
+                }
+            }
+            for (status, r) in responses {
+                if status.starts_with('4') || status.starts_with('5') {
+                    assert!(
+                        r["content"]["application/problem+json"].is_object(),
+                        "{where_}: {status} is problem+json"
+                    );
+                }
+            }
+        }
+    }
+    assert_eq!(operations, 14);
+}

@@ -1,0 +1,180 @@
+//! The docs stay true: README commands run as written and print what the README shows,
+//! every scenario example in docs/scenario.md parses, and docs/scenario.md names every key.
+//! (The DSL's examples are checked by tests/dsl_docs.rs, the HTTP examples by the API tests.)
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use reasonable_supervisor::scenario::Scenario;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn read(rel: &str) -> String {
+    std::fs::read_to_string(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
+/// Fenced blocks as `(info string, first line number, body)`.
+fn fenced_blocks(text: &str) -> Vec<(String, usize, String)> {
+    let mut blocks = Vec::new();
+    let mut current: Option<(String, usize, String)> = None;
+    for (i, line) in text.lines().enumerate() {
+        let trimmed = line.trim_start();
+        match (&mut current, trimmed.strip_prefix("```")) {
+            (None, Some(info)) => current = Some((info.trim().to_owned(), i + 2, String::new())),
+            (Some(_), Some(_)) => blocks.extend(current.take()),
+            (Some((_, _, body)), None) => {
+                body.push_str(line);
+                body.push('\n');
+            }
+            (None, None) => {}
+        }
+    }
+    blocks
+}
+
+#[test]
+fn every_scenario_example_parses() {
+    let doc = read("docs/scenario.md");
+    let examples: Vec<_> = fenced_blocks(&doc)
+        .into_iter()
+        .filter(|(info, ..)| info == "toml")
+        .collect();
+    assert!(examples.len() >= 2, "docs/scenario.md has toml examples");
+    for (_, line, body) in examples {
+        if let Err(d) = Scenario::parse(&format!("docs/scenario.md:{line}"), &body) {
+            panic!("the example at docs/scenario.md:{line} does not parse: {d:#?}");
+        }
+    }
+}
+
+/// Dotted keys of a TOML table.
+fn keys(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(t) => keys(&key, t, out),
+            _ => out.push(key),
+        }
+    }
+}
+
+#[test]
+fn the_scenario_reference_names_every_key() {
+    let doc = read("docs/scenario.md");
+    let defaults = toml::Table::try_from(Scenario::default()).expect("the defaults serialise");
+    let mut all = Vec::new();
+    keys("", &defaults, &mut all);
+    assert!(all.len() > 60, "{all:?}");
+    let missing: Vec<_> = all
+        .iter()
+        .filter(|k| {
+            // Documented: the key's last segment in backticks, alone (`name`) or dotted
+            // (`section.name`).
+            let last = k.rsplit('.').next().unwrap_or(k);
+            !doc.contains(&format!("`{last}`")) && !doc.contains(&format!(".{last}`"))
+        })
+        .cloned()
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "docs/scenario.md does not document: {missing:?}"
+    );
+    // And the committed scenario states every key with its default.
+    let committed = Scenario::parse(
+        "scenarios/cyclist_overtake.toml",
+        &read("scenarios/cyclist_overtake.toml"),
+    )
+    .expect("parses");
+    assert_eq!(
+        Scenario {
+            scenario: Scenario::default().scenario,
+            ..committed
+        },
+        Scenario::default()
+    );
+}
+
+/// Copies `scenarios/` and `stakeholders/` into a fresh directory, as a newcomer's checkout.
+fn scratch_checkout() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    for sub in ["scenarios", "stakeholders"] {
+        let to = dir.path().join(sub);
+        std::fs::create_dir_all(&to).expect("mkdir");
+        for entry in std::fs::read_dir(repo().join(sub)).expect("readable") {
+            let path = entry.expect("entry").path();
+            if path.is_file() {
+                std::fs::copy(&path, to.join(path.file_name().expect("a name"))).expect("copy");
+            }
+        }
+    }
+    dir
+}
+
+#[test]
+fn readme_commands_run_as_written_and_print_what_it_shows() {
+    let readme = read("README.md");
+    let blocks = fenced_blocks(&readme);
+    let checkout = scratch_checkout();
+    let mut ran = 0;
+    for (i, (info, line, body)) in blocks.iter().enumerate() {
+        if info != "sh" {
+            continue;
+        }
+        for command in body.lines().map(str::trim).filter(|l| !l.is_empty()) {
+            if let Some(args) = command.strip_prefix("cargo run -- ") {
+                if args.starts_with("serve") {
+                    continue; // the API tests run the server
+                }
+                let args: Vec<&str> = args.split_whitespace().collect();
+                let out = Command::new(env!("CARGO_BIN_EXE_reasonable"))
+                    .args(&args)
+                    .current_dir(checkout.path())
+                    .output()
+                    .expect("the binary runs");
+                assert!(
+                    out.status.success(),
+                    "README.md:{line}: `{command}` failed:\n{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+                // A ```text block right after the command's block is its exact output.
+                if let Some((next_info, _, expected)) = blocks.get(i + 1)
+                    && next_info == "text"
+                {
+                    assert_eq!(
+                        String::from_utf8_lossy(&out.stdout),
+                        *expected,
+                        "README.md:{line}: `{command}` prints something else"
+                    );
+                }
+                ran += 1;
+            } else {
+                // Set-up and test commands: the scripts they name exist.
+                for word in command.split_whitespace().filter(|w| w.ends_with(".sh")) {
+                    assert!(
+                        Path::new(&repo().join(word)).is_file(),
+                        "README.md:{line}: {word} exists"
+                    );
+                }
+            }
+        }
+    }
+    assert!(ran >= 2, "README runs the experiment both ways");
+    assert!(
+        checkout
+            .path()
+            .join("out/cyclist_overtake-supervised/summary.json")
+            .is_file()
+    );
+    assert!(
+        checkout
+            .path()
+            .join("out/cyclist_overtake-baseline/steps.csv")
+            .is_file()
+    );
+}

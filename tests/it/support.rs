@@ -1,0 +1,244 @@
+//! Shared by the contract tests: a real server on a free port, and a small SSE client.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use futures::StreamExt;
+use reasonable_service::runtime::{Runtime, RuntimeSettings};
+use reasonable_service::server::{AppState, ServerSettings, serve};
+use reasonable_service::store::{Location, Store};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+/// An external program a test needs (Chromium, curl): the first of `candidates` that is a
+/// file, or `None` with a plain "skipped" line on stderr. Under `REASONABLE_REQUIRE_TOOLS=1`
+/// (set by `.ci/run`) a missing tool fails the test instead, so CI never skips silently.
+/// A candidate without a `/` is looked up on the PATH.
+pub(crate) fn external_tool(test: &str, candidates: &[&str], install: &str) -> Option<PathBuf> {
+    let path_dirs: Vec<PathBuf> = std::env::var_os("PATH")
+        .map(|p| std::env::split_paths(&p).collect())
+        .unwrap_or_default();
+    let found = candidates
+        .iter()
+        .flat_map(|c| {
+            if c.contains('/') {
+                vec![PathBuf::from(c)]
+            } else {
+                path_dirs.iter().map(|d| d.join(c)).collect()
+            }
+        })
+        .find(|p| p.is_file());
+    if found.is_none() {
+        let message = format!(
+            "{test}: skipped, {} not found ({install})",
+            candidates.join(" or ")
+        );
+        assert!(
+            std::env::var_os("REASONABLE_REQUIRE_TOOLS").is_none_or(|v| v != "1"),
+            "{message}; REASONABLE_REQUIRE_TOOLS=1 requires it"
+        );
+        eprintln!("{message}");
+    }
+    found
+}
+
+/// `curl` and `sh`, for the tests that run the docs' shell examples.
+pub(crate) fn curl_and_sh(test: &str) -> bool {
+    let install = "run `bash scripts/setup.sh`, which installs it";
+    external_tool(test, &["curl"], install).is_some()
+        && external_tool(test, &["sh"], install).is_some()
+}
+
+/// The repository root (the curl examples and file uploads are relative to it).
+pub(crate) fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub(crate) fn read(path: &str) -> String {
+    std::fs::read_to_string(repo().join(path)).unwrap()
+}
+
+pub(crate) struct TestServer {
+    pub base: String,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<JoinHandle<std::io::Result<()>>>,
+}
+
+impl TestServer {
+    pub(crate) async fn start() -> TestServer {
+        TestServer::start_with(
+            &Location::Memory,
+            RuntimeSettings::default(),
+            ServerSettings::default(),
+        )
+        .await
+    }
+
+    pub(crate) async fn start_with(
+        location: &Location,
+        runtime: RuntimeSettings,
+        server: ServerSettings,
+    ) -> TestServer {
+        let store = Store::open(location).unwrap();
+        let (runtime, _) = Runtime::new(Arc::new(store), runtime).unwrap();
+        let state = AppState::new(runtime, server).unwrap();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(serve(
+            listener,
+            state,
+            async move {
+                let _ = stopped.await;
+            },
+            Duration::from_secs(10),
+        ));
+        TestServer {
+            base,
+            stop: Some(stop),
+            task: Some(task),
+        }
+    }
+
+    pub(crate) fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    /// Graceful shutdown, as on SIGTERM.
+    pub(crate) async fn stop(mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(task) = self.task.take() {
+            tokio::time::timeout(Duration::from_secs(20), task)
+                .await
+                .expect("the server stops within 20 s")
+                .unwrap()
+                .unwrap();
+        }
+    }
+}
+
+pub(crate) fn client() -> reqwest::Client {
+    reqwest::Client::builder()
+        .timeout(Duration::from_secs(60))
+        .build()
+        .unwrap()
+}
+
+/// GET `url`, its body as JSON (whatever the status: the caller asserts on the body).
+pub(crate) async fn get_json(
+    client: &reqwest::Client,
+    url: impl reqwest::IntoUrl,
+) -> serde_json::Value {
+    client.get(url).send().await.unwrap().json().await.unwrap()
+}
+
+/// POST `body` as JSON to `url`, the response's body as JSON.
+pub(crate) async fn post_json(
+    client: &reqwest::Client,
+    url: impl reqwest::IntoUrl,
+    body: &serde_json::Value,
+) -> serde_json::Value {
+    client
+        .post(url)
+        .json(body)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap()
+}
+
+/// One server-sent event.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Sse {
+    pub id: u64,
+    pub event: String,
+    pub data: serde_json::Value,
+}
+
+/// Reads a run's event stream: to its end, or until `max` events were read (then the
+/// connection is dropped, as by a client going away).
+pub(crate) async fn events(
+    client: &reqwest::Client,
+    url: &str,
+    last_event_id: Option<u64>,
+    max: Option<usize>,
+) -> Vec<Sse> {
+    let mut request = client.get(url).header("accept", "text/event-stream");
+    if let Some(id) = last_event_id {
+        request = request.header("last-event-id", id.to_string());
+    }
+    let response = request.send().await.unwrap();
+    assert_eq!(response.status(), 200, "{url}");
+    assert_eq!(
+        response.headers()["content-type"].to_str().unwrap(),
+        "text/event-stream"
+    );
+    let mut stream = response.bytes_stream();
+    let mut buffer = String::new();
+    let mut out = Vec::new();
+    while let Some(chunk) = stream.next().await {
+        buffer.push_str(std::str::from_utf8(&chunk.unwrap()).unwrap());
+        while let Some(end) = buffer.find("\n\n") {
+            let block: String = buffer.drain(..end + 2).collect();
+            if let Some(event) = parse_block(&block) {
+                out.push(event);
+                if max.is_some_and(|m| out.len() >= m) {
+                    return out;
+                }
+            }
+        }
+    }
+    out
+}
+
+fn parse_block(block: &str) -> Option<Sse> {
+    let (mut id, mut event, mut data) = (None, String::from("message"), String::new());
+    for line in block.lines() {
+        if let Some(v) = line.strip_prefix("id:") {
+            id = Some(v.trim().parse().unwrap());
+        } else if let Some(v) = line.strip_prefix("event:") {
+            event = v.trim().to_owned();
+        } else if let Some(v) = line.strip_prefix("data:") {
+            data.push_str(v.strip_prefix(' ').unwrap_or(v));
+        }
+    }
+    // Keep-alive comments have no id.
+    Some(Sse {
+        id: id?,
+        event,
+        data: serde_json::from_str(&data).unwrap(),
+    })
+}
+
+/// The ids are 1, 2, …, n and the last event is `end`.
+pub(crate) fn assert_complete(events: &[Sse]) {
+    let ids: Vec<u64> = events.iter().map(|e| e.id).collect();
+    let expected: Vec<u64> = (1..=events.len() as u64).collect();
+    assert_eq!(ids, expected, "every event once, in order");
+    assert_eq!(events.last().map(|e| e.event.as_str()), Some("end"));
+}
+
+/// Polls the run until it is no longer `running`.
+pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde_json::Value {
+    for _ in 0..600 {
+        let run: serde_json::Value = client
+            .get(run_url)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if run["status"] != "running" {
+            return run;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("{run_url} did not end within 30 s");
+}

@@ -47,6 +47,7 @@ mod parser;
 mod source;
 mod units;
 mod vocab;
+mod words;
 
 pub use ast::AccumulatorKind;
 pub use check::DEFAULT_THRESHOLD;

@@ -9,6 +9,7 @@ use reasonable_base::text::{Diagnostic, Severity, Source, line_col};
 
 use crate::ast::Span;
 use crate::diag;
+use crate::words;
 
 /// Largest accepted source file. Stakeholder files are a few kilobytes; anything near this
 /// size is a mistake (a wrong file, generated garbage), and the limit keeps every later pass
@@ -108,20 +109,6 @@ pub(crate) struct Prescan {
 fn is_ident_char(b: u8) -> bool {
     b.is_ascii_alphanumeric() || b == b'_'
 }
-
-/// Words that begin a declaration: an `if` cannot stay open across one.
-const STATEMENT_KEYWORDS: &[&str] = &[
-    "stakeholder",
-    "description",
-    "threshold",
-    "param",
-    "let",
-    "timer",
-    "streak",
-    "reason",
-    "explain",
-    "score",
-];
 
 /// Scans the file once, byte by byte (no recursion). Returns fatal lexical errors, or the
 /// chunks to parse.
@@ -280,7 +267,7 @@ pub(crate) fn prescan(file: &str, text: &str) -> Result<Prescan, Vec<Diagnostic>
                         d.hint = Some("split the expression into several `let`s".into());
                         errors.push(d);
                     }
-                } else if STATEMENT_KEYWORDS.contains(&word) {
+                } else if words::STATEMENT_KEYWORDS.contains(&word) {
                     parens.clear();
                     top_ifs = 0;
                     if word == "stakeholder" && brace_depth == 0 {

@@ -6,7 +6,7 @@
 //! an angle cannot silently be added to a plain number; multiply by a rate in `1/rad` to get a
 //! dimensionless value.
 
-use std::f64::consts::PI;
+use crate::words::{UNIT_ALIASES, UNIT_WORDS};
 use std::fmt;
 
 impl std::ops::Mul for Unit {
@@ -143,36 +143,18 @@ impl fmt::Display for Unit {
     }
 }
 
-/// The unit words a file may use, their dimension and their size in SI.
-pub(crate) const UNIT_WORDS: &[(&str, Unit, f64)] = &[
-    ("m", Unit::METRE, 1.0),
-    ("km", Unit::METRE, 1000.0),
-    ("s", Unit::SECOND, 1.0),
-    ("ms", Unit::SECOND, 0.001),
-    ("h", Unit::SECOND, 3600.0),
-    ("rad", Unit::RADIAN, 1.0),
-    ("deg", Unit::RADIAN, PI / 180.0),
-];
-
 /// Is `word` a unit word (and so not usable as a name)?
 pub(crate) fn is_unit_word(word: &str) -> bool {
     UNIT_WORDS.iter().any(|(w, _, _)| *w == word)
 }
 
-/// Common spellings that are not unit words, and what to write instead.
+/// What to write instead of a common spelling that is not a unit word.
 fn alias(word: &str) -> Option<&'static str> {
-    Some(match word.to_ascii_lowercase().as_str() {
-        "meter" | "meters" | "metre" | "metres" | "mtr" => "m",
-        "kilometer" | "kilometers" | "kilometre" | "kilometres" => "km",
-        "sec" | "secs" | "second" | "seconds" => "s",
-        "msec" | "millisecond" | "milliseconds" => "ms",
-        "hr" | "hrs" | "hour" | "hours" => "h",
-        "kph" | "kmh" | "kmph" => "km/h",
-        "mps" => "m/s",
-        "degree" | "degrees" | "°" => "deg",
-        "radian" | "radians" => "rad",
-        _ => return None,
-    })
+    let lower = word.to_ascii_lowercase();
+    UNIT_ALIASES
+        .iter()
+        .find(|(spellings, _)| spellings.contains(&lower.as_str()))
+        .map(|(_, unit)| *unit)
 }
 
 /// Why a unit text could not be read.
@@ -377,7 +359,7 @@ mod tests {
         // km/h to m/s: 1 km/h = 1/3.6 m/s exactly (tolerance: one ulp-scale 1e-15).
         assert!((p("km/h").scale - 1.0 / 3.6).abs() < 1e-15);
         assert!((p("km/h").scale - reasonable_base::geom::kmh_to_mps(1.0)).abs() < 1e-15);
-        assert!((p("deg").scale - PI / 180.0).abs() < 1e-15);
+        assert!((p("deg").scale - std::f64::consts::PI / 180.0).abs() < 1e-15);
         assert!((p("ms").scale - 1e-3).abs() < 1e-18);
     }
 

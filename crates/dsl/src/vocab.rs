@@ -97,7 +97,7 @@ impl Vocabulary {
     }
 
     /// The signals of the paper's scenario, filled by the simulator (documented in
-    /// docs/dsl.md; the meanings follow reference-facts.md).
+    /// docs/dsl.md; the meanings follow docs/paper.md).
     pub fn standard() -> Self {
         let inf = f64::INFINITY;
         let pi = std::f64::consts::PI;

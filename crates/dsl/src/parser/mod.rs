@@ -12,6 +12,7 @@ use pest::iterators::Pair;
 use crate::ast::*;
 use crate::diag::DiagSink;
 use crate::source::{self, Chunk};
+use crate::words;
 
 #[derive(pest_derive::Parser)]
 #[grammar = "../../grammar/reasons.pest"]
@@ -97,18 +98,6 @@ fn human(rule: Rule) -> Option<&'static str> {
     })
 }
 
-/// The item keywords, reported together as "a declaration".
-const ITEM_WORDS: &[&str] = &[
-    "`description`",
-    "`threshold`",
-    "`param`",
-    "`let`",
-    "`timer`",
-    "`streak`",
-    "`reason`",
-    "`score`",
-];
-
 fn join_expected(names: &[&str]) -> String {
     match names {
         [] => "something else".to_string(),
@@ -157,8 +146,13 @@ fn syntax_error(
                     names.push(h);
                 }
             }
-            if ITEM_WORDS.iter().all(|w| names.contains(w)) {
-                names.retain(|n| !ITEM_WORDS.contains(n));
+            // Every item keyword (human() writes them in backticks): say "a declaration".
+            let is_item = |n: &str| words::ITEM_KEYWORDS.contains(&n.trim_matches('`'));
+            if words::ITEM_KEYWORDS
+                .iter()
+                .all(|w| names.iter().any(|n| n.trim_matches('`') == *w))
+            {
+                names.retain(|n| !is_item(n));
                 names.insert(
                     0,
                     "a declaration (`param`, `let`, `timer`, `reason`, `score`, ...)",
@@ -278,28 +272,7 @@ fn syntax_hint(
 }
 
 fn is_keyword(word: &str) -> bool {
-    [
-        "stakeholder",
-        "description",
-        "threshold",
-        "param",
-        "let",
-        "timer",
-        "streak",
-        "while",
-        "reason",
-        "explain",
-        "score",
-        "if",
-        "then",
-        "else",
-        "and",
-        "or",
-        "not",
-        "true",
-        "false",
-    ]
-    .contains(&word)
+    words::KEYWORDS.contains(&word)
 }
 
 /// Turns pairs of one chunk into AST nodes; spans are shifted to file offsets.

@@ -1,4 +1,4 @@
-//! The A* planner on the paper's road (reference-facts.md): the initial straight plan, the
+//! The A* planner on the paper's road (docs/paper.md): the initial straight plan, the
 //! overtaking replan, the forbidden oncoming lane, blocked roads, the budget, pavements and
 //! determinism.
 

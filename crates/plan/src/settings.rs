@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use reasonable_base::settings::{SettingError, Validator};
 
 /// Settings of the A* motion-primitive planner. Every field has a documented default (the
-/// paper's experiment, reference-facts.md) and unit.
+/// paper's experiment, docs/paper.md) and unit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerSettings {

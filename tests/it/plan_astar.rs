@@ -351,15 +351,18 @@ fn plans_are_deterministic() {
     // The same planner reused (buffers from the previous search) and a fresh one.
     let again = planner_a.plan(&req).expect("valid");
     let fresh = planner().plan(&req).expect("valid");
+    // Debug prints every f64 in its shortest round-trip form: equal text, equal bits.
     let bytes = |o: &PlanOutcome| {
-        serde_json::to_string(&(
-            &o.status,
-            &o.path,
-            &o.cost,
-            o.stats.expanded,
-            o.stats.generated,
-        ))
-        .expect("serialize")
+        format!(
+            "{:?}",
+            (
+                &o.status,
+                &o.path,
+                &o.cost,
+                o.stats.expanded,
+                o.stats.generated
+            )
+        )
     };
     assert_eq!(bytes(&first), bytes(&again));
     assert_eq!(bytes(&first), bytes(&fresh));

@@ -302,7 +302,7 @@ impl MpcStatus {
 }
 
 /// The result of one MPC step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MpcOutcome {
     pub status: MpcStatus,
     /// The input to apply now: the QP's `u_0` (projected onto the input bounds, which it

@@ -117,7 +117,7 @@ pub struct VruView {
 }
 
 /// What the builder did this step (recorded per step).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReferenceInfo {
     /// The ego's projection onto the path, m of arc length.
     pub progress_m: f64,

@@ -1,13 +1,11 @@
 //! The planner's output: a densely sampled reference path for the tracker, with arc length,
 //! heading and curvature at every point, interpolation and projection.
 
-use serde::Serialize;
-
 use reasonable_base::geom::{Point, Vec2, angle_diff, wrap_angle};
 
 /// One point of a path: the rear axle's position and heading, arc length from the path's
 /// start, and the curvature of the path just after the point.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathPoint {
     pub x_m: f64,
     pub y_m: f64,
@@ -23,7 +21,7 @@ impl PathPoint {
 }
 
 /// A constant-curvature piece of a path (one motion primitive, or a straight line).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathSegment {
     /// The primitive's steering angle, radians (0 for a straight line).
     pub steering_rad: f64,
@@ -33,7 +31,7 @@ pub struct PathSegment {
 }
 
 /// Where a point projects onto a path.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projection {
     /// Arc length of the nearest point of the path, metres.
     pub s_m: f64,
@@ -59,7 +57,7 @@ const PROJECT_BEHIND_M: f64 = 2.0;
 const PROJECT_AHEAD_M: f64 = 10.0;
 
 /// A reference path: at least one point, arc length strictly increasing from 0.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Path {
     points: Vec<PathPoint>,
     segments: Vec<PathSegment>,

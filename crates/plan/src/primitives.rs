@@ -3,13 +3,11 @@
 //! `κ = tan δ / L` and the exact solution is a circular arc (a straight line for δ = 0), so
 //! the samples below are the model's exact states, not an approximation.
 
-use serde::Serialize;
-
 use reasonable_base::geom::Pose;
 
 /// One sample along a primitive, in the frame of the primitive's start pose (x forward,
 /// y left, origin at the start's rear axle).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LocalSample {
     /// Arc length from the primitive's start, metres.
     pub s_m: f64,
@@ -23,7 +21,7 @@ pub struct LocalSample {
 }
 
 /// A constant-steering arc of the bicycle model, sampled evenly from s = 0 to its length.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Primitive {
     pub steering_rad: f64,
     pub curvature_per_m: f64,

@@ -89,7 +89,7 @@ pub enum PlanStatus {
 }
 
 /// The cost of a path, term by term, and the weighted total `J` of eq. 7.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CostBreakdown {
     /// `J_length`, metres.
     pub length_m: f64,
@@ -105,7 +105,7 @@ pub struct CostBreakdown {
 }
 
 /// Search statistics.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlanStats {
     /// Nodes taken from the open set and expanded.
     pub expanded: usize,
@@ -117,7 +117,7 @@ pub struct PlanStats {
 }
 
 /// A search's result: status, and for `Found` the path and its cost.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlanOutcome {
     pub status: PlanStatus,
     pub path: Option<Path>,

@@ -4,8 +4,6 @@
 //! stored runs as well as live ones. The decision is the one the [`Supervisor`] recorded; the
 //! states and projections use its rule and its reasons.
 
-use serde::{Deserialize, Serialize};
-
 use reasonable_dsl::{SignalFrame, Vocabulary};
 
 use crate::reasons::{Reasons, below_text};
@@ -14,7 +12,7 @@ use crate::supervisor::{Supervisor, is_misaligned};
 use crate::trigger::{Decision, HeldBack};
 
 /// One stakeholder at the explained step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StakeholderState {
     pub name: String,
     pub title: String,
@@ -31,7 +29,7 @@ pub struct StakeholderState {
 }
 
 /// Why no replan happened at a step where every score was aligned.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct WhyNot {
     /// The stakeholder nearest its threshold.
     pub nearest: String,
@@ -40,7 +38,7 @@ pub struct WhyNot {
 }
 
 /// The explanation of one recorded step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Explain {
     pub step: u64,
     pub t_s: f64,

@@ -2,8 +2,6 @@
 //! planner, a recording) and say where the supervisor would have triggered a replan, and why.
 //! The same signals, stakeholders and trigger policy as the closed loop, without the loop.
 
-use serde::{Deserialize, Serialize};
-
 use crate::records::{Explanation, NamedValues, StakeholderScore};
 use crate::scenario::Scenario;
 use crate::signals::{SignalWriter, Signals};
@@ -18,22 +16,18 @@ use reasonable_sim::vru::VruState;
 pub const MAX_POINTS: usize = 100_000;
 
 /// The ego at one instant (reference point = rear axle).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EgoSample {
     pub x_m: f64,
     pub y_m: f64,
     pub heading_rad: f64,
     pub speed_mps: f64,
-    #[serde(default)]
     pub accel_mps2: f64,
-    #[serde(default)]
     pub steer_rad: f64,
 }
 
 /// The VRU at one instant (reference point = rear wheel).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VruSample {
     pub x_m: f64,
     pub y_m: f64,
@@ -42,8 +36,7 @@ pub struct VruSample {
 }
 
 /// One instant of an external trajectory.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajectoryPoint {
     /// Time since the trajectory's start, s; strictly increasing.
     pub t_s: f64,
@@ -52,7 +45,7 @@ pub struct TrajectoryPoint {
 }
 
 /// One evaluated instant.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EvaluatedStep {
     pub step: u64,
     pub t_s: f64,
@@ -63,16 +56,15 @@ pub struct EvaluatedStep {
 }
 
 /// Where a replan would have been triggered, and why.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct WouldReplan {
     pub step: u64,
     pub t_s: f64,
-    #[serde(flatten)]
     pub explanation: Explanation,
 }
 
 /// The whole evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Evaluated {
     pub steps: Vec<EvaluatedStep>,
     pub replans: Vec<WouldReplan>,

@@ -3,8 +3,6 @@
 //! The names and units are the DSL's standard vocabulary (docs/dsl.md); this module is the
 //! one place that knows how the simulator produces each of them.
 
-use serde::Serialize;
-
 use reasonable_base::geom::Point;
 use reasonable_dsl::{SignalFrame, SignalId, Vocabulary};
 use reasonable_sim::road::Road;
@@ -17,7 +15,7 @@ pub const SIGNAL_COUNT: usize = 15;
 
 /// Every standard signal at one instant, SI units. Booleans are kept as `bool` here and
 /// become 0/1 in the DSL's frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Signals {
     pub t: f64,
     pub ego_x: f64,

@@ -4,8 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use reasonable_base::text::Source;
-use reasonable_dsl::{Compilation, RejectedSource, Vocabulary, check_source_size, compile};
-use reasonable_format::diagnostics::{CheckReport, CheckedFiles};
+use reasonable_dsl::{
+    Compilation, RejectedSource, SourceFiles, Vocabulary, check_source_size, compile,
+};
+use reasonable_format::diagnostics::CheckReport;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum CheckFormat {
@@ -27,8 +29,8 @@ pub(crate) struct Args {
 }
 
 /// Reads the files; a directory stands for its `*.reasons` files (sorted, not recursive).
-pub(crate) fn load_sources(paths: &[PathBuf]) -> CheckedFiles {
-    let mut out = CheckedFiles::default();
+pub(crate) fn load_sources(paths: &[PathBuf]) -> SourceFiles {
+    let mut out = SourceFiles::default();
     for p in paths {
         if p.is_dir() {
             match reasons_files_in(p) {
@@ -63,7 +65,7 @@ fn reasons_files_in(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-fn load_one(path: &Path, out: &mut CheckedFiles) {
+fn load_one(path: &Path, out: &mut SourceFiles) {
     let name = path.display().to_string();
     // Refuse huge files before reading them whole.
     if let Ok(meta) = std::fs::metadata(path)
@@ -83,7 +85,7 @@ fn load_one(path: &Path, out: &mut CheckedFiles) {
 
 /// Compiles what was loaded and prints diagnostics (human form) to stderr. Returns the
 /// compilation and whether everything is clean of errors.
-pub(crate) fn compile_and_report(loaded: &CheckedFiles, vocab: &Vocabulary) -> (Compilation, bool) {
+pub(crate) fn compile_and_report(loaded: &SourceFiles, vocab: &Vocabulary) -> (Compilation, bool) {
     let compilation = compile(&loaded.sources, vocab);
     for e in &loaded.io_errors {
         eprintln!("error: {e}");

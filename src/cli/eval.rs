@@ -15,7 +15,7 @@ use reasonable_dsl::{
 };
 use reasonable_supervisor::records::Explanation;
 use reasonable_supervisor::trigger::ReplanPolicy;
-use reasonable_supervisor::{Mode, Supervisor};
+use reasonable_supervisor::{Mode, Supervisor, Verdict};
 
 use super::check::{compile_and_report, load_sources};
 
@@ -358,7 +358,7 @@ pub(crate) fn run(args: Args) -> ExitCode {
             }
         }
         if args.explain
-            && let Some(why) = &verdict.explanation
+            && let Verdict::Replan(why) = &verdict
         {
             print_explanation(&program, e, why, t);
         }
@@ -378,7 +378,7 @@ pub(crate) fn run(args: Args) -> ExitCode {
 }
 
 /// Where the supervisor would replan (stderr): the stakeholder to blame, its score against
-/// its threshold, and every term of it below 1 with what its explanation template says.
+/// its threshold, and the term to blame with what its explanation template says.
 fn print_explanation(program: &Program, e: &Evaluation, why: &Explanation, t_s: f64) {
     eprintln!(
         "t = {} s: {}'s score {} fell below its threshold {}",
@@ -390,19 +390,22 @@ fn print_explanation(program: &Program, e: &Evaluation, why: &Explanation, t_s: 
     let Some(si) = program.stakeholder_index(&why.stakeholder) else {
         return;
     };
-    for (ti, term) in program.stakeholders()[si].terms.iter().enumerate() {
-        if e.term(si, ti) < 1.0 {
-            let because = program
-                .explain_term(si, ti, e)
-                .map(|x| format!(": {x}"))
-                .unwrap_or_default();
-            eprintln!(
-                "  {} = {}{because}",
-                term.title,
-                format_number(e.term(si, ti), Some(3))
-            );
-        }
-    }
+    let Some(ti) = program.stakeholders()[si]
+        .terms
+        .iter()
+        .position(|t| t.name == why.term)
+    else {
+        return;
+    };
+    let because = program
+        .explain_term(si, ti, e)
+        .map(|x| format!(": {x}"))
+        .unwrap_or_default();
+    eprintln!(
+        "  {} = {}{because}",
+        why.term_title,
+        format_number(why.term_value, Some(3))
+    );
 }
 
 fn print_table(columns: &[Column], rows: &[Vec<f64>]) {

@@ -7,8 +7,7 @@ use std::process::ExitCode;
 
 use crate::cli::check::{compile_and_report, load_sources};
 use reasonable_base::text::{Source, render_all};
-use reasonable_dsl::Vocabulary;
-use reasonable_format::diagnostics::CheckedFiles;
+use reasonable_dsl::{SourceFiles, Vocabulary};
 use reasonable_format::json_line;
 use reasonable_format::records::{ReplanView, StepView, SummaryView};
 use reasonable_format::table::steps_csv;
@@ -144,7 +143,7 @@ fn stakeholder_files(
     args: &Args,
     scenario: &Scenario,
     scenario_dir: Option<&Path>,
-) -> Result<CheckedFiles, String> {
+) -> Result<SourceFiles, String> {
     let loaded = if !args.stakeholders.is_empty() {
         load_sources(&args.stakeholders)
     } else if let Some(dir) = scenario_dir {
@@ -156,9 +155,9 @@ fn stakeholder_files(
             .collect();
         load_sources(&paths)
     } else {
-        CheckedFiles {
+        SourceFiles {
             sources: defaults::stakeholder_sources(),
-            ..CheckedFiles::default()
+            ..SourceFiles::default()
         }
     };
     if loaded.is_empty() && loaded.io_errors.is_empty() {

@@ -1,6 +1,6 @@
 //! The docs stay true: README commands run as written and print what the README shows,
 //! every scenario example in docs/scenario.md parses, and docs/scenario.md names every key.
-//! (The DSL's examples are checked by tests/dsl_docs.rs, the HTTP examples by the API tests.)
+//! (The DSL's examples are checked by dsl_docs.rs, the HTTP examples by the API tests.)
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

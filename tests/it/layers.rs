@@ -1,22 +1,34 @@
-//! The layers of ARCHITECTURE.md are crates, so Cargo rejects an import of a crate that is not
-//! a dependency (`error[E0433]: failed to resolve: use of unresolved module or unlinked crate
-//! `reasonable_supervisor``, shown in ARCHITECTURE.md). What remains to check is that the
-//! manifests only ever list the dependencies the layering allows, and that nothing below the
-//! service reaches for I/O, async or HTTP crates.
+//! The layers of ARCHITECTURE.md are crates, so Cargo rejects an import of a crate that is
+//! not a dependency (`error[E0432]: unresolved import`, shown in ARCHITECTURE.md). What
+//! remains to check is that the manifests only ever list the dependencies the layering
+//! allows, and that nothing below the service reaches for I/O, async or HTTP crates.
 
 use std::collections::BTreeMap;
 
 use crate::support::repo;
 
-/// Each workspace crate and the workspace crates it may depend on.
-const ALLOWED: &[(&str, &[&str])] = &[
-    ("reasonable-base", &[]),
-    ("reasonable-dsl", &["reasonable-base"]),
-    ("reasonable-sim", &["reasonable-base"]),
-    ("reasonable-plan", &["reasonable-base"]),
+/// Each workspace crate, the workspace crates it may depend on, and the outside crates it
+/// may use. Below the service: numerics, the parser generator, serde and error derives, TOML
+/// for settings files, and (for the public format) JSON, CSV and the OpenAPI derive; no I/O,
+/// async runtime, clock or HTTP.
+#[allow(clippy::type_complexity)]
+const ALLOWED: &[(&str, &[&str], &[&str])] = &[
+    ("reasonable-base", &[], &["nalgebra", "serde", "strsim"]),
+    (
+        "reasonable-dsl",
+        &["reasonable-base"],
+        &["pest", "pest_derive", "thiserror"],
+    ),
+    ("reasonable-sim", &["reasonable-base"], &["serde"]),
+    (
+        "reasonable-plan",
+        &["reasonable-base"],
+        &["serde", "thiserror"],
+    ),
     (
         "reasonable-control",
         &["reasonable-base", "reasonable-sim", "reasonable-plan"],
+        &["clarabel", "serde"],
     ),
     (
         "reasonable-supervisor",
@@ -27,6 +39,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "reasonable-plan",
             "reasonable-control",
         ],
+        &["serde", "toml"],
     ),
     (
         "reasonable-format",
@@ -37,6 +50,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "reasonable-control",
             "reasonable-supervisor",
         ],
+        &["serde", "serde_json", "utoipa", "csv"],
     ),
     (
         "reasonable-service",
@@ -46,23 +60,22 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "reasonable-supervisor",
             "reasonable-format",
         ],
+        &[
+            "serde",
+            "serde_json",
+            "thiserror",
+            "axum",
+            "tokio",
+            "tokio-stream",
+            "futures",
+            "tower-http",
+            "utoipa",
+            "utoipa-axum",
+            "tracing",
+            "rusqlite",
+            "ciborium",
+        ],
     ),
-];
-
-/// The outside crates the core (everything below the service) may use: numerics, the
-/// parser generator, serde and error derives. No I/O, async runtime, clock or HTTP.
-const CORE_EXTERNAL: &[&str] = &[
-    "nalgebra",
-    "clarabel",
-    "pest",
-    "pest_derive",
-    "strsim",
-    "serde",
-    "serde_json",
-    "toml",
-    "thiserror",
-    "utoipa",
-    "csv",
 ];
 
 fn manifests() -> BTreeMap<String, toml::Table> {
@@ -87,23 +100,20 @@ fn dependencies(manifest: &toml::Table) -> Vec<String> {
 #[test]
 fn every_crate_depends_only_on_the_layers_allowed_below_it() {
     let manifests = manifests();
-    let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
     for (name, manifest) in &manifests {
-        let Some(may_use) = allowed.get(name.as_str()) else {
+        let Some((_, layers, outside)) = ALLOWED.iter().find(|(n, _, _)| n == name) else {
             panic!("{name} is not in the layer table of this test and ARCHITECTURE.md");
         };
         for dep in dependencies(manifest) {
-            if dep.starts_with("reasonable") {
-                assert!(
-                    may_use.contains(&dep.as_str()),
-                    "{name} depends on {dep}, which its layer may not use"
-                );
-            } else if name != "reasonable-service" {
-                assert!(
-                    CORE_EXTERNAL.contains(&dep.as_str()),
-                    "{name} (below the service) depends on {dep}"
-                );
-            }
+            let allowed = if dep.starts_with("reasonable") {
+                layers
+            } else {
+                outside
+            };
+            assert!(
+                allowed.contains(&dep.as_str()),
+                "{name} depends on {dep}, which its layer may not use"
+            );
         }
     }
     assert_eq!(manifests.len(), ALLOWED.len(), "every layer is a crate");

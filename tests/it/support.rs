@@ -1,5 +1,4 @@
 //! Shared by the contract tests: a real server on a free port, and a small SSE client.
-#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

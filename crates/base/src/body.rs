@@ -104,22 +104,36 @@ impl VehicleGeometry {
         v.finish()
     }
 
-    /// The rear axle's pose for the reference point's pose `pose`.
-    pub fn rear_axle_pose(&self, pose: &Pose) -> Pose {
-        let p = pose.pos_in_world(-self.reference_ahead_of_rear_axle_m, 0.0);
-        Pose::new(p.x, p.y, pose.heading_rad)
-    }
-
     /// The collision circles at `pose` (world-frame centres, common radius).
     pub fn collision_circles(&self, pose: &Pose) -> CollisionCircles {
-        let rear = self.rear_axle_pose(pose);
+        let (sin, cos) = pose.heading_rad.sin_cos();
+        self.collision_circles_with(pose.x_m, pose.y_m, cos, sin)
+    }
+
+    /// [`Self::collision_circles`] with the heading's cosine and sine already known (the
+    /// planner's hot path).
+    pub fn collision_circles_with(
+        &self,
+        x_m: f64,
+        y_m: f64,
+        cos: f64,
+        sin: f64,
+    ) -> CollisionCircles {
+        let rear = vehicle_to_world(
+            x_m,
+            y_m,
+            cos,
+            sin,
+            -self.reference_ahead_of_rear_axle_m,
+            0.0,
+        );
         let mut centres = [Point::origin(); MAX_COLLISION_CIRCLES];
         let len = self
             .collision_circle_offsets_m
             .len()
             .min(MAX_COLLISION_CIRCLES);
         for (c, offset) in centres.iter_mut().zip(&self.collision_circle_offsets_m) {
-            *c = rear.pos_in_world(*offset, 0.0);
+            *c = vehicle_to_world(rear.x, rear.y, cos, sin, *offset, 0.0);
         }
         CollisionCircles {
             centres,
@@ -138,24 +152,23 @@ impl VehicleGeometry {
     /// [`Self::body_corners`] with the heading's cosine and sine already known (the planner's
     /// hot path).
     pub fn body_corners_with(&self, x_m: f64, y_m: f64, cos: f64, sin: f64) -> [Point; 4] {
-        // In the vehicle frame: x forward, y left; world = origin + forward·x + left·y, with
-        // forward = (cos, sin) and left = (-sin, cos). From the rear axle, as the simulator
-        // measures collisions and signals.
-        let at = |ox: f64, oy: f64, forward_m: f64, left_m: f64| {
-            Point::new(
-                ox + cos * forward_m - sin * left_m,
-                oy + sin * forward_m + cos * left_m,
-            )
-        };
-        let rear = at(x_m, y_m, -self.reference_ahead_of_rear_axle_m, 0.0);
+        let rear = vehicle_to_world(
+            x_m,
+            y_m,
+            cos,
+            sin,
+            -self.reference_ahead_of_rear_axle_m,
+            0.0,
+        );
+        let at = |forward_m, left_m| vehicle_to_world(rear.x, rear.y, cos, sin, forward_m, left_m);
         let c = self.body_centre_ahead_of_rear_axle_m;
         let half_l = self.length_m / 2.0;
         let half_w = self.width_m / 2.0;
         [
-            at(rear.x, rear.y, c - half_l, -half_w),
-            at(rear.x, rear.y, c + half_l, -half_w),
-            at(rear.x, rear.y, c + half_l, half_w),
-            at(rear.x, rear.y, c - half_l, half_w),
+            at(c - half_l, -half_w),
+            at(c + half_l, -half_w),
+            at(c + half_l, half_w),
+            at(c - half_l, half_w),
         ]
     }
 
@@ -167,6 +180,16 @@ impl VehicleGeometry {
     pub fn intrusion_depth_m(&self, pose: &Pose, region: &Aabb) -> f64 {
         overlap_area_m2(&self.body_corners(pose), region) / self.length_m
     }
+}
+
+/// The world position of the point `forward_m` ahead of and `left_m` to the left of
+/// `(x_m, y_m)` on a heading of cosine `cos` and sine `sin`: the arithmetic of
+/// [`Pose::pos_in_world`], with the trigonometry done once by the caller.
+fn vehicle_to_world(x_m: f64, y_m: f64, cos: f64, sin: f64, forward_m: f64, left_m: f64) -> Point {
+    Point::new(
+        x_m + cos * forward_m - sin * left_m,
+        y_m + sin * forward_m + cos * left_m,
+    )
 }
 
 /// Area of the intersection of a convex quadrilateral (counter-clockwise) and a box, m², by

@@ -57,6 +57,30 @@ pub struct Diagnostic {
 }
 
 impl Diagnostic {
+    /// A diagnostic about `span` (bytes) of `text`, the file named `file`; its line and
+    /// column are computed from the text. No label or hint yet.
+    pub fn at(
+        severity: Severity,
+        code: &str,
+        file: &str,
+        text: &str,
+        span: Range<usize>,
+        message: impl Into<String>,
+    ) -> Diagnostic {
+        let (line, column) = line_col(text, span.start);
+        Diagnostic {
+            severity,
+            code: code.to_owned(),
+            message: message.into(),
+            file: file.to_owned(),
+            line,
+            column,
+            span: span.start..span.end.max(span.start),
+            label: String::new(),
+            hint: None,
+        }
+    }
+
     pub fn is_error(&self) -> bool {
         self.severity == Severity::Error
     }

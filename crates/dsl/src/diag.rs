@@ -1,7 +1,7 @@
 //! Building the language's diagnostics: a sink per file that turns spans into located
 //! [`Diagnostic`]s (the type itself is shared with the scenario files, in the base crate).
 
-use reasonable_base::text::{Diagnostic, Severity, line_col};
+use reasonable_base::text::{Diagnostic, Severity};
 
 use crate::ast::Span;
 
@@ -69,18 +69,7 @@ pub(crate) fn make(
     span: Span,
     message: String,
 ) -> Diagnostic {
-    let (line, column) = line_col(text, span.start);
-    Diagnostic {
-        severity,
-        code: code.to_string(),
-        message,
-        file: file.to_string(),
-        line,
-        column,
-        span: span.start..span.end.max(span.start),
-        label: String::new(),
-        hint: None,
-    }
+    Diagnostic::at(severity, code, file, text, span.start..span.end, message)
 }
 
 /// Adds a label and a hint to a diagnostic just pushed.

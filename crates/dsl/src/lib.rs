@@ -57,7 +57,8 @@ pub use eval::{
 };
 pub use ir::CombinationRule;
 pub use source::{
-    MAX_NESTING, MAX_SOURCE_BYTES, RejectedSource, check_source_size, source_from_bytes,
+    MAX_NESTING, MAX_SOURCE_BYTES, RejectedSource, SourceFiles, check_source_size,
+    source_from_bytes,
 };
 pub use units::{Unit, format_number, format_quantity};
 pub use vocab::{SignalFrame, SignalId, SignalSpec, ValueType, Vocabulary, VocabularyError};

@@ -7,6 +7,8 @@
 
 use reasonable_base::text::{Diagnostic, Severity, Source, line_col};
 
+use crate::Compilation;
+
 use crate::ast::Span;
 use crate::diag;
 use crate::words;
@@ -67,6 +69,53 @@ pub fn source_from_bytes(name: &str, bytes: &[u8]) -> Result<Source, Box<Rejecte
                 hint: Some("save the file as UTF-8 text".into()),
             }))
         }
+    }
+}
+
+/// Stakeholder files as received: those to compile, those refused before compiling (too
+/// large, not UTF-8), and the paths that could not be read.
+#[derive(Debug, Clone, Default)]
+pub struct SourceFiles {
+    pub sources: Vec<Source>,
+    pub rejected: Vec<RejectedSource>,
+    pub io_errors: Vec<String>,
+}
+
+impl SourceFiles {
+    /// Adds a file from its bytes: a source, or a rejection with its diagnostic.
+    pub fn add_bytes(&mut self, name: &str, bytes: &[u8]) {
+        match source_from_bytes(name, bytes) {
+            Ok(source) => self.sources.push(source),
+            Err(rejected) => self.rejected.push(*rejected),
+        }
+    }
+
+    /// No file at all (neither compiled nor refused).
+    pub fn is_empty(&self) -> bool {
+        self.sources.is_empty() && self.rejected.is_empty()
+    }
+
+    /// Every diagnostic of the refused files and of `compilation`, in that order.
+    pub fn diagnostics<'a>(
+        &'a self,
+        compilation: &'a Compilation,
+    ) -> impl Iterator<Item = &'a Diagnostic> {
+        self.rejected
+            .iter()
+            .map(|r| &r.diagnostic)
+            .chain(&compilation.diagnostics)
+    }
+
+    /// The texts diagnostics point into (the compiled files and the refused ones' copies).
+    pub fn all_sources(&self) -> Vec<Source> {
+        let mut all = self.sources.clone();
+        all.extend(self.rejected.iter().map(|r| r.lossy.clone()));
+        all
+    }
+
+    /// No file was refused or unreadable, and `compilation` has no error.
+    pub fn is_ok(&self, compilation: &Compilation) -> bool {
+        self.io_errors.is_empty() && self.rejected.is_empty() && !compilation.has_errors()
     }
 }
 

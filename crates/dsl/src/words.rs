@@ -5,7 +5,7 @@
 
 use std::f64::consts::PI;
 
-use crate::ir::CombinationRule;
+use crate::ir::{CombinationRule, Func};
 use crate::units::Unit;
 
 /// Every reserved word.
@@ -62,6 +62,8 @@ pub(crate) const ITEM_KEYWORDS: &[&str] = &[
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct FunctionWord {
     pub(crate) name: &'static str,
+    /// What it compiles to (`None`: `decay`, which the checker rewrites into lower terms).
+    pub(crate) func: Option<Func>,
     pub(crate) min_args: usize,
     /// `usize::MAX`: any number from `min_args`.
     pub(crate) max_args: usize,
@@ -72,36 +74,42 @@ pub(crate) struct FunctionWord {
 pub(crate) const FUNCTIONS: &[FunctionWord] = &[
     FunctionWord {
         name: "exp",
+        func: Some(Func::Exp),
         min_args: 1,
         max_args: 1,
         usage: "`exp(x)`, with x a plain number",
     },
     FunctionWord {
         name: "abs",
+        func: Some(Func::Abs),
         min_args: 1,
         max_args: 1,
         usage: "`abs(x)`",
     },
     FunctionWord {
         name: "min",
+        func: Some(Func::Min),
         min_args: 2,
         max_args: usize::MAX,
         usage: "`min(a, b, ...)` with at least two values in one unit",
     },
     FunctionWord {
         name: "max",
+        func: Some(Func::Max),
         min_args: 2,
         max_args: usize::MAX,
         usage: "`max(a, b, ...)` with at least two values in one unit",
     },
     FunctionWord {
         name: "clamp",
+        func: Some(Func::Clamp),
         min_args: 3,
         max_args: 3,
         usage: "`clamp(x, low, high)`, all in one unit",
     },
     FunctionWord {
         name: "decay",
+        func: None,
         min_args: 1,
         max_args: 1,
         usage: "`decay(x, above: threshold, rate: k)` or `decay(x, below: threshold, rate: k)`",
@@ -118,12 +126,12 @@ pub(crate) fn function_names() -> impl Iterator<Item = &'static str> + Clone {
     FUNCTIONS.iter().map(|f| f.name)
 }
 
-/// The combination rules of a score line.
-pub(crate) const RULES: &[(&str, CombinationRule)] = &[
-    ("product", CombinationRule::Product),
-    ("min", CombinationRule::Min),
-    ("geomean", CombinationRule::GeometricMean),
-    ("mean", CombinationRule::ArithmeticMean),
+/// The combination rules of a score line (each spelled by [`CombinationRule::keyword`]).
+pub(crate) const RULES: &[CombinationRule] = &[
+    CombinationRule::Product,
+    CombinationRule::Min,
+    CombinationRule::GeometricMean,
+    CombinationRule::ArithmeticMean,
 ];
 
 /// The unit words a file may use, their dimension and their size in SI.
@@ -172,9 +180,6 @@ mod tests {
         assert_eq!(in_grammar, listed);
         for word in STATEMENT_KEYWORDS.iter().chain(ITEM_KEYWORDS) {
             assert!(KEYWORDS.contains(word), "{word}");
-        }
-        for (rule, r) in RULES {
-            assert_eq!(r.keyword(), *rule);
         }
     }
 }

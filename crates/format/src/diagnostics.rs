@@ -6,9 +6,7 @@ use utoipa::ToSchema;
 
 use reasonable_base::settings::SettingError;
 use reasonable_base::text::{Diagnostic, Severity, Source};
-use reasonable_dsl::{
-    AccumulatorKind, Compilation, InputKind, Program, RejectedSource, ValueType, source_from_bytes,
-};
+use reasonable_dsl::{AccumulatorKind, Compilation, InputKind, Program, SourceFiles, ValueType};
 
 /// A byte range in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
@@ -165,7 +163,7 @@ pub struct StakeholderView {
 }
 
 /// Every stakeholder of `program`, in declaration order.
-pub fn stakeholder_views(program: &Program) -> Vec<StakeholderView> {
+fn stakeholder_views(program: &Program) -> Vec<StakeholderView> {
     let unit = |ty: ValueType| match ty {
         ValueType::Bool => "bool".to_owned(),
         ValueType::Number(u) => u.to_string(),
@@ -244,56 +242,9 @@ pub struct CheckReport {
     pub stakeholders: Vec<StakeholderView>,
 }
 
-/// Stakeholder files as received: those to compile, those refused before compiling (too
-/// large, not UTF-8), and the paths that could not be read.
-#[derive(Debug, Clone, Default)]
-pub struct CheckedFiles {
-    pub sources: Vec<Source>,
-    pub rejected: Vec<RejectedSource>,
-    pub io_errors: Vec<String>,
-}
-
-impl CheckedFiles {
-    /// Adds a file from its bytes: a source, or a rejection with its diagnostic.
-    pub fn add_bytes(&mut self, name: &str, bytes: &[u8]) {
-        match source_from_bytes(name, bytes) {
-            Ok(source) => self.sources.push(source),
-            Err(rejected) => self.rejected.push(*rejected),
-        }
-    }
-
-    /// No file at all (neither compiled nor refused).
-    pub fn is_empty(&self) -> bool {
-        self.sources.is_empty() && self.rejected.is_empty()
-    }
-
-    /// Every diagnostic of the refused files and of `compilation`, in that order.
-    pub fn diagnostics<'a>(
-        &'a self,
-        compilation: &'a Compilation,
-    ) -> impl Iterator<Item = &'a Diagnostic> {
-        self.rejected
-            .iter()
-            .map(|r| &r.diagnostic)
-            .chain(&compilation.diagnostics)
-    }
-
-    /// The texts diagnostics point into (the compiled files and the refused ones' copies).
-    pub fn all_sources(&self) -> Vec<Source> {
-        let mut all = self.sources.clone();
-        all.extend(self.rejected.iter().map(|r| r.lossy.clone()));
-        all
-    }
-
-    /// No file was refused or unreadable, and `compilation` has no error.
-    pub fn is_ok(&self, compilation: &Compilation) -> bool {
-        self.io_errors.is_empty() && self.rejected.is_empty() && !compilation.has_errors()
-    }
-}
-
 impl CheckReport {
     /// The report on `files`, whose compiled ones gave `compilation`.
-    pub fn new(files: &CheckedFiles, compilation: &Compilation) -> CheckReport {
+    pub fn new(files: &SourceFiles, compilation: &Compilation) -> CheckReport {
         let all = files.all_sources();
         let diagnostics: Vec<DiagnosticView> = files
             .diagnostics(compilation)

@@ -292,13 +292,9 @@ pub(crate) fn check_pose_with(
     if y_m < map.search_min_y_m || y_m > map.search_max_y_m {
         return PoseCheck::OutOfSearchBounds;
     }
-    // The circles sit on the rear axle's line, `reference_ahead_of_rear_axle_m` behind the
-    // pose's reference point.
-    let back_m = geometry.reference_ahead_of_rear_axle_m;
-    let (x_m, y_m) = (x_m - cos * back_m, y_m - sin * back_m);
-    let r = geometry.collision_circle_radius_m;
-    for offset in &geometry.collision_circle_offsets_m {
-        let c = Point::new(x_m + cos * offset, y_m + sin * offset);
+    let circles = geometry.collision_circles_with(x_m, y_m, cos, sin);
+    let r = circles.radius_m;
+    for &c in circles.centres() {
         if c.x < map.drivable_min_x_m + r || c.x > map.drivable_max_x_m - r {
             return PoseCheck::OffRoad;
         }
@@ -314,8 +310,7 @@ pub(crate) fn check_pose_with(
         else {
             continue;
         };
-        for offset in &geometry.collision_circle_offsets_m {
-            let c = Point::new(x_m + cos * offset, y_m + sin * offset);
+        for &c in circles.centres() {
             let d2 = distance_sq(&occupied, c);
             if d2 < r * r {
                 return PoseCheck::Obstacle { index };

@@ -8,7 +8,7 @@ use crate::records::{
 };
 use crate::scenario::Scenario;
 use crate::signals::{SignalWriter, Signals};
-use crate::supervisor::{Mode, Supervisor};
+use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
 use reasonable_base::geom::{Aabb, Point};
 use reasonable_base::settings::SettingError;
@@ -155,10 +155,6 @@ impl Episode {
         &self.scenario
     }
 
-    pub fn mode(&self) -> Mode {
-        self.mode
-    }
-
     pub fn world(&self) -> &World {
         &self.world
     }
@@ -166,10 +162,6 @@ impl Episode {
     /// The path being followed now.
     pub fn path(&self) -> &Path {
         &self.path
-    }
-
-    pub fn is_finished(&self) -> bool {
-        self.ended
     }
 
     /// Advances one control step. `None` once the run has ended.
@@ -183,14 +175,12 @@ impl Episode {
         self.observe(&signals);
         let end = self.end_condition();
         let frame = self.signal_writer.write(&signals);
-        let verdict = self.supervisor.as_mut().map(|supervisor| match end {
-            Some(_) => supervisor.final_step(frame, t_s, dt_s),
-            None => supervisor.step(frame, t_s, dt_s),
-        });
-        let (decision, explanation) = match verdict {
-            Some(v) => (v.decision, v.explanation),
-            None => (Decision::Aligned, None),
+        let verdict = match (self.supervisor.as_mut(), end) {
+            (Some(supervisor), Some(_)) => supervisor.final_step(frame, t_s, dt_s),
+            (Some(supervisor), None) => supervisor.step(frame, t_s, dt_s),
+            (None, _) => Verdict::Aligned,
         };
+        let decision = verdict.decision();
 
         if let Some(end) = end {
             let record = self.record(&signals, decision, None, None);
@@ -208,11 +198,12 @@ impl Episode {
             });
         }
 
-        let (replan, plan_s) = if decision == Decision::Replan {
-            let (record, plan_s) = self.replan(&signals, explanation);
-            (Some(record), Some(plan_s))
-        } else {
-            (None, None)
+        let (replan, plan_s) = match verdict {
+            Verdict::Replan(why) => {
+                let (record, plan_s) = self.replan(&signals, *why);
+                (Some(record), Some(plan_s))
+            }
+            _ => (None, None),
         };
 
         let vru = VruView {
@@ -305,11 +296,7 @@ impl Episode {
 
     /// Replans from the current state with the replan weights and, if set, the VRU's predicted
     /// occupancy as an obstacle. A failed search keeps the old path (the safe fallback).
-    fn replan(
-        &mut self,
-        signals: &Signals,
-        explanation: Option<Explanation>,
-    ) -> (ReplanRecord, f64) {
+    fn replan(&mut self, signals: &Signals, mut reason: Explanation) -> (ReplanRecord, f64) {
         let weights_before = self.weights;
         let weights_after = self.planner.settings().replan_weights();
         let vru_obstacle = self.scenario.supervision.vru_obstacle_on_replan;
@@ -382,22 +369,6 @@ impl Episode {
             Vec::new()
         };
         let index = self.supervisor.as_ref().map_or(0, Supervisor::replans);
-        // The trigger fires only on a score below its threshold, so there is always a
-        // stakeholder to blame; the fallback keeps the record well-formed regardless.
-        let mut reason = explanation.unwrap_or_else(|| Explanation {
-            stakeholder: String::new(),
-            stakeholder_title: String::new(),
-            term: String::new(),
-            term_title: String::new(),
-            score: f64::NAN,
-            threshold: f64::NAN,
-            term_value: f64::NAN,
-            inputs: Vec::new(),
-            falling_since_s: None,
-            also_below: Vec::new(),
-            scores: NamedValues::default(),
-            sentence: format!("Replanned at {:.1} s.", signals.t),
-        });
         if !adopted {
             let why = match &planner.detail {
                 Some(detail) => format!("{}: {detail}", planner.status.as_str()),

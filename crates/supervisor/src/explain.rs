@@ -4,11 +4,11 @@
 //! stored runs as well as live ones. The decision is the one the [`Supervisor`] recorded; the
 //! states and projections use its rule and its reasons.
 
-use reasonable_dsl::{SignalFrame, Vocabulary};
+use reasonable_dsl::{Program, SignalFrame, Vocabulary};
 
 use crate::reasons::{Reasons, below_text};
-use crate::records::{NamedValues, StepRecord};
-use crate::supervisor::{Supervisor, is_misaligned};
+use crate::records::{Explanation, NamedValues, StepRecord};
+use crate::supervisor::is_misaligned;
 use crate::trigger::{Decision, HeldBack};
 
 /// One stakeholder at the explained step.
@@ -52,24 +52,20 @@ pub struct Explain {
     pub sentence: String,
 }
 
-impl Supervisor {
-    /// Explains `record`, a step of a run of this supervisor's program with time step `dt_s`,
-    /// projecting "if nothing changed" up to `horizon_s` ahead: the record's signals are held
-    /// (time runs on) and its timers keep counting from their recorded values.
-    pub fn explain_step(&self, record: &StepRecord, dt_s: f64, horizon_s: f64) -> Explain {
-        explain_step(self, record, dt_s, horizon_s)
-    }
-}
-
-fn explain_step(
-    supervisor: &Supervisor,
+/// Explains `record`, a step of a run of `program` with time step `dt_s`, projecting "if
+/// nothing changed" up to `horizon_s` ahead: the record's signals are held (time runs on) and
+/// its timers keep counting from their recorded values, through the supervisor's own
+/// reasons. `replan` is the replan recorded at this step, if there was one: its sentence is
+/// the answer.
+pub fn explain_step(
+    program: &Program,
     record: &StepRecord,
+    replan: Option<&Explanation>,
     dt_s: f64,
     horizon_s: f64,
 ) -> Explain {
-    let program = supervisor.program();
     let stakeholders = program.stakeholders();
-    let crossings = project_crossings(supervisor, record, dt_s, horizon_s);
+    let crossings = project_crossings(program, record, dt_s, horizon_s);
     let states: Vec<StakeholderState> = stakeholders
         .iter()
         .enumerate()
@@ -110,7 +106,10 @@ fn explain_step(
     } else {
         None
     };
-    let sentence = sentence(t, &record.decision, &states, why_not.as_ref(), horizon_s);
+    let sentence = match replan {
+        Some(why) => why.sentence.clone(),
+        None => sentence(t, &record.decision, &states, why_not.as_ref(), horizon_s),
+    };
     Explain {
         step: record.step,
         t_s: t,
@@ -125,12 +124,11 @@ fn explain_step(
 /// Per stakeholder (program order): the first projected time its score is below its
 /// threshold, for those at or above it now.
 fn project_crossings(
-    supervisor: &Supervisor,
+    program: &Program,
     record: &StepRecord,
     dt_s: f64,
     horizon_s: f64,
 ) -> Vec<Option<f64>> {
-    let program = supervisor.program();
     let stakeholders = program.stakeholders();
     let mut result = vec![None; stakeholders.len()];
     if !(dt_s.is_finite() && dt_s > 0.0 && horizon_s.is_finite() && horizon_s > 0.0) {
@@ -261,27 +259,25 @@ mod tests {
     use crate::supervisor::Mode;
     use reasonable_dsl::compile;
 
-    fn paper_run(mode: Mode) -> (Supervisor, Vec<StepRecord>) {
+    fn paper_run(mode: Mode) -> (Program, Vec<StepRecord>) {
         let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
             .program
             .expect("the paper's stakeholders compile");
         let scenario = defaults::scenario().expect("the embedded scenario parses");
-        let supervisor =
-            Supervisor::new(program.clone(), scenario.supervision.policy.clone(), mode);
-        let mut episode = Episode::new(scenario, Some(program), mode).expect("valid");
+        let mut episode = Episode::new(scenario, Some(program.clone()), mode).expect("valid");
         let mut records = Vec::new();
         episode.run(|o| records.push(o.record.clone()));
-        (supervisor, records)
+        (program, records)
     }
 
     #[test]
     fn before_the_trigger_the_driver_is_nearest_and_projected_to_cross_on_time() {
-        let (supervisor, records) = paper_run(Mode::Supervised);
+        let (program, records) = paper_run(Mode::Supervised);
         let at_8 = records
             .iter()
             .find(|r| (r.t_s - 8.0).abs() < 1e-9)
             .expect("a step at 8 s");
-        let e = supervisor.explain_step(at_8, 0.1, 30.0);
+        let e = explain_step(&program, at_8, None, 0.1, 30.0);
         let w = e.why_not.as_ref().expect("every score aligned at 8 s");
         assert_eq!(w.nearest, "driver");
         assert!(
@@ -307,7 +303,7 @@ mod tests {
 
     #[test]
     fn after_the_trigger_the_explanation_says_the_supervisor_is_disarmed() {
-        let (supervisor, records) = paper_run(Mode::Supervised);
+        let (program, records) = paper_run(Mode::Supervised);
         let held = records
             .iter()
             .find(|r| {
@@ -319,20 +315,20 @@ mod tests {
                 )
             })
             .expect("a held step after the replan");
-        let e = supervisor.explain_step(held, 0.1, 30.0);
+        let e = explain_step(&program, held, None, 0.1, 30.0);
         assert!(e.why_not.is_none());
         assert!(
             e.sentence.contains("waits for every score to recover"),
             "{}",
             e.sentence
         );
-        let (supervisor, records) = paper_run(Mode::Baseline);
+        let (program, records) = paper_run(Mode::Baseline);
         let late = records
             .iter()
             .rev()
             .find(|r| r.t_s < 20.0)
             .expect("a step before 20 s");
-        let e = supervisor.explain_step(late, 0.1, 30.0);
+        let e = explain_step(&program, late, None, 0.1, 30.0);
         assert!(e.sentence.contains("baseline run"), "{}", e.sentence);
         assert!(e.stakeholders.iter().any(|s| s.name == "driver" && s.below));
     }

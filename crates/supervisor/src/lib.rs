@@ -13,7 +13,7 @@ pub mod offline;
 mod reasons;
 pub mod records;
 pub mod scenario;
-pub mod signals;
+mod signals;
 mod supervisor;
 pub mod trigger;
 

@@ -5,7 +5,7 @@
 use crate::records::{Explanation, NamedValues, StakeholderScore};
 use crate::scenario::Scenario;
 use crate::signals::{SignalWriter, Signals};
-use crate::supervisor::{Mode, Supervisor};
+use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
 use reasonable_base::geom::Pose;
 use reasonable_dsl::Program;
@@ -123,11 +123,12 @@ pub fn evaluate_trajectory(
             &scenario.goal,
         );
         let verdict = supervisor.step(writer.write(&signals), p.t_s, dt_s);
-        if let Some(explanation) = verdict.explanation {
+        let decision = verdict.decision();
+        if let Verdict::Replan(explanation) = verdict {
             replans.push(WouldReplan {
                 step: i as u64,
                 t_s: p.t_s,
-                explanation,
+                explanation: *explanation,
             });
         }
         steps.push(EvaluatedStep {
@@ -135,7 +136,7 @@ pub fn evaluate_trajectory(
             t_s: p.t_s,
             signals: (&signals).into(),
             stakeholders: supervisor.record(),
-            decision: verdict.decision,
+            decision,
         });
     }
     Ok(Evaluated {

@@ -246,7 +246,7 @@ fn shortfall(rule: CombinationRule, value: f64, weight: f64) -> f64 {
 /// "0.698", not "0.70", against 0.70).
 pub(crate) fn below_text(score: f64, threshold: f64) -> String {
     let two = format!("{score:.2}");
-    if score < threshold && two >= format!("{threshold:.2}") {
+    if is_misaligned(score, threshold) && two >= format!("{threshold:.2}") {
         format!("{score:.3}")
     } else {
         two

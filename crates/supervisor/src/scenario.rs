@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::trigger::ReplanPolicy;
 use reasonable_base::geom::Aabb;
 use reasonable_base::settings::{SettingError, Validator};
-use reasonable_base::text::{Diagnostic, Severity, line_col};
+use reasonable_base::text::{Diagnostic, Severity};
 use reasonable_control::MpcSettings;
 use reasonable_control::reference::{FollowingSettings, SpeedProfileSettings};
 use reasonable_plan::{GoalRegion, PlannerSettings, PlanningMap};
@@ -253,17 +253,9 @@ fn diagnostic(
     message: String,
     hint: Option<String>,
 ) -> Diagnostic {
-    let (line, column) = line_col(text, span.start);
     Diagnostic {
-        severity: Severity::Error,
-        code: code.to_owned(),
-        message,
-        file: file.to_owned(),
-        line,
-        column,
-        span,
-        label: String::new(),
         hint,
+        ..Diagnostic::at(Severity::Error, code, file, text, span, message)
     }
 }
 

@@ -11,7 +11,7 @@ use reasonable_sim::vru::VruState;
 use reasonable_sim::world::{GoalSettings, World};
 
 /// How many signals the simulator provides.
-pub const SIGNAL_COUNT: usize = 15;
+pub(crate) const SIGNAL_COUNT: usize = 15;
 
 /// Every standard signal at one instant, SI units. Booleans are kept as `bool` here and
 /// become 0/1 in the DSL's frame.
@@ -141,7 +141,7 @@ impl Signals {
 /// Writes [`Signals`] into a frame of the standard vocabulary, the frame the
 /// [`crate::Supervisor`] reads; the ids are looked up once, so a step allocates nothing.
 #[derive(Debug, Clone)]
-pub struct SignalWriter {
+pub(crate) struct SignalWriter {
     frame: SignalFrame,
     ids: [Option<SignalId>; SIGNAL_COUNT],
 }
@@ -153,7 +153,7 @@ impl Default for SignalWriter {
 }
 
 impl SignalWriter {
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         let vocabulary = Vocabulary::standard();
         Self {
             frame: SignalFrame::new(&vocabulary),
@@ -162,7 +162,7 @@ impl SignalWriter {
     }
 
     /// The frame holding `signals`.
-    pub fn write(&mut self, signals: &Signals) -> &SignalFrame {
+    pub(crate) fn write(&mut self, signals: &Signals) -> &SignalFrame {
         for (id, (_, value)) in self.ids.iter().zip(signals.named()) {
             if let Some(id) = id {
                 self.frame.set(*id, value);

@@ -22,11 +22,18 @@ pub enum Mode {
 }
 
 impl Mode {
+    pub const ALL: [Mode; 2] = [Mode::Supervised, Mode::Baseline];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Mode::Supervised => "supervised",
             Mode::Baseline => "baseline",
         }
+    }
+
+    /// The mode named `text` (`supervised` or `baseline`).
+    pub fn parse(text: &str) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| m.as_str() == text)
     }
 }
 
@@ -39,10 +46,24 @@ pub fn is_misaligned(score: f64, threshold: f64) -> bool {
 
 /// What the supervisor concluded at one step.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Verdict {
-    pub decision: Decision,
-    /// Who and why, when the decision is [`Decision::Replan`].
-    pub explanation: Option<Explanation>,
+pub enum Verdict {
+    /// Every score is at or above its threshold.
+    Aligned,
+    /// Replan now, because of this (the stakeholder and term to blame, and the sentence).
+    Replan(Box<Explanation>),
+    /// A score is below its threshold, but no replan is made, for this reason.
+    Held(HeldBack),
+}
+
+impl Verdict {
+    /// The decision as recorded in a step.
+    pub fn decision(&self) -> Decision {
+        match self {
+            Verdict::Aligned => Decision::Aligned,
+            Verdict::Replan(_) => Decision::Replan,
+            Verdict::Held(because) => Decision::Held { because: *because },
+        }
+    }
 }
 
 /// The supervisor of one run: the stakeholders' compiled reasons with their history, and the
@@ -68,10 +89,6 @@ impl Supervisor {
         self.reasons.program()
     }
 
-    pub fn mode(&self) -> Mode {
-        self.mode
-    }
-
     /// Replans decided so far.
     pub fn replans(&self) -> u32 {
         self.trigger.replans()
@@ -89,16 +106,15 @@ impl Supervisor {
             },
             Mode::Baseline => Decision::Aligned,
         };
-        let explanation = match decision {
-            Decision::Replan => self
-                .reasons
-                .blame()
-                .map(|blame| self.reasons.explain(blame, t_s)),
-            _ => None,
-        };
-        Verdict {
-            decision,
-            explanation,
+        match decision {
+            Decision::Aligned => Verdict::Aligned,
+            Decision::Held { because } => Verdict::Held(because),
+            // The trigger fires only when some stakeholder is misaligned, and `blame` finds
+            // the one furthest below (a NaN score first), so there is always one to blame.
+            Decision::Replan => match self.reasons.blame() {
+                Some(blame) => Verdict::Replan(Box::new(self.reasons.explain(blame, t_s))),
+                None => Verdict::Aligned,
+            },
         }
     }
 
@@ -106,9 +122,10 @@ impl Supervisor {
     /// other, but nothing is replanned.
     pub fn final_step(&mut self, frame: &SignalFrame, t_s: f64, dt_s: f64) -> Verdict {
         self.reasons.step(frame, t_s, dt_s);
-        Verdict {
-            decision: self.decision_at_end(),
-            explanation: None,
+        if self.any_misaligned() {
+            Verdict::Held(HeldBack::RunEnded)
+        } else {
+            Verdict::Aligned
         }
     }
 
@@ -200,18 +217,13 @@ mod tests {
         let mut held_by_baseline = 0;
         for k in 0..150 {
             let t_s = f64::from(k) * 0.1;
-            let verdict = supervised.step(&frame, t_s, 0.1);
-            if verdict.decision == Decision::Replan {
-                replans.push((t_s, verdict.explanation.expect("explained")));
+            if let Verdict::Replan(why) = supervised.step(&frame, t_s, 0.1) {
+                replans.push((t_s, why));
             }
-            let b = baseline.step(&frame, t_s, 0.1);
-            assert_ne!(b.decision, Decision::Replan);
-            if b.decision
-                == (Decision::Held {
-                    because: HeldBack::SupervisionOff,
-                })
-            {
-                held_by_baseline += 1;
+            match baseline.step(&frame, t_s, 0.1) {
+                Verdict::Replan(_) => panic!("a baseline never replans"),
+                Verdict::Held(HeldBack::SupervisionOff) => held_by_baseline += 1,
+                _ => {}
             }
         }
         // t_behind = (k + 1) 0.1 s passes 11.783 s at k = 117: one replan, then disarmed.

@@ -69,7 +69,7 @@ pub enum Decision {
 
 /// The trigger's state across steps.
 #[derive(Debug, Clone)]
-pub struct Trigger {
+pub(crate) struct Trigger {
     policy: ReplanPolicy,
     armed: bool,
     last_replan_t_s: Option<f64>,
@@ -77,7 +77,7 @@ pub struct Trigger {
 }
 
 impl Trigger {
-    pub fn new(policy: ReplanPolicy) -> Self {
+    pub(crate) fn new(policy: ReplanPolicy) -> Self {
         Self {
             policy,
             armed: true,
@@ -86,17 +86,13 @@ impl Trigger {
         }
     }
 
-    pub fn is_armed(&self) -> bool {
-        self.armed
-    }
-
-    pub fn replans(&self) -> u32 {
+    pub(crate) fn replans(&self) -> u32 {
         self.replans
     }
 
     /// Decides for the step at `t_s`, given whether any stakeholder is misaligned there
     /// ([`crate::supervisor::is_misaligned`]).
-    pub fn update(&mut self, t_s: f64, misaligned: bool) -> Decision {
+    pub(crate) fn update(&mut self, t_s: f64, misaligned: bool) -> Decision {
         if !misaligned {
             self.armed = true;
             return Decision::Aligned;
@@ -148,7 +144,7 @@ mod tests {
             decide(&mut trigger, 0.1, &[1.0, 0.9, 0.69]),
             Decision::Replan
         );
-        assert!(!trigger.is_armed());
+        assert!(!trigger.armed);
         // Still below, and another stakeholder drops too: no second replan.
         assert_eq!(
             decide(&mut trigger, 0.2, &[0.5, 0.9, 0.69]),
@@ -167,7 +163,7 @@ mod tests {
             decide(&mut trigger, 0.4, &[0.7, 0.9, 1.0]),
             Decision::Aligned
         );
-        assert!(trigger.is_armed());
+        assert!(trigger.armed);
         assert_eq!(
             decide(&mut trigger, 0.5, &[0.1, 1.0, 1.0]),
             Decision::Replan

@@ -75,12 +75,9 @@ impl Checker<'_, '_, '_> {
         if !ok {
             return TExpr::error(span);
         }
-        let f = match name {
-            "exp" => Func::Exp,
-            "abs" => Func::Abs,
-            "clamp" => Func::Clamp,
-            "min" => Func::Min,
-            _ => Func::Max,
+        let Some(f) = word.func else {
+            // Only `decay` has none, and it returned above.
+            return TExpr::error(span);
         };
         if f == Func::Exp {
             if let Some(u) = ts[0].ty.unit()

@@ -37,13 +37,13 @@ impl Checker<'_, '_, '_> {
                 .hint(format!("add e.g. `score = product({term_list})`"));
             return (CombinationRule::Product, weights);
         };
-        let rule = match words::RULES.iter().find(|(w, _)| *w == rule_id.name) {
-            Some((_, rule)) => Some(*rule),
+        let rule = match words::RULES.iter().find(|r| r.keyword() == rule_id.name) {
+            Some(rule) => Some(*rule),
             None => {
                 let other = rule_id.name.as_str();
                 let hint = reasonable_base::text::did_you_mean(
                     other,
-                    words::RULES.iter().map(|(w, _)| *w),
+                    words::RULES.iter().map(|r| r.keyword()),
                 )
                 .map(|h| format!("{h} The rules are: product, min, geomean, mean"))
                 .unwrap_or_else(|| "the rules are: product, min, geomean, mean".to_string());

@@ -16,24 +16,23 @@ use super::wire::{CheckForm, CheckRequest, EvaluateRequest};
 use crate::store::{RunId, RunRow, RunStatus};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
-use reasonable_dsl::{Vocabulary, compile};
-use reasonable_format::diagnostics::{CheckReport, CheckedFiles};
+use reasonable_dsl::{SourceFiles, Vocabulary, compile};
+use reasonable_format::diagnostics::CheckReport;
 use reasonable_format::explain::{EvaluationView, ExplainView};
-use reasonable_supervisor::Supervisor;
 use reasonable_supervisor::defaults;
+use reasonable_supervisor::explain::explain_step;
 use reasonable_supervisor::offline::{TrajectoryPoint, evaluate_trajectory};
 use reasonable_supervisor::scenario::Scenario;
-use reasonable_supervisor::trigger::ReplanPolicy;
 
 /// Stakeholder files to check, however they were sent.
 #[derive(Debug, Default)]
-pub(super) struct CheckInput(CheckedFiles);
+pub(super) struct CheckInput(SourceFiles);
 
 impl FromRequest<AppState> for CheckInput {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
-        let mut files = CheckedFiles::default();
+        let mut files = SourceFiles::default();
         match body_kind(req.headers(), &[BodyKind::Json, BodyKind::Multipart])? {
             BodyKind::Json => {
                 let body: CheckRequest = json_body(req, state).await?;
@@ -145,15 +144,15 @@ pub(super) async fn explain_run(
         .await?;
     let record = record.ok_or_else(|| ApiError::invalid(format!("run {id} has no step yet")))?;
     let dt_s = row.dt_s;
-    let explained = app
+    let replan = replans.into_iter().find(|r| r.step == record.step);
+    let (explained, replan) = app
         .compute(move || {
-            // The decision is the recorded one; the supervisor's rule and reasons explain it.
-            Supervisor::new((*program).clone(), ReplanPolicy::default(), row.mode)
-                .explain_step(&record, dt_s, horizon_s)
+            let why = replan.as_ref().map(|r| &r.reason);
+            let explained = explain_step(&program, &record, why, dt_s, horizon_s);
+            (explained, replan)
         })
         .await?;
-    let replan = replans.iter().find(|r| r.step == explained.step);
-    Ok(Json(ExplainView::new(id, t, &explained, replan)))
+    Ok(Json(ExplainView::new(id, t, &explained, replan.as_ref())))
 }
 
 impl ExplainParams {

@@ -16,7 +16,7 @@ use reasonable_base::text::{Diagnostic, Source};
 use reasonable_format::diagnostics::{DiagnosticView, SettingErrorView};
 
 /// The media type of every error body.
-pub const PROBLEM_JSON: &str = "application/problem+json";
+pub(super) const PROBLEM_JSON: &str = "application/problem+json";
 
 /// One kind of problem. Its `type` URI is `/docs#problem-<slug>`: relative to the server, so
 /// it resolves to the problem's entry on the API reference page.
@@ -31,7 +31,7 @@ pub struct ProblemType {
 
 macro_rules! problems {
     ($($name:ident = ($slug:literal, $status:ident, $title:literal, $description:literal);)*) => {
-        $(pub const $name: ProblemType = ProblemType {
+        $(pub(super) const $name: ProblemType = ProblemType {
             slug: $slug,
             status: StatusCode::$status,
             title: $title,

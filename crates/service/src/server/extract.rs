@@ -12,13 +12,13 @@ use super::error::{ApiError, NOT_ACCEPTABLE, NOT_FOUND, UNSUPPORTED_MEDIA_TYPE};
 
 /// The body forms an endpoint reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BodyKind {
+pub(super) enum BodyKind {
     Json,
     Multipart,
 }
 
 /// The body's form by its `Content-Type`, if `allowed`; else 415.
-pub fn body_kind(headers: &HeaderMap, allowed: &[BodyKind]) -> Result<BodyKind, ApiError> {
+pub(super) fn body_kind(headers: &HeaderMap, allowed: &[BodyKind]) -> Result<BodyKind, ApiError> {
     let content_type = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -70,7 +70,10 @@ async fn body_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
 
 /// Parses a JSON body: 400 with line and column when it is not JSON, 422 when it is JSON of
 /// the wrong shape.
-pub async fn json_body<T: DeserializeOwned>(req: Request, state: &AppState) -> Result<T, ApiError> {
+pub(super) async fn json_body<T: DeserializeOwned>(
+    req: Request,
+    state: &AppState,
+) -> Result<T, ApiError> {
     let bytes = body_bytes(req, state).await?;
     serde_json::from_slice(&bytes).map_err(|e| {
         let at = format!("line {} column {}", e.line(), e.column());
@@ -85,14 +88,14 @@ pub async fn json_body<T: DeserializeOwned>(req: Request, state: &AppState) -> R
 
 /// One part of a multipart form.
 #[derive(Debug, Clone)]
-pub struct FormPart {
+pub(super) struct FormPart {
     pub name: String,
     pub file_name: Option<String>,
     pub bytes: Bytes,
 }
 
 impl FormPart {
-    pub fn text(&self) -> Result<&str, ApiError> {
+    pub(super) fn text(&self) -> Result<&str, ApiError> {
         std::str::from_utf8(&self.bytes)
             .map(str::trim)
             .map_err(|_| ApiError::malformed(format!("form field `{}` is not UTF-8", self.name)))
@@ -100,7 +103,7 @@ impl FormPart {
 }
 
 /// Reads every part of a multipart form (within the body limit).
-pub async fn form_parts(req: Request, state: &AppState) -> Result<Vec<FormPart>, ApiError> {
+pub(super) async fn form_parts(req: Request, state: &AppState) -> Result<Vec<FormPart>, ApiError> {
     let limit = state.settings().max_body_bytes;
     let mut form = Multipart::from_request(req, state)
         .await
@@ -132,7 +135,7 @@ fn form_error(e: &axum::extract::multipart::MultipartError, limit: usize) -> Api
 
 /// A path parameter. A segment that does not parse names no resource: 404.
 #[derive(Debug, Clone, Copy)]
-pub struct ApiPath<T>(pub T);
+pub(super) struct ApiPath<T>(pub T);
 
 impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiPath<T> {
     type Rejection = ApiError;
@@ -147,7 +150,7 @@ impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiPath
 
 /// Query parameters; a wrong one is 400 with the reason.
 #[derive(Debug, Clone)]
-pub struct ApiQuery<T>(pub T);
+pub(super) struct ApiQuery<T>(pub T);
 
 impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiQuery<T> {
     type Rejection = ApiError;
@@ -162,7 +165,7 @@ impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiQuer
 
 /// The representations a resource offers, best first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Representation {
+pub(super) enum Representation {
     Json,
     Csv,
 }
@@ -178,7 +181,7 @@ impl Representation {
 
 /// Picks the representation the `Accept` header prefers among `offered` (the first offered
 /// wins ties and a missing header); 406 when it accepts none of them.
-pub fn negotiate(
+pub(super) fn negotiate(
     headers: &HeaderMap,
     offered: &[Representation],
 ) -> Result<Representation, ApiError> {

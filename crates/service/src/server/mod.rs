@@ -1,10 +1,13 @@
-//! The HTTP service: the only layer that knows HTTP, SSE, OpenAPI and the JSON wire types.
+//! The HTTP service: the only layer that knows HTTP, SSE and OpenAPI paths. Records,
+//! explanations and diagnostics are sent in the public format (`reasonable-format`), the
+//! same as the command line's files; [`wire`] holds what only HTTP has (requests, runs as
+//! resources, pages, the `end` event, health).
 //!
 //! - [`router`] builds the whole app as a value (tests may drive it with `oneshot`); the
 //!   routes and the OpenAPI document come from the same `#[utoipa::path]` handlers, so they
 //!   cannot drift ([`openapi`]).
 //! - Handlers are short: read the request ([`extract`]), call the runtime or the store, map
-//!   the result to a wire type ([`wire`]). Every failure is an [`ApiError`], turned into
+//!   the result to a public-format or wire type. Every failure is an [`ApiError`], turned into
 //!   `application/problem+json` in one place ([`error`]).
 //! - Blocking work (the store, compiling, scoring) runs on the blocking pool, runs on their
 //!   own threads (the runtime): async workers only move bytes.
@@ -12,11 +15,11 @@
 mod analysis;
 mod dashboard;
 mod docs;
-pub mod error;
+mod error;
 mod events;
-pub mod extract;
+mod extract;
 mod runs;
-pub mod wire;
+mod wire;
 
 use std::collections::HashMap;
 use std::future::Future;

@@ -25,8 +25,8 @@ use crate::runtime::{CancelOutcome, Pace, RunSpec};
 use crate::store::{RunId, RunQuery, RunRow, RunStatus};
 use reasonable_base::settings::SettingError;
 use reasonable_base::text::{Diagnostic, Source};
-use reasonable_dsl::{Vocabulary, compile, source_from_bytes};
-use reasonable_format::diagnostics::{CheckedFiles, DiagnosticView};
+use reasonable_dsl::{SourceFiles, Vocabulary, compile, source_from_bytes};
+use reasonable_format::diagnostics::DiagnosticView;
 use reasonable_format::records::{ReplanView, StepView};
 use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
@@ -41,7 +41,7 @@ const JSON_SCENARIO_NAME: &str = "scenario.toml";
 pub(super) struct RunInput {
     pub scenario: Option<Source>,
     /// The stakeholder files (those refused as not text, with their diagnostics).
-    pub stakeholders: CheckedFiles,
+    pub stakeholders: SourceFiles,
     pub mode: Option<Mode>,
     pub pace: Option<Pace>,
     /// Fields with bad values.
@@ -66,13 +66,13 @@ impl RunInput {
     fn from_json(body: CreateRunRequest) -> RunInput {
         let mut input = RunInput {
             scenario: Some(Source::new(JSON_SCENARIO_NAME, body.scenario)),
-            stakeholders: CheckedFiles {
+            stakeholders: SourceFiles {
                 sources: body
                     .stakeholders
                     .into_iter()
                     .map(|f| Source::new(f.name, f.text))
                     .collect(),
-                ..CheckedFiles::default()
+                ..SourceFiles::default()
             },
             mode: body.mode.map(Mode::from),
             ..RunInput::default()
@@ -119,8 +119,7 @@ impl RunInput {
                     input.stakeholders.add_bytes(name, &part.bytes);
                 }
                 "mode" => match part.text()? {
-                    "supervised" => input.mode = Some(Mode::Supervised),
-                    "baseline" => input.mode = Some(Mode::Baseline),
+                    text if Mode::parse(text).is_some() => input.mode = Mode::parse(text),
                     other => input.errors.push(
                         SettingError::new("mode", format!("`{other}` is not a mode"))
                             .with_allowed("supervised, baseline"),

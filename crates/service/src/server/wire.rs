@@ -16,7 +16,7 @@ use crate::store::{RunEnd, RunRow, RunStatus};
 /// A file: its name (shown in diagnostics) and its text.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct SourceFile {
+pub(super) struct SourceFile {
     /// E.g. `driver.reasons`.
     #[schema(example = "driver.reasons")]
     pub name: String,
@@ -27,7 +27,7 @@ pub struct SourceFile {
 /// fast), 0.01 ..= 1000.
 #[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
 #[serde(untagged)]
-pub enum PaceWire {
+pub(super) enum PaceWire {
     Factor(f64),
     Word(String),
 }
@@ -35,7 +35,7 @@ pub enum PaceWire {
 /// Start a run (JSON form).
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct CreateRunRequest {
+pub(super) struct CreateRunRequest {
     /// The scenario file's text (TOML, docs/scenario.md); diagnostics call it `scenario.toml`.
     pub scenario: String,
     /// Stakeholder files (the DSL, docs/dsl.md). Left out or empty: the paper's three
@@ -53,7 +53,7 @@ pub struct CreateRunRequest {
 /// file parts.
 #[derive(Debug, ToSchema)]
 #[allow(dead_code)] // Documents the form; the parts are read one by one.
-pub struct CreateRunForm {
+pub(super) struct CreateRunForm {
     /// The scenario file (TOML).
     #[schema(value_type = String, format = Binary)]
     pub scenario: Vec<u8>,
@@ -70,14 +70,14 @@ pub struct CreateRunForm {
 /// Check stakeholder files (JSON form).
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct CheckRequest {
+pub(super) struct CheckRequest {
     pub stakeholders: Vec<SourceFile>,
 }
 
 /// Check stakeholder files (multipart form): repeat the `stakeholders` file part.
 #[derive(Debug, ToSchema)]
 #[allow(dead_code)] // Documents the form.
-pub struct CheckForm {
+pub(super) struct CheckForm {
     #[schema(value_type = Vec<String>, format = Binary)]
     pub stakeholders: Vec<Vec<u8>>,
 }
@@ -86,7 +86,7 @@ pub struct CheckForm {
 
 /// Where to find a run's parts.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunLinks {
+pub(super) struct RunLinks {
     #[serde(rename = "self")]
     pub self_: String,
     pub events: String,
@@ -99,7 +99,7 @@ pub struct RunLinks {
 /// summary), `cancelled`, `interrupted` (the server stopped), `failed`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
-pub enum RunStatusWire {
+pub(super) enum RunStatusWire {
     Running,
     Finished,
     Cancelled,
@@ -121,7 +121,7 @@ impl From<RunStatus> for RunStatusWire {
 
 /// A run: what it runs, how far it got, and how it ended.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunView {
+pub(super) struct RunView {
     #[schema(example = 1)]
     pub id: u64,
     pub status: RunStatusWire,
@@ -159,7 +159,7 @@ pub struct RunView {
 
 /// A created run, with the stakeholder files' warnings.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunCreated {
+pub(super) struct RunCreated {
     #[serde(flatten)]
     pub run: RunView,
     /// Warnings of the stakeholder compiler (the run started regardless).
@@ -168,14 +168,14 @@ pub struct RunCreated {
 
 /// A page of runs, newest first.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunPage {
+pub(super) struct RunPage {
     pub runs: Vec<RunView>,
     /// The next page (older runs), when there may be one.
     pub next: Option<String>,
 }
 
 /// Formats ms since the Unix epoch as RFC 3339 UTC with milliseconds.
-pub fn rfc3339(ms: i64) -> String {
+pub(super) fn rfc3339(ms: i64) -> String {
     let secs = ms.div_euclid(1000);
     let millis = ms.rem_euclid(1000);
     let days = secs.div_euclid(86_400);
@@ -244,7 +244,7 @@ impl From<&RunRow> for RunView {
 
 /// Step records of a run.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct StepPage {
+pub(super) struct StepPage {
     pub run: u64,
     pub count: usize,
     pub steps: Vec<StepView>,
@@ -252,7 +252,7 @@ pub struct StepPage {
 
 /// The `end` event: how the run ended.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct EndView {
+pub(super) struct EndView {
     pub status: RunStatusWire,
     pub summary: Option<SummaryView>,
     pub detail: Option<String>,
@@ -332,7 +332,7 @@ impl From<&TrajectoryPointWire> for TrajectoryPoint {
 /// Score a trajectory from any planner.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct EvaluateRequest {
+pub(super) struct EvaluateRequest {
     /// The scenario (TOML) for the road, the ego's body, the goal and the replan policy.
     /// Default: the paper's experiment.
     pub scenario: Option<String>,
@@ -347,7 +347,7 @@ pub struct EvaluateRequest {
 
 /// Liveness and load.
 #[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct Health {
+pub(super) struct Health {
     #[schema(example = "ok")]
     pub status: String,
     pub version: String,

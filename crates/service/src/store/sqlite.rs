@@ -26,8 +26,10 @@ const SCHEMA_VERSION: i64 = 2;
 /// The version of the record encoding this build writes: CBOR of the core records' serde
 /// form (`reasonable-supervisor::records`, `RunEnd`). A build reads every version up to its
 /// own, so an older database stays readable (`tests/data/store/v1.db` is kept to prove it);
-/// when the records change shape, this is bumped and the old shape gets a decoder here.
-const RECORD_VERSION: i64 = 1;
+/// when the records change shape, this is bumped and the old shape gets an upgrade here.
+/// 1: statuses as free text (`"invalid_request: <why>"`); 2: statuses are enums, a refused
+/// replan's reason is `planner.detail`.
+const RECORD_VERSION: i64 = 2;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS runs (
@@ -503,12 +505,47 @@ fn decode<T: serde::de::DeserializeOwned>(
     what: &str,
 ) -> Result<T, StoreError> {
     match v {
-        // Version 1 is today's shape.
         RECORD_VERSION => ciborium::from_reader(data).map_err(|e| corrupt(what, e)),
+        1 => {
+            let mut value: ciborium::Value =
+                ciborium::from_reader(data).map_err(|e| corrupt(what, e))?;
+            upgrade_v1(&mut value);
+            value.deserialized().map_err(|e| corrupt(what, e))
+        }
         other => Err(StoreError::Corrupt(format!(
             "{what}: stored with record version {other}; this build reads up to \
              {RECORD_VERSION} (a newer build wrote it)"
         ))),
+    }
+}
+
+/// A version-1 record in today's shape. Version 1 wrote a refused replan's status as
+/// `"invalid_request: <why>"`; today that is `status: "invalid_request"` and `detail`.
+/// Everything else version 1 wrote reads unchanged (its other status strings are the enums'
+/// names).
+fn upgrade_v1(record: &mut ciborium::Value) {
+    use ciborium::Value;
+    let Value::Map(fields) = record else {
+        return;
+    };
+    let Some((_, Value::Map(planner))) = fields
+        .iter_mut()
+        .find(|(k, _)| k.as_text() == Some("planner"))
+    else {
+        return;
+    };
+    let mut why = None;
+    for (k, v) in planner.iter_mut() {
+        if k.as_text() == Some("status")
+            && let Value::Text(t) = v
+            && let Some(reason) = t.strip_prefix("invalid_request: ")
+        {
+            why = Some(reason.to_owned());
+            *v = Value::Text("invalid_request".to_owned());
+        }
+    }
+    if let Some(why) = why {
+        planner.push((Value::Text("detail".to_owned()), Value::Text(why)));
     }
 }
 
@@ -593,11 +630,7 @@ impl RawRun {
     fn into_row(self) -> Result<RunRow, StoreError> {
         let status =
             RunStatus::parse(&self.status).ok_or_else(|| corrupt("run status", &self.status))?;
-        let mode = match self.mode.as_str() {
-            "supervised" => Mode::Supervised,
-            "baseline" => Mode::Baseline,
-            other => return Err(corrupt("run mode", other)),
-        };
+        let mode = Mode::parse(&self.mode).ok_or_else(|| corrupt("run mode", &self.mode))?;
         Ok(RunRow {
             id: self.id as RunId,
             status,
@@ -622,5 +655,68 @@ impl RawRun {
                 .transpose()?,
             detail: self.detail,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use reasonable_dsl::{Vocabulary, compile};
+    use reasonable_supervisor::defaults;
+    use reasonable_supervisor::episode::Episode;
+    use reasonable_supervisor::records::ReplanStatus;
+
+    /// The paper's first replan, as version 1 wrote it had the planner refused the request.
+    fn refused_replan_v1() -> (ReplanRecord, Vec<u8>) {
+        let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
+            .program
+            .unwrap();
+        let mut episode = Episode::new(
+            defaults::scenario().unwrap(),
+            Some(program),
+            Mode::Supervised,
+        )
+        .unwrap();
+        let mut replan = std::iter::from_fn(|| episode.step())
+            .find_map(|o| o.replan)
+            .unwrap();
+        replan.planner.status = ReplanStatus::InvalidRequest;
+        replan.planner.detail = Some("start_speed_mps = -1 cannot be timed".to_owned());
+        // Version 1: the reason inside the status text, no `detail`.
+        let mut value = ciborium::Value::serialized(&replan).unwrap();
+        if let ciborium::Value::Map(fields) = &mut value
+            && let Some((_, ciborium::Value::Map(planner))) = fields
+                .iter_mut()
+                .find(|(k, _)| k.as_text() == Some("planner"))
+        {
+            planner.retain(|(k, _)| k.as_text() != Some("detail"));
+            for (k, v) in planner.iter_mut() {
+                if k.as_text() == Some("status") {
+                    *v = ciborium::Value::Text(
+                        "invalid_request: start_speed_mps = -1 cannot be timed".to_owned(),
+                    );
+                }
+            }
+        }
+        let mut v1 = Vec::new();
+        ciborium::into_writer(&value, &mut v1).unwrap();
+        (replan, v1)
+    }
+
+    #[test]
+    fn a_version_1_refused_replan_reads_with_its_reason_as_detail() {
+        let (expected, v1) = refused_replan_v1();
+        let read: ReplanRecord = decode(1, &v1, "replan record").unwrap();
+        assert_eq!(read, expected);
+        // The same bytes are not today's encoding, which has the reason apart.
+        assert!(decode::<ReplanRecord>(RECORD_VERSION, &v1, "replan record").is_err());
+        let today = encode(&expected, "replan record").unwrap();
+        assert_eq!(
+            decode::<ReplanRecord>(RECORD_VERSION, &today, "replan record").unwrap(),
+            expected
+        );
+        assert!(decode::<ReplanRecord>(RECORD_VERSION + 1, &today, "replan record").is_err());
     }
 }

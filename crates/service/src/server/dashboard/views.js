@@ -45,7 +45,7 @@ export function replanItem(rp, onShow) {
   );
   const p = rp.planner;
   const planner = [
-    `search ${p.status.replace(/_/g, " ")}`,
+    `search ${p.status.replace(/_/g, " ")}${p.detail ? ` (${p.detail})` : ""}`,
     `traffic-rule weight ${weight(p.traffic_rule_weight_before)} → ${weight(p.traffic_rule_weight_after)}`,
     p.vru_as_obstacle ? "VRU as an obstacle" : null,
     `${p.nodes_expanded} nodes expanded`,

@@ -27,6 +27,7 @@ fn bench_astar(c: &mut Criterion) {
             max_y_m: 4.1 + 1.64,
         },
         velocity_mps: Vec2::new(0.0, 1.389),
+        from_s: 0.0,
         horizon_s: 7.0,
     }];
     let replan = PlanRequest {

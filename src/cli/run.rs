@@ -62,7 +62,12 @@ fn run_inner(args: &Args) -> Result<(), String> {
         return Err("the stakeholder files have errors (see above)".to_owned());
     };
     let name = scenario.scenario.name.clone();
-    let vru_kind = scenario.vru.kind.clone();
+    let vru_kind = scenario
+        .agent_settings()
+        .iter()
+        .find(|a| a.kind.is_vulnerable())
+        .map_or("VRU", |a| a.kind.as_str())
+        .to_owned();
     let out_dir = args
         .out
         .clone()

@@ -119,7 +119,7 @@ async fn the_scene_of_a_run_comes_from_its_scenario_and_errors_are_problems() {
     assert_eq!(scene["road"]["lanes_each_way"], 2);
     assert_eq!(scene["road"]["pavement_width_m"], 3.0);
     assert_eq!(scene["ego"]["width_m"], 2.0);
-    assert_eq!(scene["vru"]["kind"], "cyclist");
+    assert_eq!(scene["agents"][0]["kind"], "cyclist");
     assert_eq!(scene["goal"]["y_m"], 22.0);
 
     let problem = |status: u16, needle: &'static str, path: &'static str| {

@@ -91,9 +91,11 @@ fn the_scenario_reference_names_every_key() {
         &read("scenarios/cyclist_overtake.toml"),
     )
     .expect("parses");
+    assert_eq!(committed.agents(), Scenario::default().agents());
     assert_eq!(
         Scenario {
             scenario: Scenario::default().scenario,
+            agents: None,
             ..committed
         },
         Scenario::default()

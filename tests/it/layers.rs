@@ -46,6 +46,7 @@ const ALLOWED: &[(&str, &[&str], &[&str])] = &[
         &[
             "reasonable-base",
             "reasonable-dsl",
+            "reasonable-sim",
             "reasonable-plan",
             "reasonable-control",
             "reasonable-supervisor",

@@ -22,6 +22,7 @@ fn cyclist(rear_wheel: Point) -> Obstacle {
     Obstacle::Moving {
         box_at_t0: cyclist_box(rear_wheel),
         velocity_mps: Vec2::new(0.0, CYCLIST_SPEED_MPS),
+        from_s: 0.0,
         horizon_s: CYCLIST_HORIZON_S,
     }
 }

@@ -2,7 +2,10 @@
 //! the build before records carried their version (schema 1: a supervised paper run cut at
 //! 13 s, with its replan at 11.7 s, and a 1 s baseline run), and `v1.expected.json` holds
 //! what that build's API answered for it. Today's build migrates a copy and must answer the
-//! same, field for field.
+//! same, field for field, but for what the public format changed since, stated here: format
+//! 2 gives a step's agents (`agents: [{id, kind, x_m, y_m, heading_rad, speed_mps}]`) where
+//! format 1 gave its one VRU's position (`vru: {x_m, y_m}`); records of that time knew the
+//! VRU only as the cyclist `c1`, without its heading or speed (`null`).
 
 use reasonable_service::runtime::RuntimeSettings;
 use reasonable_service::server::ServerSettings;
@@ -49,6 +52,18 @@ async fn a_database_of_the_first_schema_reads_as_it_did() {
         .cloned()
         .collect();
     steps["steps"] = Value::Array(every_10th);
-    assert_eq!(steps, expected["steps_1_every_10th"]);
+    let mut then = expected["steps_1_every_10th"].clone();
+    for step in then["steps"].as_array_mut().unwrap() {
+        let step = step.as_object_mut().unwrap();
+        let vru = step.remove("vru").unwrap();
+        step.insert(
+            "agents".into(),
+            serde_json::json!([{
+                "id": "c1", "kind": "cyclist", "x_m": vru["x_m"], "y_m": vru["y_m"],
+                "heading_rad": null, "speed_mps": null,
+            }]),
+        );
+    }
+    assert_eq!(steps, then);
     server.stop().await;
 }

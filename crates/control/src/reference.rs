@@ -7,24 +7,32 @@
 //!
 //! Collision avoidance while following (the paper: "when the ego vehicle approaches the
 //! cyclist and a potential collision risk arises, the controller ... reduc[es] the ego
-//! vehicle's speed"): the nominal profile is checked `lookahead_s` ahead against the VRU's
-//! constant-velocity prediction, time step by time step. At the first predicted conflict
-//! (a collision circle within its radius of the VRU's box grown by the margins) the
-//! reference is cut `cut_margin_m` before the conflict point. The stop point is latched: it
-//! may move back (a nearer conflict) but not forward while a conflict is still predicted,
-//! and is released once the prediction clears. The latch is what produces the paper's
-//! stop-and-go: the ego brakes to the stop point, waits while the VRU pulls away, then
-//! accelerates again; a stop point that crept forward with the VRU would instead settle
-//! into smooth close following.
+//! vehicle's speed"): the nominal profile is checked `lookahead_s` ahead against every
+//! agent's predicted motion, time step by time step. At the first predicted conflict (a
+//! collision circle within its radius of an agent's box grown by the margins) the reference
+//! is cut `cut_margin_m` before the conflict point. The stop point is latched: it may move
+//! back (a nearer conflict) but not forward while a conflict is still predicted, and is
+//! released once the prediction clears. The latch is what produces the paper's stop-and-go:
+//! the ego brakes to the stop point, waits while the agent pulls away, then accelerates
+//! again; a stop point that crept forward with the agent would instead settle into smooth
+//! close following. The same holds for a pedestrian crossing the path: the ego stops before
+//! the crossing and goes once it is clear.
+//!
+//! Oncoming traffic (a gap check): when the path ahead enters the oncoming lane, the nominal
+//! profile is followed `oncoming_lookahead_s` ahead through it; if any oncoming agent's body
+//! would come within `oncoming_clearance_m` of the ego's while any part of the ego is in the
+//! oncoming lane, the reference is cut before the lane: the ego waits in its own lane for
+//! the gap. Once in the oncoming lane it does not stop there.
 
 use serde::{Deserialize, Serialize};
 
 use crate::mpc::ReferencePoint;
+use reasonable_base::geom::Aabb;
 use reasonable_base::geom::{Point, distance_to_convex_polygon, kmh_to_mps};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_plan::Path;
+use reasonable_sim::agent::{Agent, AgentState, Travel};
 use reasonable_sim::vehicle::{BicycleModel, VehicleState};
-use reasonable_sim::vru::VruState;
 
 /// The speed profile laid along the path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -73,6 +81,11 @@ pub struct FollowingSettings {
     /// The reference is cut this far (along the path) before the conflict point, m.
     /// The authors cut about 3 m before.
     pub cut_margin_m: f64,
+    /// How far ahead a path into the oncoming lane is checked against oncoming traffic, s.
+    pub oncoming_lookahead_s: f64,
+    /// The least distance between the ego's body and an oncoming agent's while the ego is in
+    /// the oncoming lane, m; a smaller gap is waited out in the own lane.
+    pub oncoming_clearance_m: f64,
 }
 
 impl Default for FollowingSettings {
@@ -83,6 +96,8 @@ impl Default for FollowingSettings {
             longitudinal_margin_m: 6.0,
             lateral_margin_m: 0.0,
             cut_margin_m: 0.5,
+            oncoming_lookahead_s: 8.0,
+            oncoming_clearance_m: 30.0,
         }
     }
 }
@@ -99,22 +114,40 @@ impl FollowingSettings {
         );
         v.check_range("lateral_margin_m", self.lateral_margin_m, 0.0, 10.0);
         v.check_range("cut_margin_m", self.cut_margin_m, 0.0, 50.0);
+        v.check_range("oncoming_lookahead_s", self.oncoming_lookahead_s, 0.0, 60.0);
+        v.check_range(
+            "oncoming_clearance_m",
+            self.oncoming_clearance_m,
+            0.0,
+            500.0,
+        );
         v.finish()
     }
 }
 
-/// The VRU as the reference builder sees it: its state now and its box size.
+/// An agent as the reference builder sees it: its script and where it is now.
 #[derive(Debug, Clone, Copy)]
-pub struct VruView {
-    pub state: VruState,
-    pub width_m: f64,
-    pub length_m: f64,
-    /// The path was planned around the VRU's predicted occupancy (after a replan). Then the
-    /// check uses the bare box, as the planner did, and the following margins do not apply:
-    /// they keep the ego back on a path that ignores the VRU, and would otherwise stop a
-    /// planned pass alongside the VRU.
+pub struct AgentView<'a> {
+    pub agent: &'a Agent,
+    pub state: AgentState,
+    /// The time now, s (scripts are read at now + ahead).
+    pub now_s: f64,
+    /// The path was planned around this agent's predicted occupancy (after a replan). Then
+    /// the check uses the bare box, as the planner did, and the following margins do not
+    /// apply: they keep the ego back on a path that ignores the agent, and would otherwise
+    /// stop a planned pass alongside it.
     pub planned_around: bool,
 }
+
+impl AgentView<'_> {
+    fn predicted(&self, ahead_s: f64) -> AgentState {
+        self.agent.predicted(&self.state, self.now_s, ahead_s)
+    }
+}
+
+/// What the reference builder needs of the road: the oncoming lanes.
+#[derive(Debug, Clone, Copy)]
+pub struct OncomingLanes(pub Aabb);
 
 /// What the builder did this step (recorded per step).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,10 +158,15 @@ pub struct ReferenceInfo {
     pub lateral_error_m: f64,
     /// Where the reference stops, m of arc length (the path's end unless cut).
     pub stop_at_m: f64,
-    /// A conflict with the VRU was predicted this step.
+    /// A conflict with an agent (following, crossing, or an oncoming gap too small) was
+    /// predicted this step.
     pub conflict_predicted: bool,
     /// Time ahead of the predicted conflict, s (when predicted).
     pub conflict_in_s: Option<f64>,
+    /// Which agent (index into the views given), when a conflict was predicted.
+    pub conflict_with: Option<usize>,
+    /// The conflict is an oncoming agent: the ego waits for a gap before the oncoming lane.
+    pub waiting_for_gap: bool,
 }
 
 /// Builds the MPC reference each step; keeps the progress hint and the latched stop point.
@@ -172,12 +210,14 @@ impl ReferenceBuilder {
     }
 
     /// Writes `out.len()` reference points (for predicted states 1..=N, `dt_s` apart).
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         &mut self,
         path: &Path,
         ego: &VehicleState,
         model: &BicycleModel,
-        vru: Option<&VruView>,
+        agents: &[AgentView<'_>],
+        oncoming: &OncomingLanes,
         dt_s: f64,
         out: &mut [ReferencePoint],
     ) -> ReferenceInfo {
@@ -187,14 +227,21 @@ impl ReferenceBuilder {
         let v0 = ego.speed_mps.max(0.0);
         let path_end_m = path.length_m();
 
-        let conflict = match vru {
-            Some(vru) if self.following.enabled => {
-                self.first_conflict(path, s0, v0, model, vru, dt_s)
+        let (conflict, waiting_for_gap) = if self.following.enabled {
+            let ahead = self.first_conflict(path, s0, v0, model, agents, dt_s);
+            let gap = self.oncoming_conflict(path, ego, s0, v0, model, agents, oncoming, dt_s);
+            // The nearer stop wins.
+            match (ahead, gap) {
+                (Some(a), Some(g)) if g.0 < a.0 => (Some(g), true),
+                (Some(a), _) => (Some(a), false),
+                (None, Some(g)) => (Some(g), true),
+                (None, None) => (None, false),
             }
-            _ => None,
+        } else {
+            (None, false)
         };
         match conflict {
-            Some((conflict_s_m, _)) => {
+            Some((conflict_s_m, _, _)) => {
                 let cut = (conflict_s_m - self.following.cut_margin_m).max(0.0);
                 self.latched_stop_m = Some(self.latched_stop_m.map_or(cut, |s| s.min(cut)));
             }
@@ -228,7 +275,9 @@ impl ReferenceBuilder {
             lateral_error_m: projection.lateral_error_m,
             stop_at_m,
             conflict_predicted: conflict.is_some(),
-            conflict_in_s: conflict.map(|(_, t)| t),
+            conflict_in_s: conflict.map(|(_, t, _)| t),
+            conflict_with: conflict.map(|(_, _, i)| i),
+            waiting_for_gap,
         }
     }
 
@@ -242,16 +291,19 @@ impl ReferenceBuilder {
     }
 
     /// The first time step of the nominal (uncut) profile at which the ego would be in
-    /// conflict with the VRU ahead of it: `(arc length, time ahead)`.
+    /// conflict with an agent ahead of it: `(arc length, time ahead, agent)`.
     fn first_conflict(
         &self,
         path: &Path,
         s0_m: f64,
         v0_mps: f64,
         model: &BicycleModel,
-        vru: &VruView,
+        agents: &[AgentView<'_>],
         dt_s: f64,
-    ) -> Option<(f64, f64)> {
+    ) -> Option<(f64, f64, usize)> {
+        if agents.is_empty() {
+            return None;
+        }
         let steps = (self.following.lookahead_s / dt_s).round() as usize;
         let path_end_m = path.length_m();
         let (mut s, mut v) = (s0_m, v0_mps);
@@ -266,45 +318,157 @@ impl ReferenceBuilder {
                 heading_rad: p.heading_rad,
                 speed_mps: v,
             };
-            let vru_then = vru.state.predicted(t_ahead_s);
-            // Only a VRU ahead of the ego is one it could run into; one beside or behind is
-            // left to the planner.
-            let ahead_m =
-                (vru_then.pose.position() - ego.pose().position()).dot(&ego.pose().forward());
-            if ahead_m <= 0.0 {
+            let circles = model.collision_circles(&ego);
+            for (i, view) in agents.iter().enumerate() {
+                let then = view.predicted(t_ahead_s);
+                // Only an agent ahead of the ego is one it could run into; one beside or
+                // behind is left to the planner.
+                let ahead_m =
+                    (then.pose.position() - ego.pose().position()).dot(&ego.pose().forward());
+                if ahead_m <= 0.0 {
+                    continue;
+                }
+                let grown = grown_box(&then, view, &self.following);
+                if circles
+                    .centres()
+                    .iter()
+                    .any(|&c| distance_to_convex_polygon(c, &grown) < circles.radius_m)
+                {
+                    return Some((s, t_ahead_s, i));
+                }
+            }
+        }
+        None
+    }
+
+    /// A path into the oncoming lane with oncoming traffic too close while the ego would be
+    /// there: `(arc length of the lane's entry, time ahead of the meeting, agent)`. `None`
+    /// when the ego is already in the oncoming lane (it does not stop there) or no oncoming
+    /// agent is near.
+    #[allow(clippy::too_many_arguments)]
+    fn oncoming_conflict(
+        &self,
+        path: &Path,
+        ego: &VehicleState,
+        s0_m: f64,
+        v0_mps: f64,
+        model: &BicycleModel,
+        agents: &[AgentView<'_>],
+        oncoming: &OncomingLanes,
+        dt_s: f64,
+    ) -> Option<(f64, f64, usize)> {
+        let geometry = model.geometry();
+        let in_lane = |state: &VehicleState| {
+            geometry.intrusion_depth_m(&state.pose(), &oncoming.0) > ONCOMING_TOLERANCE_M
+        };
+        let oncoming_agents: Vec<usize> = (0..agents.len())
+            .filter(|&i| agents[i].state.travel() == Travel::Oncoming)
+            .collect();
+        if oncoming_agents.is_empty() || in_lane(ego) {
+            return None;
+        }
+        let steps = (self.following.oncoming_lookahead_s / dt_s).round() as usize;
+        let path_end_m = path.length_m();
+        let (mut s, mut v) = (s0_m, v0_mps);
+        let mut entry_m = None;
+        for k in 1..=steps {
+            v = self.next_speed(v, path_end_m - s, dt_s);
+            s = (s + v * dt_s).min(path_end_m);
+            let p = path.sample_at(s);
+            let state = VehicleState {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                speed_mps: v,
+            };
+            if !in_lane(&state) {
+                if entry_m.is_some() {
+                    // Back in its own lane: the pass is over.
+                    return None;
+                }
                 continue;
             }
-            let grown = grown_box(&vru_then, vru, &self.following);
-            let circles = model.collision_circles(&ego);
-            if circles
-                .centres()
-                .iter()
-                .any(|&c| distance_to_convex_polygon(c, &grown) < circles.radius_m)
-            {
-                return Some((s, t_ahead_s));
+            let entry = *entry_m.get_or_insert(s);
+            let body = geometry.body_corners(&state.pose());
+            let t_ahead_s = k as f64 * dt_s;
+            for &i in &oncoming_agents {
+                let view = &agents[i];
+                let then = view.predicted(t_ahead_s);
+                let theirs = view.agent.corners(&then);
+                if polygon_distance_m(&body, &theirs) < self.following.oncoming_clearance_m {
+                    return Some((entry, t_ahead_s, i));
+                }
+            }
+            if s >= path_end_m {
+                break;
             }
         }
         None
     }
 }
 
-/// The VRU's box at `state`, grown by the following margins unless the path was planned
-/// around it.
-fn grown_box(state: &VruState, vru: &VruView, following: &FollowingSettings) -> [Point; 4] {
+/// A body over the centre line by less than this is not "in the oncoming lane", m (the
+/// planner's own tolerance for the traffic-rule region).
+const ONCOMING_TOLERANCE_M: f64 = 1e-6;
+
+/// The least distance between two convex polygons, m (0 when they touch or overlap).
+fn polygon_distance_m(a: &[Point], b: &[Point]) -> f64 {
+    if reasonable_base::geom::convex_polygons_overlap(a, b) {
+        return 0.0;
+    }
+    let one_way = |p: &[Point], q: &[Point]| {
+        p.iter()
+            .map(|&c| distance_to_convex_polygon(c, q))
+            .fold(f64::INFINITY, f64::min)
+    };
+    one_way(a, b).min(one_way(b, a))
+}
+
+/// The agent's box at `state`, grown by the following margins unless the path was planned
+/// around it: ahead of and behind it along the road by the longitudinal margin, beside it by
+/// the lateral one. For an agent moving along the road (with the traffic or against it) that
+/// is along its own heading; for one crossing it, along the road all the same.
+fn grown_box(
+    state: &AgentState,
+    view: &AgentView<'_>,
+    following: &FollowingSettings,
+) -> [Point; 4] {
     let p = &state.pose;
-    let (lateral_m, longitudinal_m) = if vru.planned_around {
+    let (width_m, length_m) = (view.agent.width_m, view.agent.length_m);
+    let (lateral_m, longitudinal_m) = if view.planned_around {
         (0.0, 0.0)
     } else {
         (following.lateral_margin_m, following.longitudinal_margin_m)
     };
-    let half_w = vru.width_m / 2.0 + lateral_m;
-    let back = -longitudinal_m;
-    let front = vru.length_m + longitudinal_m;
+    if state.travel() != Travel::Crossing || view.planned_around {
+        let half_w = width_m / 2.0 + lateral_m;
+        let back = -longitudinal_m;
+        let front = length_m + longitudinal_m;
+        return [
+            p.pos_in_world(back, -half_w),
+            p.pos_in_world(front, -half_w),
+            p.pos_in_world(front, half_w),
+            p.pos_in_world(back, half_w),
+        ];
+    }
+    let corners = state.corners(width_m, length_m);
+    let min_x = corners.iter().map(|c| c.x).fold(f64::INFINITY, f64::min) - lateral_m;
+    let max_x = corners
+        .iter()
+        .map(|c| c.x)
+        .fold(f64::NEG_INFINITY, f64::max)
+        + lateral_m;
+    let min_y = corners.iter().map(|c| c.y).fold(f64::INFINITY, f64::min) - longitudinal_m;
+    let max_y = corners
+        .iter()
+        .map(|c| c.y)
+        .fold(f64::NEG_INFINITY, f64::max)
+        + longitudinal_m;
     [
-        p.pos_in_world(back, -half_w),
-        p.pos_in_world(front, -half_w),
-        p.pos_in_world(front, half_w),
-        p.pos_in_world(back, half_w),
+        Point::new(min_x, min_y),
+        Point::new(max_x, min_y),
+        Point::new(max_x, max_y),
+        Point::new(min_x, max_y),
     ]
 }
 
@@ -312,7 +476,8 @@ fn grown_box(state: &VruState, vru: &VruView, following: &FollowingSettings) -> 
 mod tests {
     use super::*;
     use reasonable_base::body::VehicleGeometry;
-    use reasonable_base::geom::{Point, Pose};
+    use reasonable_base::geom::Point;
+    use reasonable_sim::agent::AgentSettings;
     use reasonable_sim::vehicle::VehicleLimits;
 
     const DT_S: f64 = 0.1;
@@ -344,16 +509,33 @@ mod tests {
         }
     }
 
-    fn cyclist(x_m: f64, y_m: f64, planned_around: bool) -> VruView {
-        VruView {
-            state: VruState {
-                pose: Pose::new(x_m, y_m, std::f64::consts::FRAC_PI_2),
-                speed_mps: 5.0 / 3.6,
-            },
-            width_m: 0.45,
-            length_m: 1.64,
-            planned_around,
+    /// The paper's cyclist with its rear wheel at (x, y), at 5 km/h along the road.
+    fn cyclist(x_m: f64, y_m: f64) -> Agent {
+        AgentSettings {
+            x_m,
+            y_m,
+            ..AgentSettings::default()
         }
+        .agent()
+    }
+
+    fn view(agent: &Agent, planned_around: bool) -> [AgentView<'_>; 1] {
+        [AgentView {
+            agent,
+            state: agent.state_at(0.0),
+            now_s: 0.0,
+            planned_around,
+        }]
+    }
+
+    /// The paper's oncoming lanes.
+    fn oncoming() -> OncomingLanes {
+        OncomingLanes(Aabb {
+            min_x_m: -4.0,
+            max_x_m: 0.0,
+            min_y_m: -1e4,
+            max_y_m: 1e4,
+        })
     }
 
     fn zero() -> [ReferencePoint; N] {
@@ -370,7 +552,15 @@ mod tests {
         let (path, m) = (lane(), model());
         let mut b = builder();
         let mut out = zero();
-        let info = b.build(&path, &ego(-22.0, 1.0), &m, None, DT_S, &mut out);
+        let info = b.build(
+            &path,
+            &ego(-22.0, 1.0),
+            &m,
+            &[],
+            &oncoming(),
+            DT_S,
+            &mut out,
+        );
         assert!(!info.conflict_predicted && info.stop_at_m == path.length_m());
         // 1.5 m/s² from 1 m/s: +0.15 m/s per step, each point ahead of the previous.
         for (k, p) in out.iter().enumerate() {
@@ -383,7 +573,7 @@ mod tests {
         assert!(out.windows(2).all(|w| w[1].y_m > w[0].y_m));
         // 1 m before the end at 3 m/s: brakes within sqrt(2 · 3 · room) and ends at rest.
         let mut b = builder();
-        let info = b.build(&path, &ego(21.0, 3.0), &m, None, DT_S, &mut out);
+        let info = b.build(&path, &ego(21.0, 3.0), &m, &[], &oncoming(), DT_S, &mut out);
         assert!((info.progress_m - 43.0).abs() < 1e-9);
         let last = out[N - 1];
         assert!(
@@ -403,7 +593,8 @@ mod tests {
             &path,
             &ego(0.0, 3.0),
             &m,
-            Some(&cyclist(2.0, 12.0, false)),
+            &view(&cyclist(2.0, 12.0), false),
+            &oncoming(),
             DT_S,
             &mut out,
         );
@@ -416,7 +607,8 @@ mod tests {
             &path,
             &ego(0.2, 2.5),
             &m,
-            Some(&cyclist(2.0, 12.3, false)),
+            &view(&cyclist(2.0, 12.3), false),
+            &oncoming(),
             DT_S,
             &mut out,
         );
@@ -427,7 +619,8 @@ mod tests {
             &path,
             &ego(0.3, 0.0),
             &m,
-            Some(&cyclist(2.0, 25.0, false)),
+            &view(&cyclist(2.0, 25.0), false),
+            &oncoming(),
             DT_S,
             &mut out,
         );
@@ -444,26 +637,44 @@ mod tests {
             &path,
             &ego(0.0, 3.0),
             &m,
-            Some(&cyclist(2.0, -3.0, false)),
+            &view(&cyclist(2.0, -3.0), false),
+            &oncoming(),
             DT_S,
             &mut out,
         );
         assert!(!info.conflict_predicted);
         // Beside the path, 2 m to the left of the ego's line, 3 m ahead: the 6 m margin ahead
         // and behind covers it longitudinally, the circles (1.414 m) do not reach it.
-        let beside = cyclist(-0.1, 3.0, false);
-        let info = builder().build(&path, &ego(0.0, 3.0), &m, Some(&beside), DT_S, &mut out);
+        let beside = cyclist(-0.1, 3.0);
+        let info = builder().build(
+            &path,
+            &ego(0.0, 3.0),
+            &m,
+            &view(&beside, false),
+            &oncoming(),
+            DT_S,
+            &mut out,
+        );
         assert!(!info.conflict_predicted);
         // Directly ahead within the margin, on a path planned around it: only the bare box
         // counts, and the ego may come closer than the following margin.
-        let ahead = cyclist(2.0, 8.0, true);
-        let info = builder().build(&path, &ego(0.0, 1.4), &m, Some(&ahead), DT_S, &mut out);
+        let ahead = cyclist(2.0, 8.0);
+        let info = builder().build(
+            &path,
+            &ego(0.0, 1.4),
+            &m,
+            &view(&ahead, true),
+            &oncoming(),
+            DT_S,
+            &mut out,
+        );
         assert!(!info.conflict_predicted, "{info:?}");
         let info = builder().build(
             &path,
             &ego(0.0, 1.4),
             &m,
-            Some(&cyclist(2.0, 8.0, false)),
+            &view(&cyclist(2.0, 8.0), false),
+            &oncoming(),
             DT_S,
             &mut out,
         );

@@ -19,8 +19,9 @@ pub mod records;
 pub mod table;
 
 /// The version of the public format. Bumped when a field is renamed or removed (adding a
-/// field is compatible).
-pub const FORMAT_VERSION: u32 = 1;
+/// field is compatible). 1: one VRU (`vru: {x_m, y_m}` in a step); 2: any number of agents
+/// (`agents: [{id, kind, x_m, y_m, heading_rad, speed_mps}]`).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// `value` as one line of JSON with its newline (a line of a `.jsonl` file).
 pub fn json_line<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, serde_json::Error> {

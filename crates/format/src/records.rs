@@ -8,6 +8,7 @@ use utoipa::ToSchema;
 
 use reasonable_control::MpcStatus;
 use reasonable_plan::PlanStatus;
+use reasonable_sim::agent::AgentKind;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::records::{
     EndReason, Explanation, NamedValues, ReplanRecord, ReplanStatus, SolverStatus,
@@ -52,11 +53,39 @@ pub struct EgoView {
     pub speed_mps: f64,
 }
 
-/// The VRU's reference point (a cyclist's rear wheel).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
-pub struct VruView {
+/// What an agent is: `cyclist`, `pedestrian`, `car` or `obstacle` (a parked car, road works).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKindView {
+    Cyclist,
+    Pedestrian,
+    Car,
+    Obstacle,
+}
+
+impl From<AgentKind> for AgentKindView {
+    fn from(k: AgentKind) -> AgentKindView {
+        match k {
+            AgentKind::Cyclist => AgentKindView::Cyclist,
+            AgentKind::Pedestrian => AgentKindView::Pedestrian,
+            AgentKind::Car => AgentKindView::Car,
+            AgentKind::Obstacle => AgentKindView::Obstacle,
+        }
+    }
+}
+
+/// An agent at one step (reference point: the middle of its box's rear edge, a cyclist's
+/// rear wheel).
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct AgentStateView {
+    #[schema(example = "c1")]
+    pub id: String,
+    pub kind: AgentKindView,
     pub x_m: f64,
     pub y_m: f64,
+    /// Counter-clockwise from +x.
+    pub heading_rad: f64,
+    pub speed_mps: f64,
 }
 
 /// The input applied from this step to the next.
@@ -235,7 +264,8 @@ pub struct StepView {
     pub step: u64,
     pub t_s: f64,
     pub ego: EgoView,
-    pub vru: VruView,
+    /// Every agent, in the scenario's order.
+    pub agents: Vec<AgentStateView>,
     pub input: InputView,
     /// The signals of the DSL vocabulary, with their units in the names' docs (docs/dsl.md).
     #[schema(value_type = std::collections::HashMap<String, f64>)]
@@ -258,10 +288,18 @@ impl From<&StepRecord> for StepView {
                 heading_rad: r.ego.heading_rad,
                 speed_mps: r.ego.speed_mps,
             },
-            vru: VruView {
-                x_m: r.vru_x_m,
-                y_m: r.vru_y_m,
-            },
+            agents: r
+                .agents
+                .iter()
+                .map(|a| AgentStateView {
+                    id: a.id.clone(),
+                    kind: a.kind.into(),
+                    x_m: a.x_m,
+                    y_m: a.y_m,
+                    heading_rad: a.heading_rad,
+                    speed_mps: a.speed_mps,
+                })
+                .collect(),
             input: InputView {
                 accel_mps2: r.input.accel_mps2,
                 steer_rad: r.input.steer_rad,

@@ -7,8 +7,8 @@ use crate::records::{DecisionView, SolverStatusView};
 
 /// The step records as CSV: one row per step, one column per scalar, with a header. The
 /// column set follows the first record (every record of a run has the same stakeholders):
-/// `step, t_s, x_m, y_m, heading_rad, speed_mps, accel_mps2, steer_rad, vru_x_m, vru_y_m`,
-/// every signal, then per stakeholder `score.<s>`, `term.<s>.<t>`, `timer.<s>.<a>`, then
+/// `step, t_s, x_m, y_m, heading_rad, speed_mps, accel_mps2, steer_rad`, per agent
+/// `agent.<id>.x_m, .y_m, .heading_rad, .speed_mps`, every signal, then per stakeholder `score.<s>`, `term.<s>.<t>`, `timer.<s>.<a>`, then
 /// `decision, solver_status, solver_iterations, fallback, path, progress_m,
 /// lateral_error_m, stop_at_m, conflict_predicted`. Numbers are written in Rust's shortest
 /// round-trip form, so the same run gives the same bytes.
@@ -28,12 +28,15 @@ pub fn steps_csv(records: &[StepRecord]) -> String {
         "speed_mps",
         "accel_mps2",
         "steer_rad",
-        "vru_x_m",
-        "vru_y_m",
     ]
     .iter()
     .map(|s| (*s).to_owned())
     .collect();
+    for a in &first.agents {
+        for column in ["x_m", "y_m", "heading_rad", "speed_mps"] {
+            header.push(format!("agent.{}.{column}", a.id));
+        }
+    }
     header.extend(first.signals.iter().map(|(n, _)| n.to_owned()));
     for s in &first.stakeholders {
         header.push(format!("score.{}", s.name));
@@ -71,9 +74,10 @@ pub fn steps_csv(records: &[StepRecord]) -> String {
             r.ego.speed_mps.to_string(),
             r.input.accel_mps2.to_string(),
             r.input.steer_rad.to_string(),
-            r.vru_x_m.to_string(),
-            r.vru_y_m.to_string(),
         ];
+        for a in &r.agents {
+            row.extend([a.x_m, a.y_m, a.heading_rad, a.speed_mps].map(|v| v.to_string()));
+        }
         row.extend(r.signals.iter().map(|(_, v)| v.to_string()));
         for s in &r.stakeholders {
             row.push(s.score.to_string());

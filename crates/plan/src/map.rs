@@ -122,9 +122,10 @@ pub enum Obstacle {
     /// A box that does not move.
     Static(Aabb),
     /// A box moving at constant velocity: at time t (seconds after the request's start) it
-    /// is `box_at_t0` translated by `velocity_mps * t`. The prediction is known only for
-    /// t in [0, horizon_s]. Beyond it the obstacle is unknown, and a sample whose time window
-    /// lies wholly past the horizon is not checked against it. That is optimistic, but the
+    /// is `box_at_t0` translated by `velocity_mps * t`. The prediction holds for t in
+    /// [from_s, horizon_s] (a piece of a route holds from its start; a constant-velocity
+    /// agent from 0). Beyond the horizon the obstacle is unknown, and a sample whose time
+    /// window lies wholly outside the interval is not checked against it. That is optimistic, but the
     /// alternatives are worse: holding the obstacle at its last predicted box blocks its lane
     /// for good, and sweeping it on to infinity blocks the lane ahead of it entirely. Use a
     /// horizon that covers the plan: the paper's 7 s covers its replan, which reaches the
@@ -132,6 +133,7 @@ pub enum Obstacle {
     Moving {
         box_at_t0: Aabb,
         velocity_mps: Vec2,
+        from_s: f64,
         horizon_s: f64,
     },
 }
@@ -147,9 +149,10 @@ impl Obstacle {
             Obstacle::Moving {
                 box_at_t0,
                 velocity_mps,
+                from_s,
                 horizon_s,
             } => {
-                let t0 = t_from_s.max(0.0);
+                let t0 = t_from_s.max(*from_s);
                 let t1 = t_to_s.min(*horizon_s);
                 if !matches!(t0.partial_cmp(&t1), Some(Ordering::Less | Ordering::Equal)) {
                     return None;
@@ -172,9 +175,11 @@ impl Obstacle {
             Obstacle::Moving {
                 box_at_t0,
                 velocity_mps,
+                from_s,
                 horizon_s,
             } => {
                 check_box(v, &format!("{key}.box_at_t0"), box_at_t0);
+                v.check_range(&format!("{key}.from_s"), *from_s, 0.0, 1e6);
                 v.check_range(&format!("{key}.velocity_mps.x"), velocity_mps.x, -1e3, 1e3);
                 v.check_range(&format!("{key}.velocity_mps.y"), velocity_mps.y, -1e3, 1e3);
                 v.check_range(&format!("{key}.horizon_s"), *horizon_s, 0.0, 1e6);
@@ -344,6 +349,7 @@ mod tests {
                 max_y_m: 5.74,
             },
             velocity_mps: Vec2::new(0.0, 1.389),
+            from_s: 0.0,
             horizon_s: 7.0,
         }
     }

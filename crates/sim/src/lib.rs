@@ -1,7 +1,8 @@
-//! The simulated world: the road, the ego's kinematic bicycle, the VRU; deterministic
-//! fixed-step integration. Knows nothing of planning, control, reasons or HTTP.
+//! The simulated world: the road, the ego's kinematic bicycle, the other road users (the
+//! agents); deterministic fixed-step integration. Knows nothing of planning, control,
+//! reasons or HTTP.
 
+pub mod agent;
 pub mod road;
 pub mod vehicle;
-pub mod vru;
 pub mod world;

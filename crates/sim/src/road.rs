@@ -24,6 +24,8 @@ pub struct RoadSettings {
     pub length_m: f64,
     /// Width of the pavement beside each edge, m (not drivable). Paper: 3.
     pub pavement_width_m: f64,
+    /// The speed limit, km/h. The paper gives none; 30 is its car's top speed.
+    pub speed_limit_kmh: f64,
 }
 
 impl Default for RoadSettings {
@@ -35,6 +37,7 @@ impl Default for RoadSettings {
             start_y_m: -22.0,
             length_m: 44.0,
             pavement_width_m: 3.0,
+            speed_limit_kmh: 30.0,
         }
     }
 }
@@ -48,6 +51,7 @@ impl RoadSettings {
         v.check_range("start_y_m", self.start_y_m, -1e5, 1e5);
         v.check_range("length_m", self.length_m, 1.0, 1e5);
         v.check_range("pavement_width_m", self.pavement_width_m, 0.0, 50.0);
+        v.check_range("speed_limit_kmh", self.speed_limit_kmh, 1.0, 200.0);
         v.finish()
     }
 }
@@ -126,6 +130,47 @@ impl Road {
         x_m - self.centre_line_x_m()
     }
 
+    /// The speed limit, m/s.
+    pub fn speed_limit_mps(&self) -> f64 {
+        reasonable_base::geom::kmh_to_mps(self.settings.speed_limit_kmh)
+    }
+
+    /// The lane a lateral position is in: the ego's own lanes (traffic along +y) are 1 to
+    /// `lanes_each_way` counted from the kerb (1 is the kerb lane, the highest is next to the
+    /// centre line); the oncoming lanes (traffic along -y) are -1 (next to the centre line)
+    /// to `-lanes_each_way`; 0 is off the carriageway.
+    pub fn lane_index(&self, x_m: f64) -> i32 {
+        let n = self.settings.lanes_each_way as i32;
+        let w = self.settings.lane_width_m;
+        let from_centre = self.offset_from_centre_m(x_m);
+        if self.is_off_road(x_m) {
+            0
+        } else if from_centre >= 0.0 {
+            // floor(from_centre / w) lanes out from the centre; the kerb lane is 1.
+            (n - (from_centre / w).floor() as i32).clamp(1, n)
+        } else {
+            -((-from_centre / w).floor() as i32 + 1).clamp(1, n)
+        }
+    }
+
+    /// The lateral bounds of lane `index` (as [`Self::lane_index`] numbers them), m.
+    pub fn lane_x_m(&self, index: i32) -> Option<(f64, f64)> {
+        let n = self.settings.lanes_each_way as i32;
+        let w = self.settings.lane_width_m;
+        let c = self.centre_line_x_m();
+        match index {
+            1.. if index <= n => {
+                let inner = c + f64::from(n - index) * w;
+                Some((inner, inner + w))
+            }
+            ..=-1 if -index <= n => {
+                let inner = c - f64::from(-index - 1) * w;
+                Some((inner - w, inner))
+            }
+            _ => None,
+        }
+    }
+
     /// Whether a lateral position is off the carriageway (on a pavement or beyond).
     pub fn is_off_road(&self, x_m: f64) -> bool {
         let (min_x, max_x) = self.drivable_x_m();
@@ -149,6 +194,25 @@ mod tests {
         assert_eq!((oncoming.min_x_m, oncoming.max_x_m), (-4.0, 0.0));
         assert!(road.is_off_road(4.01) && !road.is_off_road(3.99));
         assert_eq!(road.offset_from_centre_m(-1.0), -1.0);
+        assert_eq!((road.lane_index(2.0), road.lane_index(-2.0)), (1, -1));
+        assert_eq!(road.lane_index(5.0), 0);
+        assert_eq!(road.lane_x_m(1), Some((0.0, 4.0)));
+        assert_eq!(road.lane_x_m(-1), Some((-4.0, 0.0)));
+    }
+
+    #[test]
+    fn lanes_are_counted_from_the_kerb_and_the_centre_line() {
+        let road = Road::new(RoadSettings {
+            lanes_each_way: 2,
+            ..Default::default()
+        });
+        // Own side: kerb lane 1 at x in [4, 8], lane 2 next to the centre line at [0, 4].
+        assert_eq!((road.lane_index(6.0), road.lane_index(2.0)), (1, 2));
+        assert_eq!((road.lane_index(-2.0), road.lane_index(-6.0)), (-1, -2));
+        assert_eq!(road.lane_x_m(1), Some((4.0, 8.0)));
+        assert_eq!(road.lane_x_m(2), Some((0.0, 4.0)));
+        assert_eq!(road.lane_x_m(-2), Some((-8.0, -4.0)));
+        assert_eq!(road.lane_x_m(3), None);
     }
 
     #[test]

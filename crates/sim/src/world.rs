@@ -1,12 +1,13 @@
-//! The simulated world: time, the ego on its kinematic bicycle, the VRU, the road, and the
-//! goal. [`World::step`] is deterministic: time is `step × dt` (no accumulated rounding), the
-//! VRU is placed from its initial state in closed form, the ego is integrated by RK4.
+//! The simulated world: time, the ego on its kinematic bicycle, the other road users (the
+//! agents), the road, and the goal. [`World::step`] is deterministic: time is `step × dt`
+//! (no accumulated rounding), every agent is placed from its script in closed form, the ego
+//! is integrated by RK4.
 
 use serde::{Deserialize, Serialize};
 
+use crate::agent::{Agent, AgentSettings, AgentState};
 use crate::road::Road;
 use crate::vehicle::{BicycleModel, Input, Saturation, VehicleLimits, VehicleState};
-use crate::vru::{VruSettings, VruState};
 use reasonable_base::body::VehicleGeometry;
 use reasonable_base::geom::{Aabb, Point, Pose, convex_polygons_overlap, kmh_to_mps};
 use reasonable_base::settings::{SettingError, Validator};
@@ -158,10 +159,14 @@ pub struct World {
     pub ego: VehicleState,
     /// The input applied during the last step (zero before the first).
     pub applied: Input,
-    pub vru: VruState,
-    vru_initial: VruState,
-    pub vru_width_m: f64,
-    pub vru_length_m: f64,
+    /// The input applied during the step before it (for the ego's jerk).
+    pub previous_applied: Input,
+    /// How long any part of the ego's body has been in the oncoming lane so far, s.
+    pub oncoming_time_s: f64,
+    /// The other road users, in the scenario's order.
+    pub agents: Vec<Agent>,
+    /// Where each agent is now (same order).
+    pub agent_states: Vec<AgentState>,
 }
 
 impl World {
@@ -169,10 +174,10 @@ impl World {
         road: Road,
         model: BicycleModel,
         ego: VehicleState,
-        vru: &VruSettings,
+        agents: Vec<Agent>,
         dt_s: f64,
     ) -> Self {
-        let vru_initial = vru.initial_state();
+        let agent_states = agents.iter().map(|a| a.state_at(0.0)).collect();
         Self {
             road,
             model,
@@ -180,10 +185,10 @@ impl World {
             step: 0,
             ego,
             applied: Input::default(),
-            vru: vru_initial,
-            vru_initial,
-            vru_width_m: vru.width_m,
-            vru_length_m: vru.length_m,
+            previous_applied: Input::default(),
+            oncoming_time_s: 0.0,
+            agents,
+            agent_states,
         }
     }
 
@@ -195,11 +200,18 @@ impl World {
 
     /// Applies `wanted` through the actuator limits for one step; returns what was clamped.
     pub fn step(&mut self, wanted: Input) -> Saturation {
+        if self.in_oncoming_lane() {
+            self.oncoming_time_s += self.dt_s;
+        }
         let (input, saturation) = self.model.saturate(wanted, self.applied, self.dt_s);
         self.ego = self.model.step(&self.ego, input, self.dt_s);
+        self.previous_applied = self.applied;
         self.applied = input;
         self.step += 1;
-        self.vru = self.vru_initial.predicted(self.time_s());
+        let t_s = self.time_s();
+        for (state, agent) in self.agent_states.iter_mut().zip(&self.agents) {
+            *state = agent.state_at(t_s);
+        }
         saturation
     }
 
@@ -207,13 +219,20 @@ impl World {
         self.model.body_corners(&self.ego)
     }
 
-    pub fn vru_corners(&self) -> [Point; 4] {
-        self.vru.corners(self.vru_width_m, self.vru_length_m)
+    /// Agent `i`'s body box now.
+    pub fn agent_corners(&self, i: usize) -> [Point; 4] {
+        self.agents[i].corners(&self.agent_states[i])
     }
 
-    /// The bodies touch or overlap (the exact boxes, not the conservative circles).
+    /// The first agent whose body the ego's touches or overlaps (the exact boxes, not the
+    /// conservative circles).
+    pub fn collided_agent(&self) -> Option<usize> {
+        let ego = self.ego_corners();
+        (0..self.agents.len()).find(|&i| convex_polygons_overlap(&ego, &self.agent_corners(i)))
+    }
+
     pub fn collision(&self) -> bool {
-        convex_polygons_overlap(&self.ego_corners(), &self.vru_corners())
+        self.collided_agent().is_some()
     }
 
     /// Some corner of the ego's body is off the carriageway.
@@ -221,6 +240,13 @@ impl World {
         self.ego_corners()
             .iter()
             .any(|c| self.road.is_off_road(c.x))
+    }
+
+    /// Some part of the ego's body is over the centre line.
+    pub fn in_oncoming_lane(&self) -> bool {
+        self.ego_corners()
+            .iter()
+            .any(|c| self.road.offset_from_centre_m(c.x) < 0.0)
     }
 }
 
@@ -234,7 +260,7 @@ impl World {
             Road::new(crate::road::RoadSettings::default()),
             model,
             EgoSettings::default().initial_state(),
-            &VruSettings::default(),
+            vec![AgentSettings::default().agent()],
             0.1,
         )
     }
@@ -276,7 +302,7 @@ mod tests {
         }
         assert_eq!(a.ego, b.ego);
         assert!((a.time_s() - 5.0).abs() < 1e-12);
-        assert!((a.vru.pose.y_m - (-12.3 + 5.0 * 5.0 / 3.6)).abs() < 1e-9);
+        assert!((a.agent_states[0].pose.y_m - (-12.3 + 5.0 * 5.0 / 3.6)).abs() < 1e-9);
         assert!(a.ego.y_m > -22.0 + 5.0 * 5.0 / 3.6);
     }
 
@@ -285,9 +311,9 @@ mod tests {
         let mut w = paper_world();
         assert!(!w.collision());
         // Front bumper 3.18 m ahead of the rear axle: touching at a 3.18 m gap.
-        w.ego.y_m = w.vru.pose.y_m - 3.19;
+        w.ego.y_m = w.agent_states[0].pose.y_m - 3.19;
         assert!(!w.collision());
-        w.ego.y_m = w.vru.pose.y_m - 3.17;
+        w.ego.y_m = w.agent_states[0].pose.y_m - 3.17;
         assert!(w.collision());
         assert!(!w.off_road());
         w.ego.x_m = 3.1;

@@ -47,8 +47,12 @@ mod tests {
     #[test]
     fn the_embedded_experiment_is_valid_and_is_the_default() {
         let scenario = scenario().expect("the embedded scenario parses");
+        // The file lists the agent that a file without `[[agents]]` gets (with its size
+        // written out).
+        assert_eq!(scenario.agents(), Scenario::default().agents());
         let expected = Scenario {
             scenario: scenario.scenario.clone(),
+            agents: scenario.agents.clone(),
             ..Scenario::default()
         };
         assert_eq!(

@@ -3,8 +3,8 @@
 //! stakeholders and mode give the same records, bit for bit.
 
 use crate::records::{
-    EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief, ReplanRecord,
-    ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming, Summary,
+    AgentRecord, EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief,
+    ReplanRecord, ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming, Summary,
 };
 use crate::scenario::Scenario;
 use crate::signals::{SignalWriter, Signals};
@@ -12,12 +12,13 @@ use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
 use reasonable_base::geom::{Aabb, Point};
 use reasonable_base::settings::SettingError;
-use reasonable_control::reference::{ReferenceBuilder, ReferenceInfo, VruView};
+use reasonable_control::reference::{AgentView, OncomingLanes, ReferenceBuilder, ReferenceInfo};
 use reasonable_control::{Mpc, MpcOutcome, ReferencePoint};
 use reasonable_dsl::Program;
 use reasonable_plan::{
     CostWeights, Obstacle, Path, PlanOutcome, PlanRequest, PlanStatus, Planner, TimingModel,
 };
+use reasonable_sim::agent::Motion;
 use reasonable_sim::vehicle::{BicycleModel, Input};
 use reasonable_sim::world::World;
 
@@ -54,8 +55,8 @@ pub struct Episode {
     reference_points: Vec<ReferencePoint>,
     path: Path,
     path_index: u32,
-    /// The current path was planned with the VRU's predicted occupancy as an obstacle.
-    path_planned_around_vru: bool,
+    /// The current path was planned with the agents' predicted occupancy as obstacles.
+    path_planned_around_agents: bool,
     weights: CostWeights,
     /// The stakeholders' supervisor, when the run has any.
     supervisor: Option<Supervisor>,
@@ -69,7 +70,8 @@ const EXTENSION_SPACING_M: f64 = 0.25;
 
 impl Episode {
     /// Sets up the world, the planner, the tracker, and plans the initial path (with the
-    /// initial weights: the oncoming lane forbidden, the VRU not an obstacle). If that plan
+    /// initial weights: the oncoming lane forbidden, moving agents not obstacles, standing ones
+    /// are). If that plan
     /// fails, the ego follows a straight path to the goal (the safe fallback) and the status
     /// is kept in the first step's record.
     /// `stakeholders` must be compiled against the standard vocabulary; without any the run
@@ -93,17 +95,18 @@ impl Episode {
             scenario.road(),
             model,
             scenario.ego.initial_state(),
-            &scenario.vru,
+            scenario.agents(),
             dt_s,
         );
         let weights = scenario.planner.weights;
         let map = scenario.planning_map();
+        let standing = standing_obstacles(&world);
         let request = PlanRequest {
             start: world.ego.pose(),
             start_speed_mps: world.ego.speed_mps,
             goal: scenario.goal_region(),
             map: &map,
-            obstacles: &[],
+            obstacles: &standing,
             weights,
             timing: timing_model(&scenario),
         };
@@ -135,7 +138,7 @@ impl Episode {
             ],
             path,
             path_index: 0,
-            path_planned_around_vru: false,
+            path_planned_around_agents: false,
             weights,
             supervisor,
             signal_writer: SignalWriter::new(),
@@ -206,20 +209,29 @@ impl Episode {
             _ => (None, None),
         };
 
-        let vru = VruView {
-            state: self.world.vru,
-            width_m: self.world.vru_width_m,
-            length_m: self.world.vru_length_m,
-            planned_around: self.path_planned_around_vru,
-        };
+        let now_s = self.world.time_s();
+        let views: Vec<AgentView<'_>> = self
+            .world
+            .agents
+            .iter()
+            .zip(&self.world.agent_states)
+            .map(|(agent, state)| AgentView {
+                agent,
+                state: *state,
+                now_s,
+                planned_around: self.path_planned_around_agents,
+            })
+            .collect();
         let info = self.reference.build(
             &self.path,
             &self.world.ego,
             &self.world.model,
-            Some(&vru),
+            &views,
+            &OncomingLanes(self.world.road.oncoming_lanes()),
             self.world.dt_s,
             &mut self.reference_points,
         );
+        drop(views);
         let outcome = self
             .mpc
             .step(&self.world.ego, self.world.applied, &self.reference_points);
@@ -299,11 +311,11 @@ impl Episode {
     fn replan(&mut self, signals: &Signals, mut reason: Explanation) -> (ReplanRecord, f64) {
         let weights_before = self.weights;
         let weights_after = self.planner.settings().replan_weights();
-        let vru_obstacle = self.scenario.supervision.vru_obstacle_on_replan;
-        let obstacles: Vec<Obstacle> = if vru_obstacle {
-            vec![self.vru_obstacle()]
+        let around_agents = self.scenario.supervision.agents_as_obstacles_on_replan;
+        let obstacles: Vec<Obstacle> = if around_agents {
+            predicted_obstacles(&self.world)
         } else {
-            Vec::new()
+            standing_obstacles(&self.world)
         };
         let map = self.scenario.planning_map();
         let request = PlanRequest {
@@ -348,7 +360,7 @@ impl Episode {
         if let Some(path) = new_path {
             self.path = extend_to_goal(path, &self.scenario);
             self.path_index += 1;
-            self.path_planned_around_vru = vru_obstacle;
+            self.path_planned_around_agents = around_agents;
             self.weights = weights_after;
             self.reference.reset();
         }
@@ -358,7 +370,7 @@ impl Episode {
             detail,
             traffic_rule_weight_before: finite(weights_before.traffic_rule),
             traffic_rule_weight_after: finite(weights_after.traffic_rule),
-            vru_as_obstacle: vru_obstacle,
+            vru_as_obstacle: around_agents,
             nodes_expanded: expanded,
             cost,
             adopted,
@@ -396,16 +408,6 @@ impl Episode {
             threshold: record.reason.threshold,
         });
         (record, plan_s)
-    }
-
-    /// The VRU's box now, moving at its velocity, known over its prediction horizon.
-    fn vru_obstacle(&self) -> Obstacle {
-        let corners = self.world.vru_corners();
-        Obstacle::Moving {
-            box_at_t0: bounding_box(&corners),
-            velocity_mps: self.world.vru.velocity_mps(),
-            horizon_s: self.scenario.vru.prediction_horizon_s,
-        }
     }
 
     fn record(
@@ -447,8 +449,20 @@ impl Episode {
             step: self.world.step,
             t_s: signals.t,
             ego: self.world.ego,
-            vru_x_m: self.world.vru.pose.x_m,
-            vru_y_m: self.world.vru.pose.y_m,
+            agents: self
+                .world
+                .agents
+                .iter()
+                .zip(&self.world.agent_states)
+                .map(|(a, s)| AgentRecord {
+                    id: a.id.clone(),
+                    kind: a.kind,
+                    x_m: s.pose.x_m,
+                    y_m: s.pose.y_m,
+                    heading_rad: s.pose.heading_rad,
+                    speed_mps: s.speed_mps,
+                })
+                .collect(),
             input: Input::default(),
             signals: signals.into(),
             stakeholders: self
@@ -500,6 +514,57 @@ fn timing_model(scenario: &Scenario) -> TimingModel {
         )
         .min(scenario.ego.limits.speed_max_mps()),
     }
+}
+
+/// The agents standing still (a parked car, road works; a cyclist at rest), as obstacles
+/// for every plan.
+fn standing_obstacles(world: &World) -> Vec<Obstacle> {
+    (0..world.agents.len())
+        .filter(|&i| matches!(world.agents[i].motion, Motion::ConstantVelocity(s) if s.speed_mps == 0.0))
+        .map(|i| Obstacle::Static(bounding_box(&world.agent_corners(i))))
+        .collect()
+}
+
+/// Every agent's predicted occupancy from now over its prediction horizon, as the planner's
+/// boxes (a route as its straight pieces), times relative to now.
+fn predicted_obstacles(world: &World) -> Vec<Obstacle> {
+    let now_s = world.time_s();
+    let mut out = Vec::new();
+    for (i, agent) in world.agents.iter().enumerate() {
+        let horizon_s = agent.prediction_horizon_s;
+        match &agent.motion {
+            Motion::ConstantVelocity(_) => out.push(Obstacle::Moving {
+                box_at_t0: bounding_box(&world.agent_corners(i)),
+                velocity_mps: world.agent_states[i].velocity_mps(),
+                from_s: 0.0,
+                horizon_s,
+            }),
+            Motion::Route(_) => {
+                for (start_s, end_s, state) in agent.motion.pieces(now_s) {
+                    let (from_s, to_s) = (start_s - now_s, (end_s - now_s).min(horizon_s));
+                    if from_s > horizon_s {
+                        break;
+                    }
+                    let v = state.velocity_mps();
+                    let b = bounding_box(&agent.corners(&state));
+                    // The box the piece would have at the request's start, so that it is at `b`
+                    // at `from_s`.
+                    out.push(Obstacle::Moving {
+                        box_at_t0: Aabb {
+                            min_x_m: b.min_x_m - v.x * from_s,
+                            max_x_m: b.max_x_m - v.x * from_s,
+                            min_y_m: b.min_y_m - v.y * from_s,
+                            max_y_m: b.max_y_m - v.y * from_s,
+                        },
+                        velocity_mps: v,
+                        from_s,
+                        horizon_s: to_s,
+                    });
+                }
+            }
+        }
+    }
+    out
 }
 
 fn bounding_box(corners: &[Point]) -> Aabb {

@@ -9,8 +9,8 @@ use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
 use reasonable_base::geom::Pose;
 use reasonable_dsl::Program;
+use reasonable_sim::agent::AgentState;
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleState};
-use reasonable_sim::vru::VruState;
 
 /// The most points one call accepts.
 pub const MAX_POINTS: usize = 100_000;
@@ -109,7 +109,7 @@ pub fn evaluate_trajectory(
             accel_mps2: p.ego.accel_mps2,
             steer_rad: p.ego.steer_rad,
         };
-        let vru = VruState {
+        let vru = AgentState {
             pose: Pose::new(p.vru.x_m, p.vru.y_m, p.vru.heading_rad),
             speed_mps: p.vru.speed_mps,
         };
@@ -118,7 +118,7 @@ pub fn evaluate_trajectory(
             &ego,
             applied,
             &model.body_corners(&ego),
-            &vru,
+            Some(&vru),
             &road,
             &scenario.goal,
         );

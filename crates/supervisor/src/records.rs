@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use reasonable_control::MpcStatus;
 use reasonable_plan::PlanStatus;
+use reasonable_sim::agent::AgentKind;
 use reasonable_sim::vehicle::{Input, VehicleState};
 
 use crate::signals::Signals;
@@ -107,6 +108,17 @@ pub struct ReferenceRecord {
     pub conflict_predicted: bool,
 }
 
+/// An agent at one step: who, and where (reference point: the middle of its box's rear edge).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentRecord {
+    pub id: String,
+    pub kind: AgentKind,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
 /// Everything recorded at one control step: the state at its start, the scores of that
 /// state, the trigger's decision, and the input then applied for `dt`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,8 +126,8 @@ pub struct StepRecord {
     pub step: u64,
     pub t_s: f64,
     pub ego: VehicleState,
-    pub vru_x_m: f64,
-    pub vru_y_m: f64,
+    /// Every agent, in the scenario's order.
+    pub agents: Vec<AgentRecord>,
     /// The input applied from this step to the next (after the actuator's limits).
     pub input: Input,
     pub signals: SignalsRecord,

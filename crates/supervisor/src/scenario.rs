@@ -17,8 +17,8 @@ use reasonable_base::text::{Diagnostic, Severity};
 use reasonable_control::MpcSettings;
 use reasonable_control::reference::{FollowingSettings, SpeedProfileSettings};
 use reasonable_plan::{GoalRegion, PlannerSettings, PlanningMap};
+use reasonable_sim::agent::{Agent, AgentKind, AgentSettings, MotionKind};
 use reasonable_sim::road::{Road, RoadSettings};
-use reasonable_sim::vru::VruSettings;
 use reasonable_sim::world::{EgoSettings, GoalSettings};
 
 /// Name and purpose of the scenario.
@@ -84,8 +84,10 @@ pub struct SupervisionSettings {
     pub enabled: bool,
     /// Stakeholder files, relative to the scenario file.
     pub stakeholders: Vec<String>,
-    /// On a replan the VRU's predicted occupancy becomes an obstacle for the planner.
-    pub vru_obstacle_on_replan: bool,
+    /// On a replan every agent's predicted occupancy becomes an obstacle for the planner
+    /// (earlier files call it `vru_obstacle_on_replan`).
+    #[serde(alias = "vru_obstacle_on_replan")]
+    pub agents_as_obstacles_on_replan: bool,
     /// Anti-thrashing policy.
     pub policy: ReplanPolicy,
 }
@@ -99,8 +101,98 @@ impl Default for SupervisionSettings {
                 "../stakeholders/cyclist.reasons".to_owned(),
                 "../stakeholders/driver.reasons".to_owned(),
             ],
-            vru_obstacle_on_replan: true,
+            agents_as_obstacles_on_replan: true,
             policy: ReplanPolicy::default(),
+        }
+    }
+}
+
+/// The most agents a scenario may hold.
+pub const MAX_AGENTS: usize = 64;
+
+/// The paper's single VRU as earlier scenario files wrote it (`[vru]`): one agent whose id is
+/// `c1` for a cyclist and `p1` for a pedestrian.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LegacyVru {
+    /// `cyclist` or `pedestrian`.
+    pub kind: String,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_deg: f64,
+    pub speed_kmh: f64,
+    pub width_m: f64,
+    pub length_m: f64,
+    /// `constant_velocity` (the only motion `[vru]` had).
+    pub motion: MotionKind,
+    pub prediction_horizon_s: f64,
+}
+
+impl Default for LegacyVru {
+    fn default() -> Self {
+        let a = AgentSettings::default();
+        let (width_m, length_m) = a.kind.default_size_m();
+        Self {
+            kind: a.kind.as_str().to_owned(),
+            x_m: a.x_m,
+            y_m: a.y_m,
+            heading_deg: a.heading_deg,
+            speed_kmh: a.speed_kmh,
+            width_m,
+            length_m,
+            motion: MotionKind::ConstantVelocity,
+            prediction_horizon_s: a.prediction_horizon_s,
+        }
+    }
+}
+
+impl LegacyVru {
+    fn kind(&self) -> Option<AgentKind> {
+        match self.kind.as_str() {
+            "cyclist" => Some(AgentKind::Cyclist),
+            "pedestrian" => Some(AgentKind::Pedestrian),
+            _ => None,
+        }
+    }
+
+    fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        if self.kind().is_none() {
+            v.push(
+                SettingError::new("kind", format!("`{}` is not a VRU kind", self.kind))
+                    .with_allowed("cyclist, pedestrian (other kinds: use `[[agents]]`)"),
+            );
+        }
+        if self.motion != MotionKind::ConstantVelocity {
+            v.push(
+                SettingError::new("motion", "`[vru]` moves at constant velocity")
+                    .with_allowed("constant_velocity (routes: use `[[agents]]`)"),
+            );
+        }
+        // The rest as an agent's (the same keys).
+        v.errors
+            .extend(self.agent_settings().validate().err().unwrap_or_default());
+        v.finish()
+    }
+
+    fn agent_settings(&self) -> AgentSettings {
+        let kind = self.kind().unwrap_or(AgentKind::Cyclist);
+        AgentSettings {
+            id: match kind {
+                AgentKind::Pedestrian => "p1",
+                _ => "c1",
+            }
+            .to_owned(),
+            kind,
+            x_m: self.x_m,
+            y_m: self.y_m,
+            heading_deg: self.heading_deg,
+            speed_kmh: self.speed_kmh,
+            width_m: Some(self.width_m),
+            length_m: Some(self.length_m),
+            motion: MotionKind::ConstantVelocity,
+            route: Vec::new(),
+            prediction_horizon_s: self.prediction_horizon_s,
         }
     }
 }
@@ -113,7 +205,11 @@ pub struct Scenario {
     pub time: TimeSettings,
     pub road: RoadSettings,
     pub ego: EgoSettings,
-    pub vru: VruSettings,
+    /// The other road users (`[[agents]]`); left out: the paper's cyclist; `agents = []`:
+    /// none. Read through [`Scenario::agents`].
+    pub agents: Option<Vec<AgentSettings>>,
+    /// The single VRU of earlier files (`[vru]`), read as one agent; not with `[[agents]]`.
+    pub vru: Option<LegacyVru>,
     pub goal: GoalSettings,
     pub planner: PlannerSettings,
     pub speed_profile: SpeedProfileSettings,
@@ -186,13 +282,46 @@ impl Scenario {
         section("time", self.time.validate());
         section("road", self.road.validate());
         section("ego", self.ego.validate());
-        section("vru", self.vru.validate());
         section("goal", self.goal.validate());
         section("planner", self.planner.validate());
         section("speed_profile", self.speed_profile.validate());
         section("following", self.following.validate());
         section("mpc", self.mpc.validate());
         section("supervision.policy", self.supervision.policy.validate());
+        match (&self.agents, &self.vru) {
+            (Some(_), Some(_)) => v.push(
+                SettingError::new("vru", "`[vru]` and `[[agents]]` are both given")
+                    .with_allowed("one of them: `[[agents]]` (any number), or `[vru]` (one)"),
+            ),
+            (None, Some(vru)) => {
+                if let Err(errors) = vru.validate() {
+                    v.extend_prefixed("vru", errors);
+                }
+            }
+            (Some(agents), None) => {
+                if agents.len() > MAX_AGENTS {
+                    v.push(
+                        SettingError::new("agents", format!("{} agents", agents.len()))
+                            .with_allowed(format!("at most {MAX_AGENTS}")),
+                    );
+                }
+                for (i, a) in agents.iter().enumerate() {
+                    if let Err(errors) = a.validate() {
+                        v.extend_prefixed(&format!("agents[{i}]"), errors);
+                    }
+                    if agents[..i].iter().any(|b| b.id == a.id) {
+                        v.push(
+                            SettingError::new(
+                                format!("agents[{i}].id"),
+                                format!("`{}` twice", a.id),
+                            )
+                            .with_allowed("an id used by no other agent"),
+                        );
+                    }
+                }
+            }
+            (None, None) => {}
+        }
         if self.ego.vehicle.reference_ahead_of_rear_axle_m != 0.0 {
             // The planner's paths, the collision model and the signals are all defined at the
             // rear axle (the paper's reference point).
@@ -209,6 +338,24 @@ impl Scenario {
 
     pub fn road(&self) -> Road {
         Road::new(self.road.clone())
+    }
+
+    /// The other road users' settings, in the file's order: `[[agents]]`, or `[vru]` as one
+    /// agent, or (neither given) the paper's cyclist.
+    pub fn agent_settings(&self) -> Vec<AgentSettings> {
+        match (&self.agents, &self.vru) {
+            (Some(agents), _) => agents.clone(),
+            (None, Some(vru)) => vec![vru.agent_settings()],
+            (None, None) => vec![AgentSettings::default()],
+        }
+    }
+
+    /// The other road users, ready to simulate (the scenario must be valid).
+    pub fn agents(&self) -> Vec<Agent> {
+        self.agent_settings()
+            .iter()
+            .map(AgentSettings::agent)
+            .collect()
     }
 
     /// The planner's view of the road: drivable carriageway, pavements, the oncoming lanes as
@@ -262,14 +409,29 @@ fn diagnostic(
 /// The span of the value at a dotted key (`mpc.weights.heading`, `vehicle.offsets[1]`), or
 /// of the nearest enclosing table that is written in the file.
 fn span_of_key(table: &toml::de::DeTable<'_>, key: &str) -> Option<std::ops::Range<usize>> {
+    use toml::de::DeValue;
     let mut current = table;
     let mut found = None;
     for part in key.split('.') {
-        let name = part.split('[').next().unwrap_or(part);
+        let (name, index) = match part.split_once('[') {
+            Some((name, rest)) => (name, rest.trim_end_matches(']').parse::<usize>().ok()),
+            None => (part, None),
+        };
         let (_, value) = current.iter().find(|(k, _)| k.get_ref().as_ref() == name)?;
         found = Some(value.span());
+        // An indexed key: the element of an array (of tables, `[[agents]]`, or of values).
+        let value = match (value.get_ref(), index) {
+            (DeValue::Array(items), Some(i)) => match items.get(i) {
+                Some(item) => {
+                    found = Some(item.span());
+                    item
+                }
+                None => break,
+            },
+            _ => value,
+        };
         match value.get_ref() {
-            toml::de::DeValue::Table(t) => current = t,
+            DeValue::Table(t) => current = t,
             _ => break,
         }
     }

@@ -5,9 +5,9 @@
 
 use reasonable_base::geom::Point;
 use reasonable_dsl::{SignalFrame, SignalId, Vocabulary};
+use reasonable_sim::agent::AgentState;
 use reasonable_sim::road::Road;
 use reasonable_sim::vehicle::{Input, VehicleState};
-use reasonable_sim::vru::VruState;
 use reasonable_sim::world::{GoalSettings, World};
 
 /// How many signals the simulator provides.
@@ -44,7 +44,11 @@ impl Signals {
             &world.ego,
             world.applied,
             &world.ego_corners(),
-            &world.vru,
+            world
+                .agents
+                .iter()
+                .position(|a| a.kind.is_vulnerable())
+                .map(|i| &world.agent_states[i]),
             &world.road,
             goal,
         )
@@ -57,7 +61,7 @@ impl Signals {
         ego: &VehicleState,
         applied: Input,
         ego_corners: &[Point; 4],
-        vru: &VruState,
+        vru: Option<&AgentState>,
         road: &Road,
         goal: &GoalSettings,
     ) -> Self {
@@ -68,6 +72,11 @@ impl Signals {
             .fold(f64::INFINITY, f64::min);
         let lateral_offset = road.offset_from_centre_m(min_body_x);
         let ego_pos = ego.pose().position();
+        let nan = AgentState {
+            pose: reasonable_base::geom::Pose::new(f64::NAN, f64::NAN, f64::NAN),
+            speed_mps: f64::NAN,
+        };
+        let vru = vru.unwrap_or(&nan);
         let vru_pos = vru.pose.position();
         let vru_gap = vru_pos.y - ego_pos.y;
         Signals {
@@ -201,7 +210,7 @@ mod tests {
         w.ego.x_m = 0.9;
         let s = Signals::of(&w, &GoalSettings::default());
         assert!((s.lateral_offset + 0.1).abs() < 1e-9 && s.in_oncoming_lane);
-        w.ego.y_m = w.vru.pose.y_m + 0.5;
+        w.ego.y_m = w.agent_states[0].pose.y_m + 0.5;
         let s = Signals::of(&w, &GoalSettings::default());
         assert!(!s.behind_vru && s.vru_gap < 0.0);
         assert!((s.vru_lateral_distance - 1.1).abs() < 1e-9);

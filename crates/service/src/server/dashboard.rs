@@ -163,12 +163,12 @@ pub(super) struct SceneBody {
     pub centre_ahead_m: f64,
 }
 
-/// The VRU: its box and its (constant) heading, which the step records do not repeat.
+/// An agent: who it is and its box, which the step records do not repeat.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub(super) struct SceneVru {
+pub(super) struct SceneAgent {
+    pub id: String,
     pub kind: String,
     pub body: SceneBody,
-    pub heading_rad: f64,
 }
 
 /// The goal region: a box centred on the goal pose, aligned with its heading, m and rad.
@@ -188,7 +188,8 @@ pub(super) struct Scene {
     pub scenario: String,
     pub road: SceneRoad,
     pub ego: SceneBody,
-    pub vru: SceneVru,
+    /// Every agent, in the scenario's order (the steps' `agents` follow it).
+    pub agents: Vec<SceneAgent>,
     pub goal: SceneGoal,
 }
 
@@ -210,15 +211,19 @@ impl Scene {
                 length_m: s.ego.vehicle.length_m,
                 centre_ahead_m: s.ego.vehicle.body_centre_ahead_of_rear_axle_m,
             },
-            vru: SceneVru {
-                kind: s.vru.kind.clone(),
-                body: SceneBody {
-                    width_m: s.vru.width_m,
-                    length_m: s.vru.length_m,
-                    centre_ahead_m: s.vru.length_m / 2.0,
-                },
-                heading_rad: s.vru.heading_deg.to_radians(),
-            },
+            agents: s
+                .agents()
+                .into_iter()
+                .map(|a| SceneAgent {
+                    kind: a.kind.as_str().to_owned(),
+                    body: SceneBody {
+                        width_m: a.width_m,
+                        length_m: a.length_m,
+                        centre_ahead_m: a.length_m / 2.0,
+                    },
+                    id: a.id,
+                })
+                .collect(),
             goal: SceneGoal {
                 x_m: s.goal.x_m,
                 y_m: s.goal.y_m,
@@ -291,8 +296,12 @@ mod tests {
         // 0.45 m x 1.64 m heading along +y (pi/2 within 1e-12 rad).
         assert_eq!((scene.ego.width_m, scene.ego.length_m), (2.0, 3.5));
         assert_eq!(scene.ego.centre_ahead_m, 1.43);
-        assert_eq!(scene.vru.body.centre_ahead_m, 0.82);
-        assert!((scene.vru.heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!(scene.agents.len(), 1);
+        assert_eq!(scene.agents[0].body.centre_ahead_m, 0.82);
+        assert_eq!(
+            (scene.agents[0].id.as_str(), scene.agents[0].kind.as_str()),
+            ("c1", "cyclist")
+        );
         assert_eq!((scene.goal.x_m, scene.goal.y_m), (2.0, 22.0));
     }
 }

@@ -28,8 +28,9 @@ const SCHEMA_VERSION: i64 = 2;
 /// own, so an older database stays readable (`tests/data/store/v1.db` is kept to prove it);
 /// when the records change shape, this is bumped and the old shape gets an upgrade here.
 /// 1: statuses as free text (`"invalid_request: <why>"`); 2: statuses are enums, a refused
-/// replan's reason is `planner.detail`.
-const RECORD_VERSION: i64 = 2;
+/// replan's reason is `planner.detail`; 3: a step records every agent (`agents`), not one
+/// VRU's position (`vru_x_m`, `vru_y_m`).
+const RECORD_VERSION: i64 = 3;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS runs (
@@ -506,10 +507,13 @@ fn decode<T: serde::de::DeserializeOwned>(
 ) -> Result<T, StoreError> {
     match v {
         RECORD_VERSION => ciborium::from_reader(data).map_err(|e| corrupt(what, e)),
-        1 => {
+        1 | 2 => {
             let mut value: ciborium::Value =
                 ciborium::from_reader(data).map_err(|e| corrupt(what, e))?;
-            upgrade_v1(&mut value);
+            if v == 1 {
+                upgrade_v1(&mut value);
+            }
+            upgrade_v2(&mut value);
             value.deserialized().map_err(|e| corrupt(what, e))
         }
         other => Err(StoreError::Corrupt(format!(
@@ -547,6 +551,32 @@ fn upgrade_v1(record: &mut ciborium::Value) {
     if let Some(why) = why {
         planner.push((Value::Text("detail".to_owned()), Value::Text(why)));
     }
+}
+
+/// A version-2 record in version 3's shape: a step's one VRU (`vru_x_m`, `vru_y_m`) becomes
+/// its one agent, `c1`, a cyclist (what every such run held), heading and speed unknown.
+fn upgrade_v2(record: &mut ciborium::Value) {
+    use ciborium::Value;
+    let Value::Map(fields) = record else {
+        return;
+    };
+    let take = |fields: &mut Vec<(Value, Value)>, key: &str| {
+        let i = fields.iter().position(|(k, _)| k.as_text() == Some(key))?;
+        Some(fields.remove(i).1)
+    };
+    let (Some(x), Some(y)) = (take(fields, "vru_x_m"), take(fields, "vru_y_m")) else {
+        return;
+    };
+    let text = |s: &str| Value::Text(s.to_owned());
+    let agent = Value::Map(vec![
+        (text("id"), text("c1")),
+        (text("kind"), text("cyclist")),
+        (text("x_m"), x),
+        (text("y_m"), y),
+        (text("heading_rad"), Value::Float(f64::NAN)),
+        (text("speed_mps"), Value::Float(f64::NAN)),
+    ]);
+    fields.push((text("agents"), Value::Array(vec![agent])));
 }
 
 fn migrate(conn: &Connection) -> Result<(), StoreError> {

@@ -68,7 +68,7 @@ function compactStep(s) {
   return {
     t_s: s.t_s,
     ego: s.ego,
-    vru: s.vru,
+    agents: s.agents,
     decision: s.decision,
     vru_distance_m: s.signals ? s.signals.vru_distance : null,
     scores: s.stakeholders.map((x) => ({ name: x.name, score: x.score, threshold: x.threshold })),

@@ -137,9 +137,16 @@ export class RoadView {
       const s = stepAt(run.steps, cursorT);
       if (!s) return;
       if (i === 0) {
-        const vru = svg("polygon", { points: poly(boxCorners(s.vru.x_m, s.vru.y_m, scene.vru.heading_rad, scene.vru.body)), class: "vru", "data-layer": "vru" });
-        vru.append(svg("title", {}, `the ${scene.vru.kind} at ${s.t_s.toFixed(1)} s`));
-        bodies.append(vru);
+        // Every agent, in the scenario's order (the steps follow the scene's list).
+        (s.agents || []).forEach((a, j) => {
+          const meta = scene.agents[j];
+          if (!meta) return;
+          const vulnerable = meta.kind === "cyclist" || meta.kind === "pedestrian";
+          const layer = j === 0 && vulnerable ? "vru" : `agent-${meta.id}`;
+          const body = svg("polygon", { points: poly(boxCorners(a.x_m, a.y_m, Number.isFinite(a.heading_rad) ? a.heading_rad : Math.PI / 2, meta.body)), class: `agent ${meta.kind}${vulnerable ? " vru" : ""}`, "data-layer": layer, "data-agent": meta.id });
+          body.append(svg("title", {}, `${meta.kind} ${meta.id} at ${s.t_s.toFixed(1)} s, ${a.speed_mps.toFixed(2)} m/s`));
+          bodies.append(body);
+        });
       }
       const ego = svg("polygon", { points: poly(boxCorners(s.ego.x_m, s.ego.y_m, s.ego.heading_rad, scene.ego)), class: `ego ${run.key}`, "data-layer": `ego-${run.key}` });
       ego.append(svg("title", {}, `${run.label}: the car at ${s.t_s.toFixed(1)} s, ${s.ego.speed_mps.toFixed(2)} m/s`));

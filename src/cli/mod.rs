@@ -25,6 +25,9 @@ pub(crate) enum Command {
     /// Score a recorded trace of signals with stakeholder files, step by step.
     Eval(eval::Args),
     /// Run a scenario in the closed loop (simulator, planner, MPC, supervisor).
+    ///
+    /// Exit status: 0 the goal was reached; 1 bad input or files that could not be written;
+    /// 3 a collision; 4 the time limit passed first (docs/outputs.md).
     Run(run::Args),
     /// Serve the HTTP API and the dashboard.
     Serve(serve::Args),

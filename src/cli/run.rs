@@ -14,7 +14,7 @@ use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::{Episode, StepOutcome};
-use reasonable_supervisor::records::{ReplanRecord, StepRecord, StepTiming, Summary};
+use reasonable_supervisor::records::{EndReason, ReplanRecord, StepRecord, StepTiming, Summary};
 use reasonable_supervisor::scenario::Scenario;
 
 #[derive(Debug, clap::Args)]
@@ -37,9 +37,20 @@ pub(crate) struct Args {
     pub quiet: bool,
 }
 
+/// The exit status of a run that did not reach the goal because of a collision.
+pub(crate) const EXIT_COLLISION: u8 = 3;
+/// The exit status of a run that did not reach the goal within `time.limit_s`.
+pub(crate) const EXIT_TIME_LIMIT: u8 = 4;
+
+/// 0: the goal was reached; 1: bad input or an I/O error (nothing ran, or the files could not
+/// be written); 3: a collision; 4: the time ran out (docs/outputs.md).
 pub(crate) fn run(args: Args) -> ExitCode {
     match run_inner(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(summary) => match summary.end {
+            EndReason::Goal => ExitCode::SUCCESS,
+            EndReason::Collision => ExitCode::from(EXIT_COLLISION),
+            EndReason::TimeLimit | EndReason::Cancelled => ExitCode::from(EXIT_TIME_LIMIT),
+        },
         Err(message) => {
             if !message.is_empty() {
                 eprintln!("error: {message}");
@@ -49,7 +60,7 @@ pub(crate) fn run(args: Args) -> ExitCode {
     }
 }
 
-fn run_inner(args: &Args) -> Result<(), String> {
+fn run_inner(args: &Args) -> Result<Summary, String> {
     let (scenario, scenario_dir) = load_scenario(args.scenario.as_deref())?;
     let mode = if args.baseline || !scenario.supervision.enabled {
         Mode::Baseline
@@ -108,7 +119,7 @@ fn run_inner(args: &Args) -> Result<(), String> {
     if !args.quiet {
         print_summary(&summary, &replans, &vru_kind, &out_dir);
     }
-    Ok(())
+    Ok(summary)
 }
 
 /// The scenario and the directory its relative paths are resolved against (`None` for the
@@ -223,8 +234,14 @@ fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, di
     let outcome = match (summary.reached_goal, summary.time_to_goal_s) {
         (true, Some(t)) => format!("reached the goal at {t:.1} s"),
         _ => format!(
-            "ended at {:.1} s without reaching the goal ({:?})",
-            summary.simulated_s, summary.end
+            "ended at {:.1} s without reaching the goal: {}",
+            summary.simulated_s,
+            match summary.end {
+                EndReason::Collision => "a collision",
+                EndReason::TimeLimit => "the time limit (time.limit_s)",
+                EndReason::Cancelled => "cancelled",
+                EndReason::Goal => "",
+            }
         ),
     };
     let collision = if summary.collision {

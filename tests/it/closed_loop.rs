@@ -296,11 +296,14 @@ fn a_planner_that_finds_nothing_is_recorded_and_the_old_path_kept() {
             .sentence
             .ends_with("The planner found no new path (budget_exhausted); the old one was kept.")
     );
-    assert_eq!(
-        run.replans.len(),
-        1,
-        "disarmed until every score recovers, which it cannot"
-    );
+    // A failed replan is tried again every `min_interval_s` (2 s) while the driver stays
+    // below, within the budget of 10; each failure keeps the old path and says so (near the
+    // goal, 3 expansions finally suffice).
+    assert!(run.replans.len() > 1 && run.replans.len() <= 10);
+    for (a, b) in run.replans.iter().zip(&run.replans[1..]) {
+        assert!(!a.planner.adopted && a.new_path.is_empty());
+        assert!(b.t_s - a.t_s >= 2.0 - 1e-9, "{} then {}", a.t_s, b.t_s);
+    }
     let s = &run.summary;
     assert!(s.reached_goal && !s.collision);
     assert_eq!(s.max_oncoming_intrusion_m, 0.0);

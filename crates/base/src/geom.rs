@@ -183,6 +183,74 @@ pub fn distance_to_convex_polygon(p: Point, poly: &[Point]) -> f64 {
     if inside { 0.0 } else { best }
 }
 
+/// The least distance between two convex polygons, m (0 when they touch or overlap): a
+/// clearance between bodies.
+pub fn convex_polygons_distance(a: &[Point], b: &[Point]) -> f64 {
+    if convex_polygons_overlap(a, b) {
+        return 0.0;
+    }
+    // Disjoint convex polygons are closest at a vertex of one and an edge of the other.
+    let one_way = |p: &[Point], q: &[Point]| {
+        p.iter()
+            .map(|&c| distance_to_convex_polygon(c, q))
+            .fold(f64::INFINITY, f64::min)
+    };
+    one_way(a, b).min(one_way(b, a))
+}
+
+/// When two convex polygons moving at constant velocities first touch, s from now: 0 when
+/// they already do, `None` when they do not within `horizon_s`. Exact: by the separating
+/// axis theorem each edge normal gives the interval of time over which the projections
+/// overlap, and the polygons touch when all do.
+pub fn time_to_contact(
+    a: &[Point],
+    a_velocity_mps: Vec2,
+    b: &[Point],
+    b_velocity_mps: Vec2,
+    horizon_s: f64,
+) -> Option<f64> {
+    let w = b_velocity_mps - a_velocity_mps;
+    let (mut enter, mut exit) = (0.0_f64, horizon_s);
+    let normals = |p: &[Point]| {
+        (0..p.len())
+            .map(|i| {
+                let e = p[(i + 1) % p.len()] - p[i];
+                Vec2::new(-e.y, e.x)
+            })
+            .collect::<Vec<_>>()
+    };
+    for n in normals(a).into_iter().chain(normals(b)) {
+        if n.norm_squared() == 0.0 {
+            continue;
+        }
+        let project = |poly: &[Point]| {
+            poly.iter()
+                .map(|q| n.dot(&q.coords))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                    (lo.min(x), hi.max(x))
+                })
+        };
+        let (a_lo, a_hi) = project(a);
+        let (b_lo, b_hi) = project(b);
+        let speed = w.dot(&n);
+        if speed == 0.0 {
+            if b_hi < a_lo || b_lo > a_hi {
+                return None;
+            }
+            continue;
+        }
+        // b's interval moves by `speed · t`: overlapping while a_lo - b_hi <= speed t <= a_hi - b_lo.
+        let (t0, t1) = ((a_lo - b_hi) / speed, (a_hi - b_lo) / speed);
+        let (t0, t1) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
+        enter = enter.max(t0);
+        exit = exit.min(t1);
+        if enter > exit {
+            return None;
+        }
+    }
+    Some(enter)
+}
+
 #[cfg(test)]
 mod polygon_tests {
     use super::*;
@@ -216,6 +284,43 @@ mod polygon_tests {
             Point::new(2.0, 2.0 - 1.2),
         ];
         assert!(!convex_polygons_overlap(&square(0.0, 0.0, 1.0), &diamond));
+    }
+
+    #[test]
+    fn polygon_distance_and_time_to_contact() {
+        let a = square(0.0, 0.0, 1.0);
+        let b = square(5.0, 0.0, 1.0);
+        // 3 m between the facing edges.
+        assert!((convex_polygons_distance(&a, &b) - 3.0).abs() < 1e-12);
+        assert_eq!(convex_polygons_distance(&a, &square(1.5, 0.0, 1.0)), 0.0);
+        // Diagonal: corner (1, 1) to corner (4, 4): 3·√2.
+        let c = square(5.0, 5.0, 1.0);
+        assert!((convex_polygons_distance(&a, &c) - 18f64.sqrt()).abs() < 1e-12);
+        // Closing at 2 m/s: 3 m in 1.5 s; at rest: never; moving apart: never.
+        let still = Vec2::zeros();
+        let ttc = time_to_contact(&a, still, &b, Vec2::new(-2.0, 0.0), 10.0);
+        assert!((ttc.expect("they meet") - 1.5).abs() < 1e-12);
+        assert_eq!(time_to_contact(&a, still, &b, still, 10.0), None);
+        assert_eq!(
+            time_to_contact(&a, still, &b, Vec2::new(1.0, 0.0), 10.0),
+            None
+        );
+        // Passing beside with 1 m to spare: never touches.
+        let beside = square(5.0, 3.0, 1.0);
+        assert_eq!(
+            time_to_contact(&a, still, &beside, Vec2::new(-2.0, 0.0), 10.0),
+            None
+        );
+        // Beyond the horizon: not within it.
+        assert_eq!(
+            time_to_contact(&a, still, &b, Vec2::new(-0.1, 0.0), 10.0),
+            None
+        );
+        // Overlapping now: 0.
+        assert_eq!(
+            time_to_contact(&a, still, &square(1.0, 0.0, 1.0), still, 10.0),
+            Some(0.0)
+        );
     }
 
     #[test]

@@ -27,8 +27,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::mpc::ReferencePoint;
-use reasonable_base::geom::Aabb;
-use reasonable_base::geom::{Point, distance_to_convex_polygon, kmh_to_mps};
+use reasonable_base::geom::{
+    Aabb, Point, convex_polygons_distance, distance_to_convex_polygon, kmh_to_mps,
+};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_plan::Path;
 use reasonable_sim::agent::{Agent, AgentState, Travel};
@@ -395,7 +396,7 @@ impl ReferenceBuilder {
                 let view = &agents[i];
                 let then = view.predicted(t_ahead_s);
                 let theirs = view.agent.corners(&then);
-                if polygon_distance_m(&body, &theirs) < self.following.oncoming_clearance_m {
+                if convex_polygons_distance(&body, &theirs) < self.following.oncoming_clearance_m {
                     return Some((entry, t_ahead_s, i));
                 }
             }
@@ -410,19 +411,6 @@ impl ReferenceBuilder {
 /// A body over the centre line by less than this is not "in the oncoming lane", m (the
 /// planner's own tolerance for the traffic-rule region).
 const ONCOMING_TOLERANCE_M: f64 = 1e-6;
-
-/// The least distance between two convex polygons, m (0 when they touch or overlap).
-fn polygon_distance_m(a: &[Point], b: &[Point]) -> f64 {
-    if reasonable_base::geom::convex_polygons_overlap(a, b) {
-        return 0.0;
-    }
-    let one_way = |p: &[Point], q: &[Point]| {
-        p.iter()
-            .map(|&c| distance_to_convex_polygon(c, q))
-            .fold(f64::INFINITY, f64::min)
-    };
-    one_way(a, b).min(one_way(b, a))
-}
 
 /// The agent's box at `state`, grown by the following margins unless the path was planned
 /// around it: ahead of and behind it along the road by the longitudinal margin, beside it by

@@ -18,7 +18,7 @@ use reasonable_dsl::Program;
 use reasonable_plan::{
     CostWeights, Obstacle, Path, PlanOutcome, PlanRequest, PlanStatus, Planner, TimingModel,
 };
-use reasonable_sim::agent::Motion;
+use reasonable_sim::agent::{Motion, Travel};
 use reasonable_sim::vehicle::{BicycleModel, Input};
 use reasonable_sim::world::World;
 
@@ -40,6 +40,7 @@ struct RunStats {
     max_oncoming_intrusion_m: f64,
     off_road: bool,
     mpc_fallbacks: u64,
+    lane_changes: u64,
     replans: Vec<ReplanBrief>,
 }
 
@@ -61,12 +62,17 @@ pub struct Episode {
     /// The stakeholders' supervisor, when the run has any.
     supervisor: Option<Supervisor>,
     signal_writer: SignalWriter,
+    /// When the ego last looked for a free lane, s.
+    last_lane_change_try_s: Option<f64>,
     stats: RunStats,
     ended: bool,
 }
 
 /// Path points appended when a plan is extended to the goal pose, m apart.
 const EXTENSION_SPACING_M: f64 = 0.25;
+
+/// How often a held-up ego looks for a free lane, s.
+const LANE_CHANGE_RETRY_S: f64 = 1.0;
 
 impl Episode {
     /// Sets up the world, the planner, the tracker, and plans the initial path (with the
@@ -142,11 +148,13 @@ impl Episode {
             weights,
             supervisor,
             signal_writer: SignalWriter::new(),
+            last_lane_change_try_s: None,
             stats: RunStats {
                 min_distance_to_vru_m: f64::INFINITY,
                 max_oncoming_intrusion_m: 0.0,
                 off_road: false,
                 mpc_fallbacks: 0,
+                lane_changes: 0,
                 replans: Vec::new(),
             },
             ended: false,
@@ -232,6 +240,7 @@ impl Episode {
             &mut self.reference_points,
         );
         drop(views);
+        self.change_lane_if_held_up(&info, t_s);
         let outcome = self
             .mpc
             .step(&self.world.ego, self.world.applied, &self.reference_points);
@@ -306,6 +315,49 @@ impl Episode {
         }
     }
 
+    /// Held up behind an agent going the same way on a road with more than one lane in the
+    /// ego's direction: looks for a legal path (today's weights, so the oncoming lanes stay as
+    /// they are) around every agent's predicted motion, and takes it if there is one: the
+    /// lane change any driver would make. Tried at most once a second.
+    fn change_lane_if_held_up(&mut self, info: &ReferenceInfo, t_s: f64) {
+        let held_up_by = info
+            .conflict_with
+            .filter(|_| !info.waiting_for_gap)
+            .filter(|&i| self.world.agent_states[i].travel() == Travel::WithTraffic);
+        if held_up_by.is_none()
+            || self.world.road.settings.lanes_each_way < 2
+            || self
+                .last_lane_change_try_s
+                .is_some_and(|last| t_s - last < LANE_CHANGE_RETRY_S)
+        {
+            return;
+        }
+        self.last_lane_change_try_s = Some(t_s);
+        let obstacles = predicted_obstacles(&self.world);
+        let map = self.scenario.planning_map();
+        let request = PlanRequest {
+            start: self.world.ego.pose(),
+            start_speed_mps: self.world.ego.speed_mps.max(0.0),
+            goal: self.scenario.goal_region(),
+            map: &map,
+            obstacles: &obstacles,
+            weights: self.weights,
+            timing: timing_model(&self.scenario),
+        };
+        if let Ok(PlanOutcome {
+            status: PlanStatus::Found,
+            path: Some(path),
+            ..
+        }) = self.planner.plan(&request)
+        {
+            self.path = extend_to_goal(path, &self.scenario);
+            self.path_index += 1;
+            self.path_planned_around_agents = true;
+            self.reference.reset();
+            self.stats.lane_changes += 1;
+        }
+    }
+
     /// Replans from the current state with the replan weights and, if set, the VRU's predicted
     /// occupancy as an obstacle. A failed search keeps the old path (the safe fallback).
     fn replan(&mut self, signals: &Signals, mut reason: Explanation) -> (ReplanRecord, f64) {
@@ -357,6 +409,9 @@ impl Episode {
             ),
         };
         let adopted = new_path.is_some();
+        if !adopted && let Some(supervisor) = &mut self.supervisor {
+            supervisor.replan_failed();
+        }
         if let Some(path) = new_path {
             self.path = extend_to_goal(path, &self.scenario);
             self.path_index += 1;

@@ -9,6 +9,7 @@
 pub mod defaults;
 pub mod episode;
 pub mod explain;
+pub mod measure;
 pub mod offline;
 mod reasons;
 pub mod records;

@@ -118,6 +118,12 @@ impl Supervisor {
         }
     }
 
+    /// The replan the last [`Verdict::Replan`] asked for found no path: ask again after the
+    /// policy's minimum interval while the misalignment lasts.
+    pub fn replan_failed(&mut self) {
+        self.trigger.replan_failed();
+    }
+
     /// The step at which the run ends (goal, collision or time limit): evaluated like any
     /// other, but nothing is replanned.
     pub fn final_step(&mut self, frame: &SignalFrame, t_s: f64, dt_s: f64) -> Verdict {

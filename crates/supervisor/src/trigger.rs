@@ -4,7 +4,9 @@
 //! A trigger fires when any stakeholder's score is below its threshold while the trigger is
 //! armed and the minimum interval since the last replan has passed. After firing it is
 //! disarmed; it re-arms only once *every* score is back at or above its threshold (the
-//! paper: one replan per misalignment episode).
+//! paper: one replan per misalignment episode), or when the replan found no path: then it
+//! tries again once the minimum interval has passed (the world may have opened a way, e.g.
+//! oncoming traffic has gone by), within the run's budget.
 
 use serde::{Deserialize, Serialize};
 
@@ -119,6 +121,12 @@ impl Trigger {
         self.replans += 1;
         Decision::Replan
     }
+
+    /// The last replan found no path (the old one was kept): try again after the minimum
+    /// interval while the misalignment lasts.
+    pub(crate) fn replan_failed(&mut self) {
+        self.armed = true;
+    }
 }
 
 #[cfg(test)]
@@ -191,6 +199,30 @@ mod tests {
             decide(&mut trigger, 9.0, &[0.1]),
             Decision::Held {
                 because: HeldBack::MaxReplans
+            }
+        );
+    }
+
+    #[test]
+    fn a_failed_replan_is_tried_again_after_the_interval() {
+        let mut trigger = Trigger::new(ReplanPolicy {
+            min_interval_s: 2.0,
+            max_replans: 3,
+        });
+        assert_eq!(decide(&mut trigger, 1.0, &[0.1]), Decision::Replan);
+        trigger.replan_failed();
+        assert_eq!(
+            decide(&mut trigger, 2.0, &[0.1]),
+            Decision::Held {
+                because: HeldBack::TooSoon
+            }
+        );
+        assert_eq!(decide(&mut trigger, 3.0, &[0.1]), Decision::Replan);
+        // Adopted this time: disarmed until every score recovers.
+        assert_eq!(
+            decide(&mut trigger, 5.5, &[0.1]),
+            Decision::Held {
+                because: HeldBack::Disarmed
             }
         );
     }

@@ -113,7 +113,7 @@ pub(crate) fn run(args: Args) -> ExitCode {
             let (c, ok) = compile_and_report(&loaded, &vocab);
             let errors = c.error_count() + loaded.rejected.len() + loaded.io_errors.len();
             let warnings = c.warning_count();
-            let stakeholders = c.program.as_ref().map_or(0, |p| p.stakeholders().len());
+            let stakeholders = c.program.as_ref().map_or(0, |p| p.declarations().len());
             if !c.diagnostics.is_empty()
                 || !loaded.rejected.is_empty()
                 || !loaded.io_errors.is_empty()

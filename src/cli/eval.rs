@@ -2,8 +2,11 @@
 //!
 //! The trace is CSV with a header row naming signals, or JSON lines (one object of
 //! `signal: value` per step); chosen by extension (`.csv`; `.jsonl`, `.ndjson`, `.json`),
-//! otherwise by content. Empty cells, `nan`, `null` mean "not provided" (NaN). Bools may be
-//! `true`/`false`, `yes`/`no` or numbers.
+//! otherwise by content. Agent signals are `agent.<id>.<signal>` (columns or keys) and an
+//! agent's kind `agent.<id>.kind` (or `--agent ID=KIND`): a run's own `steps.csv` is such a
+//! trace, and so is its `steps.jsonl` (each line's `signals` and `agents`). Empty cells,
+//! `nan`, `null` mean "not provided" (NaN). Bools may be `true`/`false`, `yes`/`no` or
+//! numbers.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -11,7 +14,8 @@ use std::process::ExitCode;
 
 use reasonable_base::text::did_you_mean;
 use reasonable_dsl::{
-    Evaluation, Program, SignalFrame, SignalId, ValueType, Vocabulary, format_number,
+    AgentRef, Evaluation, Program, SignalFrame, SignalId, SignalScope, ValueType, Vocabulary,
+    format_number,
 };
 use reasonable_supervisor::records::Explanation;
 use reasonable_supervisor::trigger::ReplanPolicy;
@@ -32,9 +36,13 @@ pub(crate) struct Args {
     /// Stakeholder files, or directories of `*.reasons` files.
     #[arg(required = true, value_name = "FILE")]
     pub files: Vec<PathBuf>,
-    /// The recorded signals: CSV with a header, or JSON lines.
+    /// The recorded signals: CSV with a header, or JSON lines (a run's steps.csv or
+    /// steps.jsonl included).
     #[arg(long, value_name = "TRACE")]
     pub signals: PathBuf,
+    /// An agent's kind, when the trace does not give it (`--agent c1=cyclist`); repeatable.
+    #[arg(long = "agent", value_name = "ID=KIND")]
+    pub agents: Vec<String>,
     /// Output format (stdout).
     #[arg(long, value_enum, default_value = "table")]
     pub format: EvalFormat,
@@ -47,11 +55,23 @@ pub(crate) struct Args {
     pub explain: bool,
 }
 
-/// A trace: one frame per step, and which signals it provides.
+/// An agent of a trace.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct TraceAgent {
+    pub id: String,
+    pub kind: Option<String>,
+    /// The agent signals the trace gives for it.
+    pub provided: BTreeSet<SignalId>,
+}
+
+/// A trace: one frame per step (with a row per agent), and which signals it provides.
 #[derive(Debug)]
 pub(crate) struct Trace {
     pub frames: Vec<SignalFrame>,
+    /// The ego signals it provides.
     pub provided: BTreeSet<SignalId>,
+    /// In order of first appearance.
+    pub agents: Vec<TraceAgent>,
     /// Column names that are not signals (ignored).
     pub unknown: Vec<String>,
 }
@@ -101,6 +121,126 @@ fn is_bool(vocab: &Vocabulary, id: SignalId) -> bool {
     vocab.spec(id).is_some_and(|s| s.ty == ValueType::Bool)
 }
 
+/// What a column or key names.
+#[derive(Debug, Clone, PartialEq)]
+enum Field {
+    Ego(SignalId),
+    Agent(String, SignalId),
+    AgentKind(String),
+    Unknown,
+}
+
+fn field(vocab: &Vocabulary, name: &str) -> Field {
+    if let Some(rest) = name.strip_prefix("agent.")
+        && let Some((id, signal)) = rest.rsplit_once('.')
+        && !id.is_empty()
+    {
+        if signal == "kind" {
+            return Field::AgentKind(id.to_owned());
+        }
+        return match vocab.id(signal) {
+            Some(sid)
+                if vocab
+                    .spec(sid)
+                    .is_some_and(|s| s.scope == SignalScope::Agent) =>
+            {
+                Field::Agent(id.to_owned(), sid)
+            }
+            _ => Field::Unknown,
+        };
+    }
+    match vocab.id(name) {
+        Some(id) if vocab.spec(id).is_some_and(|s| s.scope == SignalScope::Ego) => Field::Ego(id),
+        _ => Field::Unknown,
+    }
+}
+
+/// Builds a trace step by step, agents as they first appear.
+#[derive(Default)]
+struct TraceBuilder {
+    rows: Vec<Step>,
+    provided: BTreeSet<SignalId>,
+    agents: Vec<TraceAgent>,
+    unknown: BTreeSet<String>,
+}
+
+#[derive(Default)]
+struct Step {
+    ego: Vec<(SignalId, f64)>,
+    agents: Vec<(usize, SignalId, f64)>,
+}
+
+impl TraceBuilder {
+    fn agent(&mut self, id: &str) -> usize {
+        match self.agents.iter().position(|a| a.id == id) {
+            Some(i) => i,
+            None => {
+                self.agents.push(TraceAgent {
+                    id: id.to_owned(),
+                    kind: None,
+                    provided: BTreeSet::new(),
+                });
+                self.agents.len() - 1
+            }
+        }
+    }
+
+    /// Records agent `id`'s kind; `Err` when a step gives another.
+    fn kind(&mut self, id: &str, kind: &str) -> Result<(), String> {
+        let kind = kind.trim();
+        if kind.is_empty() {
+            return Ok(());
+        }
+        let i = self.agent(id);
+        match &self.agents[i].kind {
+            Some(k) if k != kind => Err(format!("agent `{id}` is a {k}, then a {kind}")),
+            _ => {
+                self.agents[i].kind = Some(kind.to_owned());
+                Ok(())
+            }
+        }
+    }
+
+    fn set(&mut self, step: &mut Step, f: &Field, v: f64) {
+        match f {
+            Field::Ego(id) => {
+                self.provided.insert(*id);
+                step.ego.push((*id, v));
+            }
+            Field::Agent(agent, id) => {
+                let i = self.agent(agent);
+                self.agents[i].provided.insert(*id);
+                step.agents.push((i, *id, v));
+            }
+            Field::AgentKind(_) | Field::Unknown => {}
+        }
+    }
+
+    fn finish(self, vocab: &Vocabulary) -> Trace {
+        let n = self.agents.len();
+        let frames = self
+            .rows
+            .into_iter()
+            .map(|step| {
+                let mut f = SignalFrame::with_agents(vocab, n);
+                for (id, v) in step.ego {
+                    f.set(id, v);
+                }
+                for (a, id, v) in step.agents {
+                    f.set_agent(a, id, v);
+                }
+                f
+            })
+            .collect();
+        Trace {
+            frames,
+            provided: self.provided,
+            agents: self.agents,
+            unknown: self.unknown.into_iter().collect(),
+        }
+    }
+}
+
 fn load_csv(name: &str, text: &str, vocab: &Vocabulary) -> Result<Trace, String> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
@@ -110,88 +250,214 @@ fn load_csv(name: &str, text: &str, vocab: &Vocabulary) -> Result<Trace, String>
         .headers()
         .map_err(|e| format!("{name}: cannot read the header row: {e}"))?
         .clone();
+    let mut b = TraceBuilder::default();
     let mut columns = Vec::with_capacity(headers.len());
-    let mut provided = BTreeSet::new();
-    let mut unknown = Vec::new();
+    let mut seen = BTreeSet::new();
     for h in headers.iter() {
-        let id = vocab.id(h);
-        match id {
-            Some(id) => {
-                if !provided.insert(id) {
-                    return Err(format!("{name}: column `{h}` appears twice in the header"));
-                }
-            }
-            None => unknown.push(h.to_string()),
+        if !seen.insert(h) {
+            return Err(format!("{name}: column `{h}` appears twice in the header"));
         }
-        columns.push(id);
+        let f = field(vocab, h);
+        match &f {
+            Field::Unknown => {
+                b.unknown.insert(h.to_owned());
+            }
+            Field::Agent(id, _) | Field::AgentKind(id) => {
+                b.agent(id);
+            }
+            Field::Ego(_) => {}
+        }
+        columns.push(f);
     }
-    let mut frames = Vec::new();
     for (row, rec) in rdr.records().enumerate() {
         // Row numbers as a spreadsheet shows them: the header is row 1.
         let line = row + 2;
         let rec = rec.map_err(|e| format!("{name}: row {line}: {e}"))?;
-        let mut f = SignalFrame::new(vocab);
-        for (k, field) in rec.iter().enumerate() {
-            if let Some(Some(id)) = columns.get(k) {
-                let v = parse_value(field, is_bool(vocab, *id))
-                    .map_err(|e| format!("{name}: row {line}, column `{}`: {e}", &headers[k]))?;
-                f.set(*id, v);
+        let mut step = Step::default();
+        for (k, cell) in rec.iter().enumerate() {
+            let Some(f) = columns.get(k) else {
+                continue;
+            };
+            match f {
+                Field::AgentKind(id) => b
+                    .kind(id, cell)
+                    .map_err(|e| format!("{name}: row {line}: {e}"))?,
+                Field::Ego(id) | Field::Agent(_, id) => {
+                    let v = parse_value(cell, is_bool(vocab, *id)).map_err(|e| {
+                        format!("{name}: row {line}, column `{}`: {e}", &headers[k])
+                    })?;
+                    b.set(&mut step, f, v);
+                }
+                Field::Unknown => {}
             }
         }
-        frames.push(f);
+        b.rows.push(step);
     }
-    Ok(Trace {
-        frames,
-        provided,
-        unknown,
+    Ok(b.finish(vocab))
+}
+
+fn json_number(
+    vocab: &Vocabulary,
+    id: SignalId,
+    v: &serde_json::Value,
+    at: &str,
+) -> Result<f64, String> {
+    Ok(match v {
+        serde_json::Value::Number(n) => n.as_f64().unwrap_or(f64::NAN),
+        serde_json::Value::Bool(b) => f64::from(u8::from(*b)),
+        serde_json::Value::Null => f64::NAN,
+        serde_json::Value::String(s) => {
+            parse_value(s, is_bool(vocab, id)).map_err(|e| format!("{at}: {e}"))?
+        }
+        _ => return Err(format!("{at}: expected a number or a bool")),
     })
 }
 
 fn load_jsonl(name: &str, text: &str, vocab: &Vocabulary) -> Result<Trace, String> {
-    let mut frames = Vec::new();
-    let mut provided = BTreeSet::new();
-    let mut unknown = BTreeSet::new();
+    use serde_json::{Map, Value};
+    let mut b = TraceBuilder::default();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
         if line.trim().is_empty() {
             continue;
         }
-        let obj: serde_json::Map<String, serde_json::Value> = serde_json::from_str(line)
+        let obj: Map<String, Value> = serde_json::from_str(line)
             .map_err(|e| format!("{name}: line {line_no}: not a JSON object of signals: {e}"))?;
-        let mut f = SignalFrame::new(vocab);
-        for (k, v) in &obj {
-            let Some(id) = vocab.id(k) else {
-                unknown.insert(k.clone());
-                continue;
-            };
-            let x = match v {
-                serde_json::Value::Number(n) => n.as_f64().unwrap_or(f64::NAN),
-                serde_json::Value::Bool(b) => {
-                    if *b {
-                        1.0
-                    } else {
-                        0.0
+        let mut step = Step::default();
+        // A run's steps.jsonl: the ego's signals under `signals`, each agent's under its entry
+        // of `agents`.
+        if let Some(Value::Object(signals)) = obj.get("signals") {
+            for (k, v) in signals {
+                match field(vocab, k) {
+                    f @ Field::Ego(id) => {
+                        let x =
+                            json_number(vocab, id, v, &format!("{name}: line {line_no}, `{k}`"))?;
+                        b.set(&mut step, &f, x);
+                    }
+                    _ => {
+                        b.unknown.insert(k.clone());
                     }
                 }
-                serde_json::Value::Null => f64::NAN,
-                serde_json::Value::String(s) => parse_value(s, is_bool(vocab, id))
-                    .map_err(|e| format!("{name}: line {line_no}, `{k}`: {e}"))?,
-                _ => {
-                    return Err(format!(
-                        "{name}: line {line_no}, `{k}`: expected a number or a bool"
-                    ));
-                }
+            }
+            let agents = match obj.get("agents") {
+                Some(Value::Array(a)) => a.as_slice(),
+                _ => &[],
             };
-            provided.insert(id);
-            f.set(id, x);
+            for a in agents {
+                let Some(id) = a.get("id").and_then(Value::as_str) else {
+                    return Err(format!("{name}: line {line_no}: an agent without an `id`"));
+                };
+                if let Some(kind) = a.get("kind").and_then(Value::as_str) {
+                    b.kind(id, kind)
+                        .map_err(|e| format!("{name}: line {line_no}: {e}"))?;
+                }
+                b.agent(id);
+                let Some(Value::Object(signals)) = a.get("signals") else {
+                    continue;
+                };
+                for (k, v) in signals {
+                    let f = field(vocab, &format!("agent.{id}.{k}"));
+                    if let Field::Agent(_, sid) = f {
+                        let at = format!("{name}: line {line_no}, agent `{id}`, `{k}`");
+                        let x = json_number(vocab, sid, v, &at)?;
+                        b.set(&mut step, &f, x);
+                    }
+                }
+            }
+            b.rows.push(step);
+            continue;
         }
-        frames.push(f);
+        for (k, v) in &obj {
+            match field(vocab, k) {
+                Field::AgentKind(id) => match v {
+                    Value::String(kind) => b
+                        .kind(&id, kind)
+                        .map_err(|e| format!("{name}: line {line_no}: {e}"))?,
+                    _ => {
+                        return Err(format!(
+                            "{name}: line {line_no}, `{k}`: expected a kind, e.g. \"cyclist\""
+                        ));
+                    }
+                },
+                Field::Unknown => {
+                    b.unknown.insert(k.clone());
+                }
+                f @ (Field::Ego(_) | Field::Agent(..)) => {
+                    let (Field::Ego(id) | Field::Agent(_, id)) = f else {
+                        continue;
+                    };
+                    let x = json_number(vocab, id, v, &format!("{name}: line {line_no}, `{k}`"))?;
+                    b.set(&mut step, &f, x);
+                }
+            }
+        }
+        b.rows.push(step);
     }
-    Ok(Trace {
-        frames,
-        provided,
-        unknown: unknown.into_iter().collect(),
-    })
+    Ok(b.finish(vocab))
+}
+
+/// The trace's agents as the program is built for them: kinds from the trace, or from
+/// `--agent ID=KIND` (which wins). `Err` names an agent without a kind, or a bad flag.
+pub(crate) fn trace_agents(
+    trace: &Trace,
+    flags: &[String],
+    vocab: &Vocabulary,
+) -> Result<Vec<AgentRef>, String> {
+    let mut given = Vec::new();
+    for flag in flags {
+        let Some((id, kind)) = flag.split_once('=') else {
+            return Err(format!(
+                "--agent {flag}: write ID=KIND, e.g. --agent c1=cyclist"
+            ));
+        };
+        given.push((id.trim().to_owned(), kind.trim().to_owned()));
+    }
+    for (id, _) in &given {
+        if !trace.agents.iter().any(|a| &a.id == id) {
+            return Err(format!(
+                "--agent {id}=...: the trace has no agent `{id}` (its agents: {})",
+                if trace.agents.is_empty() {
+                    "none".to_owned()
+                } else {
+                    trace
+                        .agents
+                        .iter()
+                        .map(|a| a.id.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            ));
+        }
+    }
+    trace
+        .agents
+        .iter()
+        .map(|a| {
+            let kind = given
+                .iter()
+                .find(|(id, _)| *id == a.id)
+                .map(|(_, k)| k.clone())
+                .or_else(|| a.kind.clone())
+                .ok_or_else(|| {
+                    format!(
+                        "the kind of agent `{0}` is not known: add a column `agent.{0}.kind` \
+                         or pass --agent {0}=cyclist (or another kind)",
+                        a.id
+                    )
+                })?;
+            if !vocab.kinds().contains(&kind) {
+                return Err(format!(
+                    "agent `{}`: `{kind}` is not a kind of agent (the kinds: {})",
+                    a.id,
+                    vocab.kinds().join(", ")
+                ));
+            }
+            Ok(AgentRef {
+                id: a.id.clone(),
+                kind,
+            })
+        })
+        .collect()
 }
 
 /// The time step of each row: from consecutive `t` values when the trace has them (the
@@ -230,13 +496,30 @@ pub(crate) fn steps_dt(
     Ok(dts)
 }
 
-/// A clear error listing the signals the program reads but the trace lacks.
-pub(crate) fn missing_signals(program: &Program, trace: &Trace) -> Option<String> {
-    let missing: Vec<_> = program
-        .signals_used()
-        .iter()
-        .filter(|s| !trace.provided.contains(&s.id))
-        .collect();
+/// A clear error listing the signals the program reads but the trace lacks (an agent signal
+/// must be there for every agent).
+pub(crate) fn missing_signals(
+    program: &Program,
+    trace: &Trace,
+    vocab: &Vocabulary,
+) -> Option<String> {
+    let mut missing: Vec<(String, ValueType)> = Vec::new();
+    for s in program.signals_used() {
+        match vocab.spec(s.id).map(|spec| spec.scope) {
+            Some(SignalScope::Agent) => {
+                for a in &trace.agents {
+                    if !a.provided.contains(&s.id) {
+                        missing.push((format!("agent.{}.{}", a.id, s.name), s.ty));
+                    }
+                }
+            }
+            _ => {
+                if !trace.provided.contains(&s.id) {
+                    missing.push((s.name.clone(), s.ty));
+                }
+            }
+        }
+    }
     if missing.is_empty() {
         return None;
     }
@@ -248,13 +531,13 @@ pub(crate) fn missing_signals(program: &Program, trace: &Trace) -> Option<String
             "signals"
         }
     );
-    for s in &missing {
-        let ty = match s.ty {
+    for (name, ty) in &missing {
+        let ty = match ty {
             ValueType::Bool => "bool".to_string(),
             ValueType::Number(u) => u.to_string(),
         };
-        msg.push_str(&format!("\n  {} ({ty})", s.name));
-        if let Some(h) = did_you_mean(&s.name, trace.unknown.iter().map(String::as_str)) {
+        msg.push_str(&format!("\n  {name} ({ty})"));
+        if let Some(h) = did_you_mean(name, trace.unknown.iter().map(String::as_str)) {
             msg.push_str(&format!(
                 " — the trace has a column that looks like it: {h}"
             ));
@@ -290,7 +573,14 @@ pub(crate) fn run(args: Args) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    if let Some(msg) = missing_signals(&program, &trace) {
+    let program = match trace_agents(&trace, &args.agents, &vocab) {
+        Ok(agents) => program.with_agents(&agents),
+        Err(e) => {
+            eprintln!("error: {}: {e}", args.signals.display());
+            return ExitCode::from(1);
+        }
+    };
+    if let Some(msg) = missing_signals(&program, &trace, &vocab) {
         eprintln!("error: {msg}");
         return ExitCode::from(1);
     }
@@ -473,16 +763,43 @@ mod tests {
 
     #[test]
     fn csv_values_bools_and_gaps() {
-        let tr = trace_from("t,vru_distance,behind_vru,foo\n0,9.7,true,1\n0.1,,no,2\n");
+        let tr = trace_from(
+            "t,ego_speed,in_oncoming_lane,agent.c1.ref_distance,agent.c1.kind,foo\n\
+             0,1.4,true,9.7,cyclist,1\n0.1,,no,,cyclist,2\n",
+        );
         let v = Vocabulary::standard();
-        let d = v.id("vru_distance").expect("signal");
-        let b = v.id("behind_vru").expect("signal");
+        let speed = v.id("ego_speed").expect("signal");
+        let b = v.id("in_oncoming_lane").expect("signal");
+        let d = v.id("ref_distance").expect("signal");
         assert_eq!(tr.frames.len(), 2);
-        assert_eq!(tr.frames[0].get(d), 9.7);
+        assert_eq!(tr.frames[0].get(speed), 1.4);
         assert_eq!(tr.frames[0].get(b), 1.0);
-        assert!(tr.frames[1].get(d).is_nan());
+        assert_eq!(tr.frames[0].get_agent(0, d), 9.7);
+        assert!(tr.frames[1].get(speed).is_nan());
+        assert!(tr.frames[1].get_agent(0, d).is_nan());
         assert_eq!(tr.frames[1].get(b), 0.0);
         assert_eq!(tr.unknown, vec!["foo".to_string()]);
+        assert_eq!(tr.agents.len(), 1);
+        assert_eq!(tr.agents[0].kind.as_deref(), Some("cyclist"));
+        let refs = trace_agents(&tr, &[], &v).expect("kinds known");
+        assert_eq!(refs[0].id, "c1");
+        let e = trace_agents(&tr, &["c2=car".into()], &v).expect_err("no c2");
+        assert!(e.contains("no agent `c2`"), "{e}");
+    }
+
+    #[test]
+    fn an_agent_without_a_kind_is_named() {
+        let v = Vocabulary::standard();
+        let tr = trace_from("t,agent.c1.clearance\n0,3\n");
+        let e = trace_agents(&tr, &[], &v).expect_err("kind unknown");
+        assert!(
+            e.contains("agent.c1.kind") && e.contains("--agent c1="),
+            "{e}"
+        );
+        let refs = trace_agents(&tr, &["c1=pedestrian".into()], &v).expect("given");
+        assert_eq!(refs[0].kind, "pedestrian");
+        let e = trace_agents(&tr, &["c1=unicorn".into()], &v).expect_err("not a kind");
+        assert!(e.contains("not a kind of agent"), "{e}");
     }
 
     #[test]
@@ -495,29 +812,55 @@ mod tests {
         assert!((dts[2] - 0.2).abs() < 1e-12);
         let bad = trace_from("t\n0\n0\n");
         assert!(steps_dt(&bad, &v, 0.1).is_err());
-        let no_t = trace_from("vru_distance\n1\n2\n");
+        let no_t = trace_from("ego_speed\n1\n2\n");
         assert_eq!(steps_dt(&no_t, &v, 0.5).expect("default"), vec![0.5, 0.5]);
     }
 
     #[test]
     fn bad_cells_name_row_and_column() {
-        let e = load_csv("t.csv", "vru_distance\n1\nabc\n", &Vocabulary::standard())
+        let e = load_csv("t.csv", "agent.c1.gap\n1\nabc\n", &Vocabulary::standard())
             .expect_err("not a number");
-        assert!(e.contains("row 3, column `vru_distance`"), "{e}");
+        assert!(e.contains("row 3, column `agent.c1.gap`"), "{e}");
+        let e = load_csv(
+            "t.csv",
+            "agent.c1.kind\ncyclist\ncar\n",
+            &Vocabulary::standard(),
+        )
+        .expect_err("two kinds");
+        assert!(
+            e.contains("row 3") && e.contains("is a cyclist, then a car"),
+            "{e}"
+        );
     }
 
     #[test]
-    fn json_lines() {
+    fn json_lines_flat_and_as_a_run_writes_them() {
         let v = Vocabulary::standard();
         let tr = load_jsonl(
             "t.jsonl",
-            "{\"t\": 0, \"behind_vru\": true, \"vru_distance\": null}\n\n{\"t\": 0.1}\n",
+            "{\"t\": 0, \"in_oncoming_lane\": true, \"agent.p1.gap\": null, \"agent.p1.kind\": \"pedestrian\"}\n\n{\"t\": 0.1}\n",
             &v,
         )
         .expect("valid");
         assert_eq!(tr.frames.len(), 2);
-        assert_eq!(tr.frames[0].get(v.id("behind_vru").expect("signal")), 1.0);
-        assert!(tr.provided.contains(&v.id("vru_distance").expect("signal")));
+        assert_eq!(
+            tr.frames[0].get(v.id("in_oncoming_lane").expect("signal")),
+            1.0
+        );
+        assert!(
+            tr.agents[0]
+                .provided
+                .contains(&v.id("gap").expect("signal"))
+        );
         assert!(load_jsonl("t.jsonl", "[1,2]\n", &v).is_err());
+        // The shape of a run's steps.jsonl.
+        let step = r#"{"step":0,"t_s":0.0,"signals":{"t":0.0,"ego_speed":1.4},"agents":[{"id":"c1","kind":"cyclist","x_m":2.0,"signals":{"ref_distance":9.7,"following":1.0}}]}"#;
+        let tr = load_jsonl("steps.jsonl", step, &v).expect("a step line");
+        assert_eq!(tr.frames[0].get(v.id("ego_speed").expect("signal")), 1.4);
+        assert_eq!(
+            tr.frames[0].get_agent(0, v.id("following").expect("signal")),
+            1.0
+        );
+        assert_eq!(tr.agents[0].kind.as_deref(), Some("cyclist"));
     }
 }

@@ -14,7 +14,9 @@ use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::{Episode, StepOutcome};
-use reasonable_supervisor::records::{EndReason, ReplanRecord, StepRecord, StepTiming, Summary};
+use reasonable_supervisor::records::{
+    AgentSummary, EndReason, ReplanRecord, StepRecord, StepTiming, Summary,
+};
 use reasonable_supervisor::scenario::Scenario;
 
 #[derive(Debug, clap::Args)]
@@ -73,12 +75,6 @@ fn run_inner(args: &Args) -> Result<Summary, String> {
         return Err("the stakeholder files have errors (see above)".to_owned());
     };
     let name = scenario.scenario.name.clone();
-    let vru_kind = scenario
-        .agent_settings()
-        .iter()
-        .find(|a| a.kind.is_vulnerable())
-        .map_or("VRU", |a| a.kind.as_str())
-        .to_owned();
     let out_dir = args
         .out
         .clone()
@@ -117,7 +113,7 @@ fn run_inner(args: &Args) -> Result<Summary, String> {
     let summary = summary.ok_or("the run ended without a summary")?;
     write_outputs(&out_dir, &steps, &replans, &summary, &timings)?;
     if !args.quiet {
-        print_summary(&summary, &replans, &vru_kind, &out_dir);
+        print_summary(&summary, &replans, &out_dir);
     }
     Ok(summary)
 }
@@ -230,7 +226,7 @@ fn json_lines<T: serde::Serialize>(items: impl Iterator<Item = T>) -> Result<Vec
     Ok(out)
 }
 
-fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, dir: &Path) {
+fn print_summary(summary: &Summary, replans: &[ReplanRecord], dir: &Path) {
     let outcome = match (summary.reached_goal, summary.time_to_goal_s) {
         (true, Some(t)) => format!("reached the goal at {t:.1} s"),
         _ => format!(
@@ -269,11 +265,50 @@ fn print_summary(summary: &Summary, replans: &[ReplanRecord], vru_kind: &str, di
         println!("  lowest scores: {}", lowest.join(", "));
     }
     println!(
-        "  deepest into the oncoming lane {:.2} m, closest to the {vru_kind} {:.2} m",
-        summary.max_oncoming_intrusion_m, summary.min_distance_to_vru_m
+        "  oncoming lane: {:.2} m deep at most, for {:.1} s; lateral acceleration up to \
+         {:.2} m/s², jerk up to {:.1} m/s³; {}off the road; {} lane change{}",
+        summary.max_oncoming_intrusion_m,
+        summary.time_in_oncoming_lane_s,
+        summary.max_lateral_accel_mps2,
+        summary.max_jerk_mps3,
+        if summary.off_road { "" } else { "never " },
+        summary.lane_changes,
+        if summary.lane_changes == 1 { "" } else { "s" },
     );
+    for a in &summary.agents {
+        println!("  {}", agent_line(a));
+    }
     println!(
         "  wrote {}/{{steps.csv, steps.jsonl, replans.jsonl, summary.json, timings.csv}}",
         dir.display()
     );
+}
+
+/// One agent's closest approach as a person reads it: between the bodies, when, at what
+/// speed, how close while alongside (the pass), the paper's reference-point distance, and the
+/// shortest time to contact.
+fn agent_line(a: &AgentSummary) -> String {
+    let mut parts = Vec::new();
+    if let (Some(c), Some(t), Some(v)) = (
+        a.min_clearance_m,
+        a.min_clearance_t_s,
+        a.ego_speed_at_min_clearance_mps,
+    ) {
+        parts.push(format!(
+            "closest {c:.2} m between the bodies at {t:.1} s, the ego at {:.1} km/h",
+            v * 3.6
+        ));
+    }
+    parts.push(match a.min_clearance_alongside_m {
+        Some(d) => format!("{d:.2} m while alongside"),
+        None => "never alongside".to_owned(),
+    });
+    if let Some(d) = a.min_ref_distance_m {
+        parts.push(format!("reference points {d:.2} m apart at least"));
+    }
+    parts.push(match a.min_ttc_s {
+        Some(t) => format!("time to contact {t:.1} s at least"),
+        None => "never on a collision course".to_owned(),
+    });
+    format!("{} {}: {}", a.kind.as_str(), a.id, parts.join("; "))
 }

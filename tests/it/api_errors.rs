@@ -24,7 +24,7 @@ async fn problem(response: reqwest::Response, status: u16, slug: &str) -> Value 
     body
 }
 
-const DRIVER_WITH_A_TYPO: &str = "stakeholder driver \"the driver\" {\n    param d_th = 12 m\n    reason efficiency \"time efficiency\" =\n        if vru_distanse < d_th then 0.5 else 1\n    score = product(efficiency)\n}\n";
+const DRIVER_WITH_A_TYPO: &str = "stakeholder driver \"the driver\" {\n    param d_th = 12 m\n    reason efficiency \"time efficiency\" =\n        if goal_distanse < d_th then 0.5 else 1\n    score = product(efficiency)\n}\n";
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_documents_are_422_with_located_diagnostics() {
@@ -93,10 +93,10 @@ async fn bad_documents_are_422_with_located_diagnostics() {
     );
     assert_eq!(d["severity"], "error");
     assert!(
-        d["message"].as_str().unwrap().contains("vru_distanse"),
+        d["message"].as_str().unwrap().contains("goal_distanse"),
         "{d}"
     );
-    assert!(d["hint"].as_str().unwrap().contains("vru_distance"), "{d}");
+    assert!(d["hint"].as_str().unwrap().contains("goal_distance"), "{d}");
 
     // The same by JSON.
     let body = json!({

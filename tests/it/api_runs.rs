@@ -47,7 +47,7 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     assert_eq!(created["stakeholder_files"], "submitted");
     assert_eq!(
         created["stakeholders"],
-        json!(["policymaker", "cyclist", "driver"])
+        json!(["policymaker", "cyclist[c1]", "driver"])
     );
     assert_eq!(created["scenario_file"], "cyclist_overtake.toml");
 
@@ -73,7 +73,7 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
         .iter()
         .map(|s| s["name"].as_str().unwrap())
         .collect();
-    assert_eq!(scores, ["policymaker", "cyclist", "driver"]);
+    assert_eq!(scores, ["policymaker", "cyclist[c1]", "driver"]);
     assert!(
         first["stakeholders"][2]["terms"]["efficiency"].is_number(),
         "{first}"

@@ -58,6 +58,20 @@ fn signal(r: &StepRecord, name: &str) -> f64 {
         .unwrap_or_else(|| panic!("signal {name} recorded"))
 }
 
+/// Agent `id`'s signal `name` at this step.
+fn agent_signal(r: &StepRecord, id: &str, name: &str) -> f64 {
+    r.agents
+        .iter()
+        .find(|a| a.id == id)
+        .and_then(|a| a.signals.get(name))
+        .unwrap_or_else(|| panic!("agent {id}'s signal {name} recorded"))
+}
+
+/// The ego is behind the paper's cyclist (its rear axle behind the cyclist's rear wheel).
+fn behind_cyclist(r: &StepRecord) -> bool {
+    agent_signal(r, "c1", "ref_gap") > 0.0
+}
+
 fn score(r: &StepRecord, stakeholder: &str) -> f64 {
     r.stakeholders
         .iter()
@@ -70,7 +84,7 @@ fn score(r: &StepRecord, stakeholder: &str) -> f64 {
 /// the cyclist's 1.39 m/s + 0.5 m/s again.
 fn stop_and_go_cycles(steps: &[StepRecord]) -> usize {
     let (mut cycles, mut stopped) = (0, false);
-    for r in steps.iter().filter(|r| signal(r, "behind_vru") > 0.5) {
+    for r in steps.iter().filter(|r| behind_cyclist(r)) {
         let v = r.ego.speed_mps;
         if v < 0.3 {
             stopped = true;
@@ -163,7 +177,7 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
     let passed = run
         .steps
         .iter()
-        .position(|r| signal(r, "behind_vru") < 0.5)
+        .position(|r| !behind_cyclist(r))
         .expect("passes");
     let back = run.steps[passed..]
         .iter()
@@ -190,7 +204,7 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
     let t_goal = s.time_to_goal_s.expect("reached the goal");
     assert!((t_goal - 18.0).abs() <= 2.0, "goal at {t_goal} s");
     // During the pass the cyclist's and the policymaker's scores dip ...
-    assert!(s.min_score.get("cyclist").expect("cyclist") < 1.0);
+    assert!(s.min_score.get("cyclist[c1]").expect("cyclist") < 1.0);
     assert!(s.min_score.get("policymaker").expect("policymaker") < 1.0);
     // ... and after it every score returns to 1.0 and stays there.
     let recovered = run
@@ -205,7 +219,7 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
             r.t_s
         );
     }
-    for name in ["policymaker", "cyclist", "driver"] {
+    for name in ["policymaker", "cyclist[c1]", "driver"] {
         assert_eq!(s.final_score.get(name), Some(1.0), "{name}");
     }
 }

@@ -264,7 +264,7 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
         .map(|s| s.as_str().unwrap().to_owned())
         .collect();
     declared.sort();
-    assert_eq!(declared, ["cyclist", "driver", "policymaker"]);
+    assert_eq!(declared, ["cyclist[c1]", "driver", "policymaker"]);
     assert_eq!(scored(&live, "main"), declared);
     let steps = run["steps"].as_u64().unwrap() as usize;
     for name in &declared {
@@ -275,7 +275,7 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
             "{name}: one point per step"
         );
     }
-    for s in ["speed", "vru_distance"] {
+    for s in ["speed", "clearance"] {
         assert!(
             live.series.contains_key(&(s.to_owned(), "main".to_owned())),
             "{s}"
@@ -367,7 +367,7 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
         .collect();
     assert_eq!(
         rows,
-        ["policymaker", "cyclist", "driver"],
+        ["policymaker", "cyclist[c1]", "driver"],
         "every stakeholder's state"
     );
 

@@ -101,10 +101,10 @@ fn eval_table_matches_the_equations() {
         vec![
             "step",
             "t",
-            "cyclist",
-            "cyclist.safety",
-            "cyclist.comfort",
-            "cyclist.t_close",
+            "cyclist[c1]",
+            "cyclist[c1].safety",
+            "cyclist[c1].comfort",
+            "cyclist[c1].t_close",
             "driver",
             "driver.efficiency",
             "driver.t_behind",
@@ -194,8 +194,11 @@ fn eval_names_the_missing_signals() {
         stderr.contains("the trace lacks a signal the stakeholders read"),
         "{stderr}"
     );
-    assert!(stderr.contains("behind_vru (bool)"), "{stderr}");
-    assert!(stderr.contains("did you mean `behind`?"), "{stderr}");
+    assert!(stderr.contains("agent.c1.ref_gap (m)"), "{stderr}");
+    assert!(
+        stderr.contains("did you mean `agent.c1.refgap`?"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -7,7 +7,8 @@
 
 use reasonable_base::text::Source;
 use reasonable_dsl::{
-    Evaluation, Evaluator, Program, SignalFrame, Vocabulary, compile, source_from_bytes,
+    AgentRef, Evaluation, Evaluator, Program, SignalFrame, SignalScope, Vocabulary, compile,
+    source_from_bytes,
 };
 use reasonable_supervisor::is_misaligned;
 
@@ -26,7 +27,25 @@ fn program() -> (Program, Vocabulary) {
         .collect();
     let c = compile(&sources, &vocab);
     assert!(c.diagnostics.is_empty(), "{}", c.render(&sources));
-    (c.program.expect("compiles"), vocab)
+    // The paper's one cyclist, `c1`: the cyclist's reasons are its instance `cyclist[c1]`.
+    let program = c.program.expect("compiles").with_agents(&[AgentRef {
+        id: "c1".into(),
+        kind: "cyclist".into(),
+    }]);
+    (program, vocab)
+}
+
+/// The paper's world has one agent, the cyclist: agent signals are its row.
+fn frame(vocab: &Vocabulary) -> SignalFrame {
+    SignalFrame::with_agents(vocab, 1)
+}
+
+fn set(frame: &mut SignalFrame, vocab: &Vocabulary, name: &str, v: f64) {
+    let id = vocab.id(name).expect("a signal");
+    match vocab.spec(id).map(|s| s.scope) {
+        Some(SignalScope::Agent) => frame.set_agent(0, id, v),
+        _ => frame.set(id, v),
+    }
 }
 
 struct World {
@@ -40,14 +59,14 @@ impl World {
     fn new() -> Self {
         let (program, vocab) = program();
         let ev = program.evaluator();
-        let mut frame = SignalFrame::new(&vocab);
+        let mut frame = frame(&vocab);
         // A neutral world: in lane, cyclist far ahead, nothing else matters.
         for (k, v) in [
             ("lateral_offset", 1.0),
-            ("vru_distance", 30.0),
-            ("behind_vru", 1.0),
+            ("ref_distance", 30.0),
+            ("ref_gap", 30.0),
         ] {
-            frame.set_by_name(&vocab, k, v).expect("signal");
+            set(&mut frame, &vocab, k, v);
         }
         World {
             program,
@@ -58,9 +77,7 @@ impl World {
     }
 
     fn set(&mut self, name: &str, v: f64) -> &mut Self {
-        self.frame
-            .set_by_name(&self.vocab, name, v)
-            .expect("signal");
+        set(&mut self.frame, &self.vocab, name, v);
         self
     }
 
@@ -97,7 +114,7 @@ fn the_three_stakeholders_are_there_with_titles_and_thresholds() {
         names,
         vec![
             ("policymaker", "the road policymaker", 0.7),
-            ("cyclist", "the cyclist", 0.7),
+            ("cyclist[c1]", "the cyclist c1", 0.7),
             ("driver", "the driver", 0.7)
         ]
     );
@@ -122,7 +139,7 @@ fn driver_eq6() {
     let d = w.idx("driver");
     // Following closely (behind, 10 m < 12 m) for 11.78 s: e^(-0.2 · 1.78) = 0.7005, the
     // paper's crossing of τ = 0.7 (±0.005).
-    w.set("vru_distance", 10.0).set("behind_vru", 1.0);
+    w.set("ref_distance", 10.0).set("ref_gap", 1.0);
     w.timer("driver", "t_behind", 11.78);
     let e = w.look();
     assert!(close(e.score(d), (-0.2f64 * 1.78).exp()), "{}", e.score(d));
@@ -134,13 +151,13 @@ fn driver_eq6() {
     assert_eq!(w.look().score(d), 1.0);
     // Beyond 12 m: 1 whatever the timer.
     w.timer("driver", "t_behind", 30.0);
-    w.set("vru_distance", 12.5);
+    w.set("ref_distance", 12.5);
     assert_eq!(w.look().score(d), 1.0);
     // Within 12 m but ahead of the cyclist (passed it): not following, 1.
-    w.set("vru_distance", 5.0).set("behind_vru", 0.0);
+    w.set("ref_distance", 5.0).set("ref_gap", -1.0);
     assert_eq!(w.look().score(d), 1.0);
     // Back behind: the timer kept its value (never resets), e^(-0.2 · 20).
-    w.set("behind_vru", 1.0);
+    w.set("ref_gap", 1.0);
     assert!(close(w.look().score(d), (-4.0f64).exp()));
 }
 
@@ -148,7 +165,7 @@ fn driver_eq6() {
 fn driver_timer_accumulates_at_the_step_and_crosses_tau_after_about_11_8_s() {
     let mut w = World::new();
     let d = w.idx("driver");
-    w.set("vru_distance", 9.7).set("behind_vru", 1.0);
+    w.set("ref_distance", 9.7).set("ref_gap", 1.0);
     let threshold = w.program.stakeholders()[d].threshold;
     let mut crossed_at = None;
     for k in 1..=200 {
@@ -173,36 +190,36 @@ fn driver_timer_accumulates_at_the_step_and_crosses_tau_after_about_11_8_s() {
 #[test]
 fn cyclist_eqs3_to_5() {
     let mut w = World::new();
-    let c = w.idx("cyclist");
+    let c = w.idx("cyclist[c1]");
     // d = 6 m behind, t_close = 7 s: R_sa = e^(0.2 (6 - 8)), R_cp = e^(-0.2 (7 - 5)).
-    w.set("vru_distance", 6.0).set("behind_vru", 1.0);
-    w.timer("cyclist", "t_close", 7.0);
+    w.set("ref_distance", 6.0).set("ref_gap", 1.0);
+    w.timer("cyclist[c1]", "t_close", 7.0);
     let e = w.look();
     assert!(close(e.term(c, 0), (-0.4f64).exp()));
     assert!(close(e.term(c, 1), (-0.4f64).exp()));
     assert!(close(e.score(c), (-0.4f64).exp() * (-0.4f64).exp()));
     // t_close below t_th: comfort 1, safety still e^-0.4.
-    w.timer("cyclist", "t_close", 4.0);
+    w.timer("cyclist[c1]", "t_close", 4.0);
     let e = w.look();
     assert_eq!(e.term(c, 1), 1.0);
     assert!(close(e.score(c), (-0.4f64).exp()));
     // Ahead of the cyclist at 6 m (being passed): safety uses the plain distance, comfort is
     // 1 since it is not following.
-    w.timer("cyclist", "t_close", 7.0);
-    w.set("behind_vru", 0.0);
+    w.timer("cyclist[c1]", "t_close", 7.0);
+    w.set("ref_gap", -1.0);
     let e = w.look();
     assert!(close(e.term(c, 0), (-0.4f64).exp()));
     assert_eq!(e.term(c, 1), 1.0);
     // Beyond 8 m: both 1.
-    w.set("behind_vru", 1.0).set("vru_distance", 9.0);
+    w.set("ref_gap", 1.0).set("ref_distance", 9.0);
     assert_eq!(w.look().score(c), 1.0);
     // At exactly 8 m: safety 1 (continuous), not following closely (8 < 8 is false).
-    w.set("vru_distance", 8.0);
+    w.set("ref_distance", 8.0);
     assert_eq!(w.look().score(c), 1.0);
     // Touching: e^(0.2 · (0 - 8)) = e^-1.6 — decreasing with distance, never above 1 (the
     // printed 1/e^(...) would give e^1.6 = 4.95 here).
-    w.set("vru_distance", 0.0);
-    w.timer("cyclist", "t_close", 0.0);
+    w.set("ref_distance", 0.0);
+    w.timer("cyclist[c1]", "t_close", 0.0);
     let e = w.look();
     assert!(close(e.term(c, 0), (-1.6f64).exp()));
     assert!(e.raw_term(c, 0) <= 1.0);
@@ -226,7 +243,7 @@ fn policymaker_eq2() {
 fn explanations_render_values_with_units() {
     let mut w = World::new();
     let d = w.idx("driver");
-    w.set("vru_distance", 10.0).set("behind_vru", 1.0);
+    w.set("ref_distance", 10.0).set("ref_gap", 1.0);
     w.timer("driver", "t_behind", 11.78);
     w.look();
     let text = w
@@ -252,7 +269,7 @@ fn explanations_render_values_with_units() {
 fn term_inputs_list_what_the_term_reads() {
     let mut w = World::new();
     let d = w.idx("driver");
-    w.set("vru_distance", 10.0).set("behind_vru", 1.0);
+    w.set("ref_distance", 10.0).set("ref_gap", 1.0);
     w.timer("driver", "t_behind", 11.78);
     let e = w.look();
     let inputs: Vec<(String, f64)> = e
@@ -262,18 +279,9 @@ fn term_inputs_list_what_the_term_reads() {
     let names: Vec<&str> = inputs.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(
         names,
-        vec![
-            "following_closely",
-            "behind_vru",
-            "vru_distance",
-            "d_th",
-            "t_behind",
-            "t_th",
-            "k4"
-        ]
+        vec!["following_closely", "d_th", "t_behind", "t_th", "k4"]
     );
     let value = |n: &str| inputs.iter().find(|(k, _)| k == n).map(|(_, v)| *v);
-    assert_eq!(value("vru_distance"), Some(10.0));
     assert_eq!(value("t_behind"), Some(11.78));
     assert_eq!(value("following_closely"), Some(1.0));
     let used: Vec<&str> = w
@@ -282,14 +290,22 @@ fn term_inputs_list_what_the_term_reads() {
         .iter()
         .map(|s| s.name.as_str())
         .collect();
-    assert_eq!(used, vec!["lateral_offset", "vru_distance", "behind_vru"]);
+    assert_eq!(used, vec!["lateral_offset", "ref_distance", "ref_gap"]);
+    // The cyclist's instance reads its agent's distance: an input of its safety term.
+    let c = w.idx("cyclist[c1]");
+    let e = w.ev.evaluation();
+    let safety: Vec<(String, f64)> = e
+        .input_values(c, 0)
+        .map(|i| (i.name.to_string(), i.value))
+        .collect();
+    assert_eq!(safety[0], ("ref_distance".to_string(), 10.0));
 }
 
 #[test]
 fn missing_signals_score_zero_and_do_not_advance_timers() {
     let (p, vocab) = program();
     let mut ev = p.evaluator();
-    let frame = SignalFrame::new(&vocab); // every signal NaN
+    let frame = frame(&vocab); // every signal NaN
     let e = ev.step(&frame, 0.1);
     // Policymaker and cyclist safety read a NaN distance/offset: NaN → 0 (conservative).
     assert_eq!(e.score(0), 0.0);
@@ -304,16 +320,10 @@ fn missing_signals_score_zero_and_do_not_advance_timers() {
 fn evaluation_is_deterministic_and_clones_are_independent() {
     let (p, vocab) = program();
     let mut a = p.evaluator();
-    let mut frame = SignalFrame::new(&vocab);
-    frame
-        .set_by_name(&vocab, "vru_distance", 7.0)
-        .expect("signal");
-    frame
-        .set_by_name(&vocab, "behind_vru", 1.0)
-        .expect("signal");
-    frame
-        .set_by_name(&vocab, "lateral_offset", 0.3)
-        .expect("signal");
+    let mut frame = frame(&vocab);
+    set(&mut frame, &vocab, "ref_distance", 7.0);
+    set(&mut frame, &vocab, "ref_gap", 7.0);
+    set(&mut frame, &vocab, "lateral_offset", 0.3);
     for _ in 0..50 {
         a.step(&frame, 0.1);
     }
@@ -328,9 +338,7 @@ fn evaluation_is_deterministic_and_clones_are_independent() {
             b.evaluation().score(s).to_bits()
         );
     }
-    frame
-        .set_by_name(&vocab, "vru_distance", 20.0)
-        .expect("signal");
+    set(&mut frame, &vocab, "ref_distance", 20.0);
     what_if.step(&frame, 0.1);
     assert_ne!(what_if.evaluation().score(1), a.evaluation().score(1));
     a.reset();
@@ -346,7 +354,7 @@ fn program_and_evaluator_can_cross_threads() {
     let (p, vocab) = program();
     let handle = std::thread::spawn(move || {
         let mut ev = p.evaluator();
-        ev.step(&SignalFrame::new(&vocab), 0.1).steps()
+        ev.step(&frame(&vocab), 0.1).steps()
     });
     assert_eq!(handle.join().expect("thread"), 1);
 }
@@ -354,8 +362,8 @@ fn program_and_evaluator_can_cross_threads() {
 #[test]
 fn constants_are_folded_into_a_short_program() {
     let (p, _) = program();
-    // policymaker: max, neg, decay; cyclist: lt, and, accumulate, 2 decays, select;
-    // driver: lt, and, accumulate, decay, select. Parameters and literals are slots, not
-    // instructions.
-    assert_eq!(p.instruction_count(), 3 + 6 + 5);
+    // policymaker: max, neg, decay; cyclist: gt, lt, and, accumulate, 2 decays, select;
+    // driver (`any` over its one cyclist): gt, lt, and, accumulate, decay, select. Parameters
+    // and literals are slots, not instructions.
+    assert_eq!(p.instruction_count(), 3 + 7 + 6);
 }

@@ -5,7 +5,24 @@
 
 use proptest::prelude::*;
 use reasonable_base::text::Source;
-use reasonable_dsl::{Program, SignalFrame, ValueType, Vocabulary, compile};
+use reasonable_dsl::{AgentRef, Program, SignalFrame, ValueType, Vocabulary, compile};
+
+/// The agents every program here is built for: two cyclists (two instances of each
+/// cyclist-bound stakeholder) and a pedestrian.
+fn agents() -> Vec<AgentRef> {
+    [("c1", "cyclist"), ("p1", "pedestrian"), ("c2", "cyclist")]
+        .iter()
+        .map(|(id, kind)| AgentRef {
+            id: (*id).into(),
+            kind: (*kind).into(),
+        })
+        .collect()
+}
+
+/// Values for every signal of the vocabulary, the ego's then each agent's.
+fn values_per_frame() -> usize {
+    Vocabulary::standard().len() * (1 + agents().len())
+}
 
 fn load(paths: &[&str]) -> Program {
     let vocab = Vocabulary::standard();
@@ -18,7 +35,7 @@ fn load(paths: &[&str]) -> Program {
         .collect();
     let c = compile(&sources, &vocab);
     assert!(!c.has_errors(), "{}", c.render(&sources));
-    c.program.expect("compiles")
+    c.program.expect("compiles").with_agents(&agents())
 }
 
 fn paper() -> Program {
@@ -57,10 +74,18 @@ fn frames(n_signals: usize, len: usize) -> impl Strategy<Value = Vec<(Vec<f64>, 
 }
 
 fn frame_from(vocab: &Vocabulary, values: &[f64]) -> SignalFrame {
-    let mut f = SignalFrame::new(vocab);
-    for (spec, v) in vocab.signals().iter().zip(values) {
-        if let Some(id) = vocab.id(&spec.name) {
-            f.set(id, *v);
+    let n = agents().len();
+    let mut f = SignalFrame::with_agents(vocab, n);
+    let mut values = values.iter();
+    for row in 0..=n {
+        for spec in vocab.signals() {
+            let (Some(id), Some(v)) = (vocab.id(&spec.name), values.next()) else {
+                continue;
+            };
+            match row {
+                0 => f.set(id, *v),
+                agent => f.set_agent(agent - 1, id, *v),
+            }
         }
     }
     f
@@ -70,7 +95,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
-    fn scores_and_terms_stay_in_unit_interval(trace in frames(15, 60)) {
+    fn scores_and_terms_stay_in_unit_interval(trace in frames(values_per_frame(), 60)) {
         let vocab = Vocabulary::standard();
         for program in [paper(), load(&["tests/data/ok/every_construct.reasons"])] {
             let mut ev = program.evaluator();
@@ -98,15 +123,17 @@ proptest! {
         let program = paper();
         let vocab = Vocabulary::standard();
         let driver = program.stakeholder_index("driver").expect("driver");
-        let cyclist = program.stakeholder_index("cyclist").expect("cyclist");
+        let cyclist = program.stakeholder_index("cyclist[c1]").expect("cyclist c1");
         let mut ev = program.evaluator();
         // (driver efficiency, cyclist comfort) at the previous step, when its condition held.
         let mut prev: [Option<f64>; 2] = [None, None];
         for (d, behind, dt, offset) in steps {
-            let mut f = SignalFrame::new(&vocab);
-            f.set_by_name(&vocab, "vru_distance", d).expect("signal");
-            f.set_by_name(&vocab, "behind_vru", if behind { 1.0 } else { 0.0 }).expect("signal");
-            f.set_by_name(&vocab, "lateral_offset", offset).expect("signal");
+            // Cyclist c1 at distance d, ahead or behind; the other agents unknown (NaN).
+            let mut f = SignalFrame::with_agents(&vocab, agents().len());
+            let id = |n: &str| vocab.id(n).expect("signal");
+            f.set_agent(0, id("ref_distance"), d);
+            f.set_agent(0, id("ref_gap"), if behind { d.max(0.1) } else { -1.0 });
+            f.set(id("lateral_offset"), offset);
             let e = ev.step(&f, dt);
             // Conditions as written in the files: behind and within d_th.
             let holds = [behind && d < 12.0, behind && d < 8.0];
@@ -128,8 +155,8 @@ proptest! {
     fn streaks_reset_and_timers_do_not(steps in prop::collection::vec((any::<bool>(), 0.0..1.0f64), 1..80)) {
         let vocab = Vocabulary::standard();
         let src = Source::new("s.reasons", "stakeholder s \"S\" {\n\
-            timer total while behind_vru\n\
-            streak current while behind_vru\n\
+            timer total while in_oncoming_lane\n\
+            streak current while in_oncoming_lane\n\
             reason r \"r\" = decay(current, above: 0 s, rate: 1 /s) * decay(total, above: 0 s, rate: 0.01 /s)\n\
             score = product(r)\n}\n");
         let c = compile(std::slice::from_ref(&src), &vocab);
@@ -138,7 +165,7 @@ proptest! {
         let (mut total, mut current) = (0.0f64, 0.0f64);
         for (behind, dt) in steps {
             let mut f = SignalFrame::new(&vocab);
-            f.set_by_name(&vocab, "behind_vru", if behind { 1.0 } else { 0.0 }).expect("signal");
+            f.set_by_name(&vocab, "in_oncoming_lane", if behind { 1.0 } else { 0.0 }).expect("signal");
             let e = ev.step(&f, dt);
             if behind {
                 total += dt;
@@ -156,7 +183,7 @@ proptest! {
     }
 
     #[test]
-    fn evaluation_is_bitwise_deterministic(trace in frames(15, 40)) {
+    fn evaluation_is_bitwise_deterministic(trace in frames(values_per_frame(), 40)) {
         let vocab = Vocabulary::standard();
         let program = paper();
         let run = || {
@@ -176,7 +203,7 @@ proptest! {
 
     #[test]
     fn unwarned_terms_stay_in_range_for_signals_in_their_ranges(
-        unit_values in prop::collection::vec(0.0..=1.0f64, 15),
+        unit_values in prop::collection::vec(0.0..=1.0f64, values_per_frame()),
         timers in prop::collection::vec(0.0..100.0f64, 4),
     ) {
         // The paper's files and the `ok` example draw no range warning; so for any signals
@@ -188,19 +215,21 @@ proptest! {
             "stakeholders/driver.reasons",
             "tests/data/ok/every_construct.reasons",
         ]);
-        let mut f = SignalFrame::new(&vocab);
-        for (spec, u) in vocab.signals().iter().zip(&unit_values) {
-            let Some(id) = vocab.id(&spec.name) else { continue };
-            let v = match spec.ty {
+        let in_range: Vec<f64> = vocab
+            .signals()
+            .iter()
+            .cycle()
+            .zip(&unit_values)
+            .map(|(spec, u)| match spec.ty {
                 ValueType::Bool => if *u < 0.5 { 0.0 } else { 1.0 },
                 ValueType::Number(_) => {
                     let lo = spec.min.max(-1e3);
                     let hi = spec.max.min(1e3);
                     lo + (hi - lo) * u
                 }
-            };
-            f.set(id, v);
-        }
+            })
+            .collect();
+        let f = frame_from(&vocab, &in_range);
         let mut ev = program.evaluator();
         let mut k = 0;
         for st in program.stakeholders() {

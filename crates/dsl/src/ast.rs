@@ -54,6 +54,8 @@ pub(crate) struct File {
 pub(crate) struct StakeholderDecl {
     pub name: Ident,
     pub title: Text,
+    /// `for each <kind>`: the agents it is bound to, one instance each.
+    pub binding: Option<Ident>,
     pub items: Vec<Item>,
     /// `stakeholder name "title"`, for diagnostics about the whole block.
     pub header_span: Span,

@@ -1,5 +1,9 @@
 //! IR to instructions: slots for constants, signals, lets, timers and terms; constant
 //! folding through [`exec`] itself, so folded and evaluated results cannot differ.
+//!
+//! Built for a list of agents: a stakeholder bound to agents becomes one instance per
+//! matching agent (its own parameters, lets, timers and terms; its agent signals that
+//! agent's), and an aggregate is unrolled over the matching agents.
 
 use std::collections::HashMap;
 
@@ -7,23 +11,27 @@ use crate::ast::{AccumulatorKind, LogicOp};
 use crate::eval::*;
 use crate::ir::*;
 use crate::units::Unit;
-use crate::vocab::{SignalId, ValueType, Vocabulary};
+use crate::vocab::{AgentSelector, SignalId, SignalScope, ValueType, Vocabulary};
 
 struct Builder<'v> {
     vocab: &'v Vocabulary,
+    agents: &'v [AgentRef],
     instrs: Vec<Instr>,
     init: Vec<f64>,
     is_const: Vec<bool>,
     consts: HashMap<u64, Slot>,
-    signal_slots: HashMap<SignalId, Slot>,
+    signal_slots: HashMap<(SignalId, Option<u32>), Slot>,
     loads: Vec<LoadSignal>,
 }
 
-/// Slots of one stakeholder's named things.
+/// Slots of one stakeholder instance's named things, and whose agent signals are read.
+#[derive(Clone)]
 struct Scope {
     params: Vec<Slot>,
     lets: Vec<Slot>,
     accs: Vec<Slot>,
+    /// The bound agent, or inside an aggregate the agent being read.
+    agent: Option<u32>,
 }
 
 impl Builder<'_> {
@@ -44,15 +52,88 @@ impl Builder<'_> {
         slot
     }
 
-    fn signal(&mut self, id: SignalId) -> Slot {
-        if let Some(&slot) = self.signal_slots.get(&id) {
+    /// The slot of signal `id`; an agent signal's for agent `agent` (the checker makes sure
+    /// there is one; without, it is not a number).
+    fn signal(&mut self, id: SignalId, agent: Option<u32>) -> Slot {
+        let spec = self.vocab.spec(id);
+        let agent = match spec.map(|s| s.scope) {
+            Some(SignalScope::Agent) => match agent {
+                Some(a) => Some(a),
+                None => return self.constant(f64::NAN),
+            },
+            _ => None,
+        };
+        if let Some(&slot) = self.signal_slots.get(&(id, agent)) {
             return slot;
         }
         let slot = self.alloc(f64::NAN, false);
-        let is_bool = self.vocab.spec(id).is_some_and(|s| s.ty == ValueType::Bool);
-        self.loads.push(LoadSignal { id, slot, is_bool });
-        self.signal_slots.insert(id, slot);
+        let is_bool = spec.is_some_and(|s| s.ty == ValueType::Bool);
+        self.loads.push(LoadSignal {
+            id,
+            agent,
+            slot,
+            is_bool,
+        });
+        self.signal_slots.insert((id, agent), slot);
         slot
+    }
+
+    /// The agents `selector` matches, by index.
+    fn matching(&self, selector: &AgentSelector) -> Vec<u32> {
+        self.agents
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| selector.matches(&a.kind))
+            .filter_map(|(i, _)| u32::try_from(i).ok())
+            .collect()
+    }
+
+    /// `body` for each matching agent, combined by `op`.
+    fn aggregate(&mut self, op: AggOp, selector: &AgentSelector, body: &TExpr, sc: &Scope) -> Slot {
+        let agents = self.matching(selector);
+        let mut acc: Option<Slot> = None;
+        for agent in agents {
+            let inner = Scope {
+                agent: Some(agent),
+                ..sc.clone()
+            };
+            let mut v = self.expr(body, &inner);
+            if op == AggOp::Count {
+                let (one, zero) = (self.constant(1.0), self.constant(0.0));
+                v = self.emit(&[v, one, zero], |dst| Instr::Select {
+                    dst,
+                    c: v,
+                    a: one,
+                    b: zero,
+                });
+            }
+            acc = Some(match acc {
+                None => v,
+                Some(a) => {
+                    let b = v;
+                    match op {
+                        AggOp::Any => self.emit(&[a, b], |dst| Instr::Or { dst, a, b }),
+                        AggOp::All => self.emit(&[a, b], |dst| Instr::And { dst, a, b }),
+                        AggOp::Count => self.emit(&[a, b], |dst| Instr::Arith {
+                            op: crate::ast::ArithOp::Add,
+                            dst,
+                            a,
+                            b,
+                        }),
+                        AggOp::Min => self.emit(&[a, b], |dst| Instr::Min { dst, a, b }),
+                        AggOp::Max => self.emit(&[a, b], |dst| Instr::Max { dst, a, b }),
+                    }
+                }
+            });
+        }
+        acc.unwrap_or_else(|| {
+            self.constant(match op {
+                AggOp::Any | AggOp::Count => 0.0,
+                AggOp::All => 1.0,
+                AggOp::Min => f64::INFINITY,
+                AggOp::Max => f64::NEG_INFINITY,
+            })
+        })
     }
 
     fn c(&self, slot: Slot) -> bool {
@@ -82,7 +163,7 @@ impl Builder<'_> {
     fn expr(&mut self, e: &TExpr, sc: &Scope) -> Slot {
         match &e.ex {
             Ex::Const(v) => self.constant(*v),
-            Ex::Sym(Sym::Signal(id)) => self.signal(*id),
+            Ex::Sym(Sym::Signal(id)) => self.signal(*id, sc.agent),
             Ex::Sym(Sym::Param(i)) => sc.params[*i],
             Ex::Sym(Sym::Let(i)) => sc.lets[*i],
             Ex::Sym(Sym::Acc(i)) => sc.accs[*i],
@@ -192,18 +273,40 @@ impl Builder<'_> {
                     k,
                 })
             }
+            Ex::Aggregate { op, selector, body } => self.aggregate(*op, selector, body, sc),
         }
     }
 }
 
-/// Builds the program. `sources` gives each stakeholder's file name.
+/// One stakeholder as evaluated: a declaration, for a bound one with its agent.
+struct Instance<'a> {
+    st: &'a IrStakeholder,
+    agent: Option<u32>,
+}
+
+/// Which instances to build.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Instances<'a> {
+    /// For these agents: a bound stakeholder once per matching agent.
+    For(&'a [AgentRef]),
+    /// Every stakeholder once, a bound one without an agent (its agent signals not numbers).
+    Declarations,
+}
+
+/// Builds the program. `source_names` gives each stakeholder's file name.
 pub(crate) fn build(
     stakeholders: &[IrStakeholder],
     source_names: &[String],
     vocab: &Vocabulary,
-) -> Program {
+    instances: Instances<'_>,
+) -> Compiled {
+    let agents = match instances {
+        Instances::For(agents) => agents,
+        Instances::Declarations => &[],
+    };
     let mut b = Builder {
         vocab,
+        agents,
         instrs: Vec::new(),
         init: Vec::new(),
         is_const: Vec::new(),
@@ -211,13 +314,18 @@ pub(crate) fn build(
         signal_slots: HashMap::new(),
         loads: Vec::new(),
     };
-    // Every signal read anywhere (lets, timers, terms, templates) gets a slot up front, in
-    // vocabulary order, so the loads are sequential and explanations always have values.
+    // Every ego signal read anywhere (lets, timers, terms, templates) gets a slot up front,
+    // in vocabulary order, so the loads are sequential and explanations always have values;
+    // agent signals get theirs as each instance and aggregate is built.
     let mut used: Vec<SignalId> = Vec::new();
+    let mut used_by_agent: Vec<SignalId> = Vec::new();
     for st in stakeholders {
         let mut note = |s: Sym| {
             if let Sym::Signal(id) = s {
-                used.push(id);
+                match vocab.spec(id).map(|s| s.scope) {
+                    Some(SignalScope::Agent) => used_by_agent.push(id),
+                    _ => used.push(id),
+                }
             }
         };
         for l in &st.lets {
@@ -242,18 +350,37 @@ pub(crate) fn build(
     used.sort_unstable();
     used.dedup();
     for &id in &used {
-        b.signal(id);
+        b.signal(id, None);
     }
+    used.extend(used_by_agent);
+    used.sort_unstable();
+    used.dedup();
 
-    let mut plans = Vec::with_capacity(stakeholders.len());
-    let mut info = Vec::with_capacity(stakeholders.len());
-    for st in stakeholders {
+    let instances: Vec<Instance<'_>> = stakeholders
+        .iter()
+        .flat_map(|st| match (&st.binding, instances) {
+            (None, _) | (Some(_), Instances::Declarations) => vec![Instance { st, agent: None }],
+            (Some((_, selector)), Instances::For(_)) => b
+                .matching(selector)
+                .into_iter()
+                .map(|agent| Instance {
+                    st,
+                    agent: Some(agent),
+                })
+                .collect(),
+        })
+        .collect();
+    let mut plans = Vec::with_capacity(instances.len());
+    let mut info = Vec::with_capacity(instances.len());
+    for Instance { st, agent } in instances {
+        let agent_ref = agent.and_then(|a| agents.get(a as usize));
         let params: Vec<Slot> = st.params.iter().map(|p| b.alloc(p.value, true)).collect();
         let accs: Vec<Slot> = st.accs.iter().map(|_| b.alloc(0.0, false)).collect();
         let mut sc = Scope {
             params,
             lets: vec![0; st.lets.len()],
             accs,
+            agent,
         };
         for node in &st.order {
             match *node {
@@ -274,7 +401,7 @@ pub(crate) fn build(
         }
         let term_slots: Vec<Slot> = st.terms.iter().map(|t| b.expr(&t.expr, &sc)).collect();
         let slot_of = |s: Sym, b: &mut Builder<'_>| match s {
-            Sym::Signal(id) => b.signal(id),
+            Sym::Signal(id) => b.signal(id, agent),
             Sym::Param(i) => sc.params[i],
             Sym::Let(i) => sc.lets[i],
             Sym::Acc(i) => sc.accs[i],
@@ -286,6 +413,12 @@ pub(crate) fn build(
                     .iter()
                     .map(|p| match p {
                         Piece::Text(s) => CPiece::Text(s.clone()),
+                        Piece::AgentId => {
+                            CPiece::Text(agent_ref.map(|a| a.id.clone()).unwrap_or_default())
+                        }
+                        Piece::AgentKind => {
+                            CPiece::Text(agent_ref.map(|a| a.kind.clone()).unwrap_or_default())
+                        }
                         Piece::Value {
                             what,
                             ty,
@@ -331,9 +464,19 @@ pub(crate) fn build(
                 has_explanation: t.explain.is_some(),
             })
             .collect();
+        let (name, title) = match agent_ref {
+            Some(a) => (
+                format!("{}[{}]", st.name, a.id),
+                format!("{} {}", st.title, a.id),
+            ),
+            None => (st.name.clone(), st.title.clone()),
+        };
         info.push(StakeholderInfo {
-            name: st.name.clone(),
-            title: st.title.clone(),
+            name,
+            title,
+            declared_as: st.name.clone(),
+            agent: agent_ref.cloned(),
+            binding: st.binding.as_ref().map(|(word, _)| word.clone()),
             description: st.description.clone(),
             threshold: st.threshold,
             file: source_names.get(st.source).cloned().unwrap_or_default(),
@@ -376,6 +519,8 @@ pub(crate) fn build(
             templates,
         });
     }
+    // Agent by agent, each in vocabulary order: the frame's rows are read in sequence.
+    b.loads.sort_by_key(|l| (l.agent, l.id));
     let signals = used
         .iter()
         .filter_map(|&id| {
@@ -386,23 +531,24 @@ pub(crate) fn build(
             })
         })
         .collect();
-    Program::new(Compiled {
+    Compiled {
         instrs: b.instrs,
         loads: b.loads,
         init: b.init,
         plans,
         info,
         signals,
-    })
+    }
 }
 
 /// What a term reads, transitively through lets and timer conditions, first-read first.
 fn term_inputs(st: &IrStakeholder, e: &TExpr) -> Vec<Sym> {
     let mut out = Vec::new();
     let mut seen = std::collections::HashSet::new();
+    // What an aggregate reads is each agent's, not one value: not an input.
     let syms_of = |e: &TExpr| {
         let mut v = Vec::new();
-        e.visit_syms(&mut |s| v.push(s));
+        e.visit_syms_outside_aggregates(&mut |s| v.push(s));
         v
     };
     // An explicit stack: let chains can be long.

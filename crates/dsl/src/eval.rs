@@ -10,10 +10,10 @@
 use std::sync::Arc;
 
 use crate::ast::{AccumulatorKind, ArithOp, CmpOp};
-use crate::ir::CombinationRule;
+use crate::ir::{CombinationRule, IrStakeholder};
 use crate::ops;
 use crate::units::{self, Unit};
-use crate::vocab::{SignalFrame, SignalId, ValueType};
+use crate::vocab::{SignalFrame, SignalId, ValueType, Vocabulary};
 use reasonable_base::text::did_you_mean;
 
 pub(crate) type Slot = u32;
@@ -182,11 +182,28 @@ pub struct ParamInfo {
     pub display: String,
 }
 
+/// An agent a program is built for ([`Program::with_agents`]): its id and its kind, one of
+/// the vocabulary's (`cyclist`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentRef {
+    pub id: String,
+    pub kind: String,
+}
+
+/// One stakeholder as evaluated: a declaration, or one instance of a bound declaration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StakeholderInfo {
+    /// The declared name, or for an instance `name[agent id]` (`cyclist[c1]`).
     pub name: String,
-    /// Human title, e.g. "the driver".
+    /// Human title, e.g. "the driver"; an instance's ends with its agent's id ("the cyclist
+    /// c1").
     pub title: String,
+    /// The declaration's name (`cyclist` for `cyclist[c1]`).
+    pub declared_as: String,
+    /// The agent of an instance.
+    pub agent: Option<AgentRef>,
+    /// The word after `for each` (`cyclist`) of a stakeholder bound to agents.
+    pub binding: Option<String>,
     pub description: Option<String>,
     /// τ: a score below this means the behaviour no longer tracks this stakeholder's reasons.
     pub threshold: f64,
@@ -222,6 +239,8 @@ pub(crate) enum CPiece {
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct LoadSignal {
     pub id: SignalId,
+    /// An agent signal's agent (its row in the frame).
+    pub agent: Option<u32>,
     pub slot: Slot,
     pub is_bool: bool,
 }
@@ -246,18 +265,85 @@ pub(crate) struct Compiled {
     pub signals: Vec<UsedSignal>,
 }
 
-/// A compiled set of stakeholders. Immutable and cheap to clone (shared inside).
+/// What a program is built from, kept to build it again for other agents.
+#[derive(Debug)]
+pub(crate) struct ProgramSource {
+    pub stakeholders: Vec<IrStakeholder>,
+    pub source_names: Vec<String>,
+    pub vocab: Vocabulary,
+    /// Every stakeholder as declared: a bound one once, without an agent.
+    pub declarations: Vec<StakeholderInfo>,
+}
+
+/// A compiled set of stakeholders, built for a list of agents (none from [`crate::compile`];
+/// [`Program::with_agents`] for a scenario's). Immutable and cheap to clone (shared inside).
 #[derive(Debug, Clone)]
 pub struct Program {
     inner: Arc<Compiled>,
+    source: Arc<ProgramSource>,
+    agents: Arc<[AgentRef]>,
 }
 
 impl Program {
-    pub(crate) fn new(c: Compiled) -> Self {
-        Program { inner: Arc::new(c) }
+    pub(crate) fn new(
+        stakeholders: Vec<IrStakeholder>,
+        source_names: Vec<String>,
+        vocab: Vocabulary,
+    ) -> Self {
+        use crate::compile::{Instances, build};
+        let declarations = build(
+            &stakeholders,
+            &source_names,
+            &vocab,
+            Instances::Declarations,
+        )
+        .info;
+        let inner = build(&stakeholders, &source_names, &vocab, Instances::For(&[]));
+        let source = ProgramSource {
+            stakeholders,
+            source_names,
+            vocab,
+            declarations,
+        };
+        Program {
+            inner: Arc::new(inner),
+            source: Arc::new(source),
+            agents: Arc::from(Vec::new()),
+        }
     }
 
-    /// Every stakeholder, in the order of the sources and of the blocks in each.
+    /// The same stakeholders for these agents (a frame then has one row per agent, in this
+    /// order): one instance of each bound stakeholder per matching agent, and every aggregate
+    /// over them.
+    pub fn with_agents(&self, agents: &[AgentRef]) -> Program {
+        let s = &self.source;
+        let inner = crate::compile::build(
+            &s.stakeholders,
+            &s.source_names,
+            &s.vocab,
+            crate::compile::Instances::For(agents),
+        );
+        Program {
+            inner: Arc::new(inner),
+            source: Arc::clone(&self.source),
+            agents: Arc::from(agents.to_vec()),
+        }
+    }
+
+    /// The agents the program is built for.
+    pub fn agents(&self) -> &[AgentRef] {
+        &self.agents
+    }
+
+    /// Every stakeholder as declared, in the order of the sources and of the blocks in each:
+    /// a bound one once, as if for an agent with no signals (for reports of what a file
+    /// declares).
+    pub fn declarations(&self) -> &[StakeholderInfo] {
+        &self.source.declarations
+    }
+
+    /// Every stakeholder as evaluated, in the order of the declarations (a bound one's
+    /// instances in the agents' order).
     pub fn stakeholders(&self) -> &[StakeholderInfo] {
         &self.inner.info
     }
@@ -394,7 +480,10 @@ impl Evaluator {
             dt_s: last_dt,
         } = &mut self.eval;
         for l in &program.loads {
-            let v = frame.get(l.id);
+            let v = match l.agent {
+                None => frame.get(l.id),
+                Some(a) => frame.get_agent(a as usize, l.id),
+            };
             slots[s(l.slot)] = if l.is_bool { ops::truthy(v) } else { v };
         }
         for ins in &program.instrs {

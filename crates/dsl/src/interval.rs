@@ -279,6 +279,17 @@ impl Analyzer<'_> {
                     }
                 }
             }
+            // Over no agent an aggregate is false, true, 0, +inf or -inf.
+            Ex::Aggregate { op, body, .. } => {
+                let b = self.eval(body)?;
+                match op {
+                    AggOp::Any => Iv::new(0.0, b.hi),
+                    AggOp::All => Iv::new(b.lo, 1.0),
+                    AggOp::Count => Iv::new(0.0, f64::INFINITY),
+                    AggOp::Min => Iv::new(b.lo, f64::INFINITY),
+                    AggOp::Max => Iv::new(f64::NEG_INFINITY, b.hi),
+                }
+            }
             Ex::Decay {
                 below,
                 x,

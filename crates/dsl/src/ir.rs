@@ -5,7 +5,7 @@
 use crate::ast::{AccumulatorKind, ArithOp, CmpOp, LogicOp, Span};
 use crate::ops;
 use crate::units::Unit;
-use crate::vocab::{SignalId, ValueType};
+use crate::vocab::{AgentSelector, SignalId, ValueType};
 
 /// The type of an expression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,6 +64,17 @@ pub(crate) enum Func {
     Clamp,
 }
 
+/// How an aggregate combines its body over the agents it ranges over; over none it is
+/// false, true, 0, +infinity and -infinity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum AggOp {
+    Any,
+    All,
+    Count,
+    Min,
+    Max,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Ex {
     Const(f64),
@@ -80,6 +91,13 @@ pub(crate) enum Ex {
         x: Box<TExpr>,
         threshold: Box<TExpr>,
         rate: Box<TExpr>,
+    },
+    /// `any(cyclists: following)`: the body for each agent the selector matches, its agent
+    /// signals read from that agent.
+    Aggregate {
+        op: AggOp,
+        selector: AgentSelector,
+        body: Box<TExpr>,
     },
 }
 
@@ -99,39 +117,64 @@ impl TExpr {
         TExpr::new(Ex::Const(f64::NAN), Ty::Error, span)
     }
 
-    /// Calls `f` on every symbol read, in reading order (recursion bounded by the parser's
-    /// nesting limit).
+    /// Calls `f` on every symbol read, in reading order, aggregate bodies included
+    /// (recursion bounded by the parser's nesting limit).
     pub(crate) fn visit_syms(&self, f: &mut dyn FnMut(Sym)) {
+        self.visit(f, true);
+    }
+
+    /// Like [`Self::visit_syms`], without the signals read inside aggregates (each agent's,
+    /// not one value).
+    pub(crate) fn visit_syms_outside_aggregates(&self, f: &mut dyn FnMut(Sym)) {
+        self.visit(f, false);
+    }
+
+    fn visit(&self, f: &mut dyn FnMut(Sym), into_aggregates: bool) {
+        let go = |e: &TExpr, f: &mut dyn FnMut(Sym)| e.visit(f, into_aggregates);
         match &self.ex {
             Ex::Const(_) => {}
             Ex::Sym(s) => f(*s),
-            Ex::Neg(a) | Ex::Not(a) => a.visit_syms(f),
+            Ex::Neg(a) | Ex::Not(a) => go(a, f),
             Ex::Arith(first, rest) => {
-                first.visit_syms(f);
+                go(first, f);
                 for (_, e) in rest {
-                    e.visit_syms(f);
+                    go(e, f);
                 }
             }
             Ex::Cmp(_, a, b) => {
-                a.visit_syms(f);
-                b.visit_syms(f);
+                go(a, f);
+                go(b, f);
             }
             Ex::Logic(_, es) | Ex::Call(_, es) => {
                 for e in es {
-                    e.visit_syms(f);
+                    go(e, f);
                 }
             }
             Ex::If(c, a, b) => {
-                c.visit_syms(f);
-                a.visit_syms(f);
-                b.visit_syms(f);
+                go(c, f);
+                go(a, f);
+                go(b, f);
             }
             Ex::Decay {
                 x, threshold, rate, ..
             } => {
-                x.visit_syms(f);
-                threshold.visit_syms(f);
-                rate.visit_syms(f);
+                go(x, f);
+                go(threshold, f);
+                go(rate, f);
+            }
+            Ex::Aggregate { body, .. } => {
+                if into_aggregates {
+                    go(body, f);
+                } else {
+                    body.visit(
+                        &mut |s| {
+                            if !matches!(s, Sym::Signal(_)) {
+                                f(s)
+                            }
+                        },
+                        true,
+                    );
+                }
             }
         }
     }
@@ -141,7 +184,7 @@ impl TExpr {
         Some(match &self.ex {
             Ex::Const(v) => *v,
             Ex::Sym(Sym::Param(i)) => *params.get(*i)?,
-            Ex::Sym(_) => return None,
+            Ex::Sym(_) | Ex::Aggregate { .. } => return None,
             Ex::Neg(a) => -a.const_value(params)?,
             Ex::Not(a) => ops::not(a.const_value(params)?),
             Ex::Arith(first, rest) => {
@@ -235,6 +278,10 @@ pub(crate) enum ValueRef {
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Piece {
     Text(String),
+    /// `{agent}`: the id of a bound stakeholder's agent.
+    AgentId,
+    /// `{agent_kind}`: its kind.
+    AgentKind,
     Value {
         what: ValueRef,
         ty: Ty,
@@ -286,6 +333,8 @@ pub(crate) enum Node {
 pub(crate) struct IrStakeholder {
     pub name: String,
     pub title: String,
+    /// `for each <word>`: one instance per agent the selector matches.
+    pub binding: Option<(String, AgentSelector)>,
     pub description: Option<String>,
     pub threshold: f64,
     pub source: usize,

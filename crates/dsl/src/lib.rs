@@ -52,8 +52,8 @@ mod words;
 pub use ast::AccumulatorKind;
 pub use check::DEFAULT_THRESHOLD;
 pub use eval::{
-    AccumulatorInfo, EvalError, Evaluation, Evaluator, InputInfo, InputKind, InputValue, ParamInfo,
-    Program, StakeholderInfo, TermInfo, UsedSignal,
+    AccumulatorInfo, AgentRef, EvalError, Evaluation, Evaluator, InputInfo, InputKind, InputValue,
+    ParamInfo, Program, StakeholderInfo, TermInfo, UsedSignal,
 };
 pub use ir::CombinationRule;
 pub use source::{
@@ -61,7 +61,10 @@ pub use source::{
     source_from_bytes,
 };
 pub use units::{Unit, format_number, format_quantity};
-pub use vocab::{SignalFrame, SignalId, SignalSpec, ValueType, Vocabulary, VocabularyError};
+pub use vocab::{
+    AgentSelector, SignalFrame, SignalId, SignalScope, SignalSpec, ValueType, Vocabulary,
+    VocabularyError,
+};
 
 use std::collections::HashMap;
 
@@ -168,8 +171,8 @@ pub fn compile(sources: &[Source], vocabulary: &Vocabulary) -> Compilation {
     let program = if has_errors {
         None
     } else {
-        let names: Vec<String> = sources.iter().map(|s| s.name.clone()).collect();
-        Some(compile::build(&checked, &names, vocabulary))
+        let source_names: Vec<String> = sources.iter().map(|s| s.name.clone()).collect();
+        Some(Program::new(checked, source_names, vocabulary.clone()))
     };
     Compilation {
         program,

@@ -29,6 +29,8 @@ pub(crate) const KEYWORDS: &[&str] = &[
     "not",
     "true",
     "false",
+    "for",
+    "each",
 ];
 
 /// Words that begin a declaration: an `if` cannot stay open across one.
@@ -70,7 +72,8 @@ pub(crate) struct FunctionWord {
     pub(crate) usage: &'static str,
 }
 
-/// The built-in functions. `decay` takes named arguments and is checked on its own.
+/// The built-in functions. `decay` and the aggregates take named arguments and are checked
+/// on their own.
 pub(crate) const FUNCTIONS: &[FunctionWord] = &[
     FunctionWord {
         name: "exp",
@@ -113,6 +116,29 @@ pub(crate) const FUNCTIONS: &[FunctionWord] = &[
         min_args: 1,
         max_args: 1,
         usage: "`decay(x, above: threshold, rate: k)` or `decay(x, below: threshold, rate: k)`",
+    },
+    // Aggregates over agents (`min` and `max` with one named argument are too): checked on
+    // their own, listed here for the hints.
+    FunctionWord {
+        name: "any",
+        func: None,
+        min_args: 1,
+        max_args: 1,
+        usage: "`any(cyclists: condition)`",
+    },
+    FunctionWord {
+        name: "all",
+        func: None,
+        min_args: 1,
+        max_args: 1,
+        usage: "`all(agents: condition)`",
+    },
+    FunctionWord {
+        name: "count",
+        func: None,
+        min_args: 1,
+        max_args: 1,
+        usage: "`count(agents: condition)`",
     },
 ];
 

@@ -148,6 +148,10 @@ pub struct ParamView {
 pub struct StakeholderView {
     pub name: String,
     pub title: String,
+    /// Bound to agents (`for each cyclist`): the kind, and the run has one instance per
+    /// matching agent, named `name[agent id]`.
+    #[schema(example = "cyclist")]
+    pub for_each: Option<String>,
     pub description: Option<String>,
     /// τ: a score below it means the behaviour no longer tracks this stakeholder's reasons.
     pub threshold: f64,
@@ -162,18 +166,19 @@ pub struct StakeholderView {
     pub params: Vec<ParamView>,
 }
 
-/// Every stakeholder of `program`, in declaration order.
+/// Every stakeholder of `program` as declared, in declaration order (a bound one once).
 fn stakeholder_views(program: &Program) -> Vec<StakeholderView> {
     let unit = |ty: ValueType| match ty {
         ValueType::Bool => "bool".to_owned(),
         ValueType::Number(u) => u.to_string(),
     };
     program
-        .stakeholders()
+        .declarations()
         .iter()
         .map(|s| StakeholderView {
             name: s.name.clone(),
             title: s.title.clone(),
+            for_each: s.binding.clone(),
             description: s.description.clone(),
             threshold: s.threshold,
             file: s.file.clone(),

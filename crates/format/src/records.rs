@@ -86,6 +86,11 @@ pub struct AgentStateView {
     /// Counter-clockwise from +x.
     pub heading_rad: f64,
     pub speed_mps: f64,
+    /// How it stands to the ego: the agent signals of the vocabulary (docs/dsl.md), e.g.
+    /// `clearance` (between the bodies, m), `ref_distance` (between the reference points, m),
+    /// `ttc` (s, `null`: no collision course within 10 s), `following` (0/1).
+    #[schema(value_type = std::collections::HashMap<String, f64>)]
+    pub signals: NamedValues,
 }
 
 /// The input applied from this step to the next.
@@ -298,6 +303,7 @@ impl From<&StepRecord> for StepView {
                     y_m: a.y_m,
                     heading_rad: a.heading_rad,
                     speed_mps: a.speed_mps,
+                    signals: a.signals.clone(),
                 })
                 .collect(),
             input: InputView {
@@ -542,9 +548,42 @@ pub struct SummaryView {
     pub final_score: NamedValues,
     /// How far the body went into the oncoming lane, m (0 = never).
     pub max_oncoming_intrusion_m: f64,
-    pub min_distance_to_vru_m: f64,
+    /// How long any part of the body was in the oncoming lane, s.
+    pub time_in_oncoming_lane_s: f64,
+    /// The largest lateral acceleration in magnitude (speed times yaw rate), m/s².
+    pub max_lateral_accel_mps2: f64,
+    /// The largest change of the applied acceleration in magnitude, m/s³.
+    pub max_jerk_mps3: f64,
+    /// Changes to a free lane of the ego's own direction.
+    pub lane_changes: u64,
+    /// How close the ego came to each agent, in the scenario's order.
+    pub agents: Vec<AgentSummaryView>,
     /// Steps whose tracker solve failed and used the fallback.
     pub mpc_fallbacks: u64,
+}
+
+/// How close the ego came to one agent over the run: what a safety engineer checks first.
+/// `null`: not measured (a run stored by an older build keeps only the least reference-point
+/// distance) or, for the lateral clearance and the time to contact, the situation never arose.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct AgentSummaryView {
+    #[schema(example = "c1")]
+    pub id: String,
+    pub kind: AgentKindView,
+    /// The least distance between the two bodies, m; when it was, s; the ego's speed then,
+    /// m/s.
+    pub min_clearance_m: Option<f64>,
+    pub min_clearance_t_s: Option<f64>,
+    pub ego_speed_at_min_clearance_mps: Option<f64>,
+    /// The least distance between the bodies while they were alongside (overlapping along
+    /// the road), m: the passing distance the rules speak of.
+    pub min_clearance_alongside_m: Option<f64>,
+    /// The paper's distance at its least: between the reference points (rear axle, rear
+    /// wheel), m.
+    pub min_ref_distance_m: Option<f64>,
+    /// The shortest time to contact at constant velocities, s (`null`: never on a collision
+    /// course within 10 s).
+    pub min_ttc_s: Option<f64>,
 }
 
 impl From<&Summary> for SummaryView {
@@ -573,7 +612,24 @@ impl From<&Summary> for SummaryView {
             min_score: s.min_score.clone(),
             final_score: s.final_score.clone(),
             max_oncoming_intrusion_m: s.max_oncoming_intrusion_m,
-            min_distance_to_vru_m: s.min_distance_to_vru_m,
+            time_in_oncoming_lane_s: s.time_in_oncoming_lane_s,
+            max_lateral_accel_mps2: s.max_lateral_accel_mps2,
+            max_jerk_mps3: s.max_jerk_mps3,
+            lane_changes: s.lane_changes,
+            agents: s
+                .agents
+                .iter()
+                .map(|a| AgentSummaryView {
+                    id: a.id.clone(),
+                    kind: a.kind.into(),
+                    min_clearance_m: a.min_clearance_m,
+                    min_clearance_t_s: a.min_clearance_t_s,
+                    ego_speed_at_min_clearance_mps: a.ego_speed_at_min_clearance_mps,
+                    min_clearance_alongside_m: a.min_clearance_alongside_m,
+                    min_ref_distance_m: a.min_ref_distance_m,
+                    min_ttc_s: a.min_ttc_s,
+                })
+                .collect(),
             mpc_fallbacks: s.mpc_fallbacks,
         }
     }

@@ -8,7 +8,9 @@ use crate::records::{DecisionView, SolverStatusView};
 /// The step records as CSV: one row per step, one column per scalar, with a header. The
 /// column set follows the first record (every record of a run has the same stakeholders):
 /// `step, t_s, x_m, y_m, heading_rad, speed_mps, accel_mps2, steer_rad`, per agent
-/// `agent.<id>.x_m, .y_m, .heading_rad, .speed_mps`, every signal, then per stakeholder `score.<s>`, `term.<s>.<t>`, `timer.<s>.<a>`, then
+/// `agent.<id>.kind, .x_m, .y_m, .heading_rad, .speed_mps` and `agent.<id>.<signal>` for every
+/// agent signal, every ego signal, then per stakeholder `score.<s>`, `term.<s>.<t>`,
+/// `timer.<s>.<a>`, then
 /// `decision, solver_status, solver_iterations, fallback, path, progress_m,
 /// lateral_error_m, stop_at_m, conflict_predicted`. Numbers are written in Rust's shortest
 /// round-trip form, so the same run gives the same bytes.
@@ -33,9 +35,10 @@ pub fn steps_csv(records: &[StepRecord]) -> String {
     .map(|s| (*s).to_owned())
     .collect();
     for a in &first.agents {
-        for column in ["x_m", "y_m", "heading_rad", "speed_mps"] {
+        for column in ["kind", "x_m", "y_m", "heading_rad", "speed_mps"] {
             header.push(format!("agent.{}.{column}", a.id));
         }
+        header.extend(a.signals.iter().map(|(n, _)| format!("agent.{}.{n}", a.id)));
     }
     header.extend(first.signals.iter().map(|(n, _)| n.to_owned()));
     for s in &first.stakeholders {
@@ -76,7 +79,9 @@ pub fn steps_csv(records: &[StepRecord]) -> String {
             r.input.steer_rad.to_string(),
         ];
         for a in &r.agents {
+            row.push(a.kind.as_str().to_owned());
             row.extend([a.x_m, a.y_m, a.heading_rad, a.speed_mps].map(|v| v.to_string()));
+            row.extend(a.signals.iter().map(|(_, v)| v.to_string()));
         }
         row.extend(r.signals.iter().map(|(_, v)| v.to_string()));
         for s in &r.stakeholders {

@@ -169,6 +169,30 @@ impl Obstacle {
         }
     }
 
+    /// The obstacle widened by `margin_m` on each side across the road (x): the room a pass
+    /// must leave. Along the road it is unchanged, so an ego close behind it is not blocked.
+    pub fn widened(&self, margin_m: f64) -> Obstacle {
+        let widen = |b: &Aabb| Aabb {
+            min_x_m: b.min_x_m - margin_m,
+            max_x_m: b.max_x_m + margin_m,
+            ..*b
+        };
+        match self {
+            Obstacle::Static(b) => Obstacle::Static(widen(b)),
+            Obstacle::Moving {
+                box_at_t0,
+                velocity_mps,
+                from_s,
+                horizon_s,
+            } => Obstacle::Moving {
+                box_at_t0: widen(box_at_t0),
+                velocity_mps: *velocity_mps,
+                from_s: *from_s,
+                horizon_s: *horizon_s,
+            },
+        }
+    }
+
     fn validate(&self, key: &str, v: &mut Validator) {
         match self {
             Obstacle::Static(b) => check_box(v, key, b),

@@ -444,6 +444,22 @@ impl Planner {
     pub fn plan(&mut self, req: &PlanRequest) -> Result<PlanOutcome, PlanError> {
         let started = Instant::now();
         self.validate_request(req)?;
+        let widened: Vec<Obstacle>;
+        let widened_req;
+        let req = if self.settings.passing_clearance_m > 0.0 {
+            widened = req
+                .obstacles
+                .iter()
+                .map(|o| o.widened(self.settings.passing_clearance_m))
+                .collect();
+            widened_req = PlanRequest {
+                obstacles: &widened,
+                ..*req
+            };
+            &widened_req
+        } else {
+            req
+        };
         let grid = self.grid_for(req.map)?;
         let mut stats = PlanStats::default();
         let done = |status, path, cost, mut stats: PlanStats| {

@@ -47,6 +47,11 @@ pub struct PlannerSettings {
     /// the cyclist would collide with where the cyclist was half a second ago on its first
     /// metre and could never plan a pass.
     pub time_margin_per_s: f64,
+    /// Room a path must leave across the road between the ego's collision circles and every
+    /// obstacle, metres: obstacles are widened by it on each side (not along the road, so
+    /// following stays possible). The body clearance of a pass is at least this. Default 0
+    /// (the paper's planner); 1.5 is the passing distance many traffic codes set in towns.
+    pub passing_clearance_m: f64,
 }
 
 impl Default for PlannerSettings {
@@ -63,6 +68,7 @@ impl Default for PlannerSettings {
             clearance_floor_m: 0.1,
             time_margin_s: 0.5,
             time_margin_per_s: 0.25,
+            passing_clearance_m: 0.0,
         }
     }
 }
@@ -131,6 +137,7 @@ impl PlannerSettings {
         v.check_range("clearance_floor_m", self.clearance_floor_m, 1e-4, 10.0);
         v.check_range("time_margin_s", self.time_margin_s, 0.0, 60.0);
         v.check_range("time_margin_per_s", self.time_margin_per_s, 0.0, 10.0);
+        v.check_range("passing_clearance_m", self.passing_clearance_m, 0.0, 10.0);
         v.finish()
     }
 

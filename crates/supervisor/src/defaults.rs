@@ -64,7 +64,7 @@ mod tests {
         let names: Vec<_> = compiled
             .program
             .expect("compiles")
-            .stakeholders()
+            .declarations()
             .iter()
             .map(|s| s.name.clone())
             .collect();

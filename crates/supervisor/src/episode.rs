@@ -3,11 +3,12 @@
 //! stakeholders and mode give the same records, bit for bit.
 
 use crate::records::{
-    AgentRecord, EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord, ReplanBrief,
-    ReplanRecord, ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming, Summary,
+    AgentRecord, AgentSummary, EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord,
+    ReplanBrief, ReplanRecord, ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming,
+    Summary,
 };
 use crate::scenario::Scenario;
-use crate::signals::{SignalWriter, Signals};
+use crate::signals::{SignalWriter, Signals, agent_refs};
 use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
 use reasonable_base::geom::{Aabb, Point};
@@ -36,12 +37,38 @@ pub struct StepOutcome {
 /// Running extremes for the summary.
 #[derive(Debug, Clone)]
 struct RunStats {
-    min_distance_to_vru_m: f64,
     max_oncoming_intrusion_m: f64,
+    time_in_oncoming_lane_s: f64,
+    max_lateral_accel_mps2: f64,
+    max_jerk_mps3: f64,
+    /// One per agent, in the world's order.
+    agents: Vec<AgentStats>,
     off_road: bool,
     mpc_fallbacks: u64,
     lane_changes: u64,
     replans: Vec<ReplanBrief>,
+}
+
+/// The running extremes of one agent's measures.
+#[derive(Debug, Clone, Copy)]
+struct AgentStats {
+    min_clearance_m: f64,
+    min_clearance_t_s: f64,
+    ego_speed_at_min_clearance_mps: f64,
+    min_clearance_alongside_m: f64,
+    min_ref_distance_m: f64,
+    min_ttc_s: f64,
+}
+
+impl AgentStats {
+    const NONE: AgentStats = AgentStats {
+        min_clearance_m: f64::INFINITY,
+        min_clearance_t_s: f64::NAN,
+        ego_speed_at_min_clearance_mps: f64::NAN,
+        min_clearance_alongside_m: f64::INFINITY,
+        min_ref_distance_m: f64::INFINITY,
+        min_ttc_s: f64::INFINITY,
+    };
 }
 
 /// A scenario being run.
@@ -80,8 +107,8 @@ impl Episode {
     /// are). If that plan
     /// fails, the ego follows a straight path to the goal (the safe fallback) and the status
     /// is kept in the first step's record.
-    /// `stakeholders` must be compiled against the standard vocabulary; without any the run
-    /// records no scores and never replans.
+    /// `stakeholders` must be compiled against the standard vocabulary (they are built for the
+    /// scenario's agents here); without any the run records no scores and never replans.
     pub fn new(
         scenario: Scenario,
         stakeholders: Option<Program>,
@@ -125,8 +152,15 @@ impl Episode {
             _ => straight_to_goal(&scenario, &world),
         };
         let horizon = scenario.mpc.horizon_steps;
-        let supervisor = stakeholders
-            .map(|program| Supervisor::new(program, scenario.supervision.policy.clone(), mode));
+        let agent_count = world.agents.len();
+        let agents = agent_refs(world.agents.iter().map(|a| (a.id.as_str(), a.kind)));
+        let supervisor = stakeholders.map(|program| {
+            Supervisor::new(
+                program.with_agents(&agents),
+                scenario.supervision.policy.clone(),
+                mode,
+            )
+        });
         Ok(Self {
             mode,
             world,
@@ -147,11 +181,14 @@ impl Episode {
             path_planned_around_agents: false,
             weights,
             supervisor,
-            signal_writer: SignalWriter::new(),
+            signal_writer: SignalWriter::new(agent_count),
             last_lane_change_try_s: None,
             stats: RunStats {
-                min_distance_to_vru_m: f64::INFINITY,
                 max_oncoming_intrusion_m: 0.0,
+                time_in_oncoming_lane_s: 0.0,
+                max_lateral_accel_mps2: 0.0,
+                max_jerk_mps3: 0.0,
+                agents: vec![AgentStats::NONE; agent_count],
                 off_road: false,
                 mpc_fallbacks: 0,
                 lane_changes: 0,
@@ -168,6 +205,18 @@ impl Episode {
 
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The stakeholders as evaluated in this run (a bound one once per matching agent:
+    /// `cyclist[c1]`).
+    pub fn stakeholder_names(&self) -> Vec<String> {
+        self.supervisor.as_ref().map_or_else(Vec::new, |s| {
+            s.program()
+                .stakeholders()
+                .iter()
+                .map(|st| st.name.clone())
+                .collect()
+        })
     }
 
     /// The path being followed now.
@@ -291,13 +340,28 @@ impl Episode {
     }
 
     fn observe(&mut self, signals: &Signals) {
-        self.stats.min_distance_to_vru_m =
-            self.stats.min_distance_to_vru_m.min(signals.vru_distance);
-        self.stats.max_oncoming_intrusion_m = self
-            .stats
-            .max_oncoming_intrusion_m
-            .max(-signals.lateral_offset);
-        self.stats.off_road |= self.world.off_road();
+        let ego = &signals.ego;
+        let stats = &mut self.stats;
+        stats.max_oncoming_intrusion_m = stats.max_oncoming_intrusion_m.max(-ego.lateral_offset);
+        stats.time_in_oncoming_lane_s =
+            stats.time_in_oncoming_lane_s.max(ego.time_in_oncoming_lane);
+        stats.max_lateral_accel_mps2 = stats
+            .max_lateral_accel_mps2
+            .max(ego.ego_lateral_accel.abs());
+        stats.max_jerk_mps3 = stats.max_jerk_mps3.max(ego.ego_jerk.abs());
+        stats.off_road |= self.world.off_road();
+        for (a, m) in stats.agents.iter_mut().zip(&signals.agents) {
+            if m.clearance < a.min_clearance_m {
+                a.min_clearance_m = m.clearance;
+                a.min_clearance_t_s = ego.t;
+                a.ego_speed_at_min_clearance_mps = ego.ego_speed;
+            }
+            if m.alongside {
+                a.min_clearance_alongside_m = a.min_clearance_alongside_m.min(m.clearance);
+            }
+            a.min_ref_distance_m = a.min_ref_distance_m.min(m.ref_distance);
+            a.min_ttc_s = a.min_ttc_s.min(m.ttc);
+        }
     }
 
     fn end_condition(&self) -> Option<EndReason> {
@@ -449,7 +513,7 @@ impl Episode {
         let record = ReplanRecord {
             index,
             step: self.world.step,
-            t_s: signals.t,
+            t_s: signals.ego.t,
             reason,
             planner,
             old_path,
@@ -502,24 +566,31 @@ impl Episode {
         };
         StepRecord {
             step: self.world.step,
-            t_s: signals.t,
+            t_s: signals.ego.t,
             ego: self.world.ego,
             agents: self
                 .world
                 .agents
                 .iter()
                 .zip(&self.world.agent_states)
-                .map(|(a, s)| AgentRecord {
+                .zip(&signals.agents)
+                .map(|((a, s), m)| AgentRecord {
                     id: a.id.clone(),
                     kind: a.kind,
                     x_m: s.pose.x_m,
                     y_m: s.pose.y_m,
                     heading_rad: s.pose.heading_rad,
                     speed_mps: s.speed_mps,
+                    signals: NamedValues(
+                        m.named()
+                            .iter()
+                            .map(|(n, v)| ((*n).to_owned(), *v))
+                            .collect(),
+                    ),
                 })
                 .collect(),
             input: Input::default(),
-            signals: signals.into(),
+            signals: (&signals.ego).into(),
             stakeholders: self
                 .supervisor
                 .as_ref()
@@ -554,7 +625,29 @@ impl Episode {
                 .map(Supervisor::scores)
                 .unwrap_or_default(),
             max_oncoming_intrusion_m: self.stats.max_oncoming_intrusion_m,
-            min_distance_to_vru_m: self.stats.min_distance_to_vru_m,
+            time_in_oncoming_lane_s: self.stats.time_in_oncoming_lane_s,
+            max_lateral_accel_mps2: self.stats.max_lateral_accel_mps2,
+            max_jerk_mps3: self.stats.max_jerk_mps3,
+            lane_changes: self.stats.lane_changes,
+            agents: self
+                .world
+                .agents
+                .iter()
+                .zip(&self.stats.agents)
+                .map(|(agent, a)| {
+                    let measured = |v: f64| v.is_finite().then_some(v);
+                    AgentSummary {
+                        id: agent.id.clone(),
+                        kind: agent.kind,
+                        min_clearance_m: measured(a.min_clearance_m),
+                        min_clearance_t_s: measured(a.min_clearance_t_s),
+                        ego_speed_at_min_clearance_mps: measured(a.ego_speed_at_min_clearance_mps),
+                        min_clearance_alongside_m: measured(a.min_clearance_alongside_m),
+                        min_ref_distance_m: measured(a.min_ref_distance_m),
+                        min_ttc_s: measured(a.min_ttc_s),
+                    }
+                })
+                .collect(),
             mpc_fallbacks: self.stats.mpc_fallbacks,
         }
     }

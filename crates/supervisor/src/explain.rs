@@ -4,10 +4,11 @@
 //! stored runs as well as live ones. The decision is the one the [`Supervisor`] recorded; the
 //! states and projections use its rule and its reasons.
 
-use reasonable_dsl::{Program, SignalFrame, Vocabulary};
+use reasonable_dsl::{Program, SignalFrame, StakeholderInfo, Vocabulary};
 
 use crate::reasons::{Reasons, below_text};
-use crate::records::{Explanation, NamedValues, StepRecord};
+use crate::records::{Explanation, NamedValues, StakeholderScore, StepRecord};
+use crate::signals::agent_refs;
 use crate::supervisor::is_misaligned;
 use crate::trigger::{Decision, HeldBack};
 
@@ -64,13 +65,16 @@ pub fn explain_step(
     dt_s: f64,
     horizon_s: f64,
 ) -> Explain {
+    let program = &program.with_agents(&agent_refs(
+        record.agents.iter().map(|a| (a.id.as_str(), a.kind)),
+    ));
     let stakeholders = program.stakeholders();
     let crossings = project_crossings(program, record, dt_s, horizon_s);
     let states: Vec<StakeholderState> = stakeholders
         .iter()
         .enumerate()
         .map(|(i, info)| {
-            let recorded = record.stakeholders.iter().find(|s| s.name == info.name);
+            let recorded = recorded_score(record, info);
             let score = recorded.map_or(f64::NAN, |s| s.score);
             StakeholderState {
                 name: info.name.clone(),
@@ -121,6 +125,25 @@ pub fn explain_step(
     }
 }
 
+/// The record's score of `info`. A record from before stakeholders were bound to agents names
+/// a bound one as declared (`cyclist` for today's `cyclist[c1]`).
+fn recorded_score<'r>(
+    record: &'r StepRecord,
+    info: &StakeholderInfo,
+) -> Option<&'r StakeholderScore> {
+    record
+        .stakeholders
+        .iter()
+        .find(|s| s.name == info.name)
+        .or_else(|| {
+            info.agent.as_ref()?;
+            record
+                .stakeholders
+                .iter()
+                .find(|s| s.name == info.declared_as)
+        })
+}
+
 /// Per stakeholder (program order): the first projected time its score is below its
 /// threshold, for those at or above it now.
 fn project_crossings(
@@ -135,27 +158,34 @@ fn project_crossings(
         return result;
     }
     let vocabulary = Vocabulary::standard();
-    let mut frame = SignalFrame::new(&vocabulary);
+    let mut frame = SignalFrame::with_agents(&vocabulary, record.agents.len());
+    // Recorded signals are the standard vocabulary's; anything else is ignored.
     for (name, value) in record.signals.iter() {
-        // Recorded signals are the standard vocabulary's; anything else is ignored.
         let _ = frame.set_by_name(&vocabulary, name, value);
     }
+    for (i, agent) in record.agents.iter().enumerate() {
+        for (name, value) in agent.signals.iter() {
+            if let Some(id) = vocabulary.id(name) {
+                frame.set_agent(i, id, value);
+            }
+        }
+    }
     let mut reasons = Reasons::new(program.clone());
-    for s in &record.stakeholders {
-        for (name, value) in s.accumulators.iter() {
+    for info in stakeholders {
+        for (name, value) in recorded_score(record, info)
+            .iter()
+            .flat_map(|s| s.accumulators.iter())
+        {
             let _ = reasons
                 .evaluator_mut()
-                .set_accumulator(&s.name, name, value);
+                .set_accumulator(&info.name, name, value);
         }
     }
     let t_id = vocabulary.id("t");
     let pending: Vec<bool> = stakeholders
         .iter()
         .map(|info| {
-            record
-                .stakeholders
-                .iter()
-                .any(|s| s.name == info.name && !is_misaligned(s.score, info.threshold))
+            recorded_score(record, info).is_some_and(|s| !is_misaligned(s.score, info.threshold))
         })
         .collect();
     let steps = (horizon_s / dt_s).ceil() as u64;

@@ -36,6 +36,9 @@ pub struct AgentMeasures {
     /// The paper's distance: from the ego's reference point (rear axle) to the agent's (a
     /// cyclist's rear wheel).
     pub ref_distance: f64,
+    /// Along the road from the ego's reference point to the agent's, positive while the
+    /// agent's is ahead (the paper's "behind the cyclist" is `ref_gap > 0`).
+    pub ref_gap: f64,
     /// The length of the difference of the two velocities.
     pub relative_speed: f64,
     /// When the bodies would touch if both kept their velocities (0: touching now; infinite:
@@ -92,6 +95,7 @@ impl AgentMeasures {
             lateral_clearance: (a_x0 - e_x1).max(e_x0 - a_x1).max(0.0),
             gap: (a_y0 - e_y1).max(e_y0 - a_y1).max(0.0),
             ref_distance: (state.pose.position() - ego.reference).norm(),
+            ref_gap: state.pose.y_m - ego.reference.y,
             relative_speed: (velocity - ego.velocity_mps).norm(),
             ttc: time_to_contact(
                 ego.corners,
@@ -121,6 +125,7 @@ impl AgentMeasures {
             lateral_clearance: f64::NAN,
             gap: f64::NAN,
             ref_distance: f64::NAN,
+            ref_gap: f64::NAN,
             relative_speed: f64::NAN,
             ttc: f64::NAN,
             agent_speed: f64::NAN,
@@ -171,6 +176,7 @@ mod tests {
         // Rear axle at y = -22, the front bumper 3.18 m ahead; the cyclist's rear wheel at
         // -12.3: 9.7 m between reference points, 6.52 m between the bodies.
         assert!((m.ref_distance - 9.7).abs() < 1e-9);
+        assert!((m.ref_gap - 9.7).abs() < 1e-9);
         assert!((m.clearance - 6.52).abs() < 1e-9, "{}", m.clearance);
         assert!((m.gap - 6.52).abs() < 1e-9);
         assert_eq!(m.lateral_clearance, 0.0);

@@ -4,10 +4,10 @@
 
 use crate::records::{Explanation, NamedValues, StakeholderScore};
 use crate::scenario::Scenario;
-use crate::signals::{SignalWriter, Signals};
+use crate::signals::{EgoInstant, SignalWriter, Signals, agent_refs};
 use crate::supervisor::{Mode, Supervisor, Verdict};
 use crate::trigger::Decision;
-use reasonable_base::geom::Pose;
+use reasonable_base::geom::{Point, Pose};
 use reasonable_dsl::Program;
 use reasonable_sim::agent::AgentState;
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleState};
@@ -26,9 +26,10 @@ pub struct EgoSample {
     pub steer_rad: f64,
 }
 
-/// The VRU at one instant (reference point = rear wheel).
+/// An agent at one instant (reference point = the middle of its box's rear edge, a cyclist's
+/// rear wheel).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VruSample {
+pub struct AgentSample {
     pub x_m: f64,
     pub y_m: f64,
     pub heading_rad: f64,
@@ -36,12 +37,14 @@ pub struct VruSample {
 }
 
 /// One instant of an external trajectory.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrajectoryPoint {
     /// Time since the trajectory's start, s; strictly increasing.
     pub t_s: f64,
     pub ego: EgoSample,
-    pub vru: VruSample,
+    /// Every agent of the scenario, in the scenario's order (their bodies are the
+    /// scenario's).
+    pub agents: Vec<AgentSample>,
 }
 
 /// One evaluated instant.
@@ -71,24 +74,28 @@ pub struct Evaluated {
     pub min_score: NamedValues,
 }
 
-/// Scores `points` with `program`, using `scenario` for the road, the ego's body and the goal
-/// (signals), and its replan policy (where a replan would trigger). `Err` names the first
-/// bad point.
+/// Scores `points` with `program`, using `scenario` for the road, the ego's body, the agents'
+/// bodies and the goal (signals), and its replan policy (where a replan would trigger).
+/// `Err` names the first bad point.
 pub fn evaluate_trajectory(
     program: &Program,
     scenario: &Scenario,
     points: &[TrajectoryPoint],
 ) -> Result<Evaluated, String> {
-    validate(points)?;
+    let agents = scenario.agents();
+    validate(points, agents.len())?;
     let model = BicycleModel::new(scenario.ego.vehicle.clone(), scenario.ego.limits.clone())
         .map_err(|e| format!("invalid vehicle: {}", join(&e)))?;
     let road = scenario.road();
     let mut supervisor = Supervisor::new(
-        program.clone(),
+        program.with_agents(&agent_refs(agents.iter().map(|a| (a.id.as_str(), a.kind)))),
         scenario.supervision.policy.clone(),
         Mode::Supervised,
     );
-    let mut writer = SignalWriter::new();
+    let mut writer = SignalWriter::new(agents.len());
+    let mut previous_applied = Input::default();
+    let mut oncoming_time_s = 0.0;
+    let mut previous_in_oncoming_lane = false;
     let mut steps = Vec::with_capacity(points.len());
     let mut replans = Vec::new();
     for (i, p) in points.iter().enumerate() {
@@ -109,19 +116,37 @@ pub fn evaluate_trajectory(
             accel_mps2: p.ego.accel_mps2,
             steer_rad: p.ego.steer_rad,
         };
-        let vru = AgentState {
-            pose: Pose::new(p.vru.x_m, p.vru.y_m, p.vru.heading_rad),
-            speed_mps: p.vru.speed_mps,
-        };
-        let signals = Signals::from_state(
-            p.t_s,
-            &ego,
-            applied,
-            &model.body_corners(&ego),
-            Some(&vru),
+        if previous_in_oncoming_lane {
+            oncoming_time_s += dt_s;
+        }
+        let states: Vec<(AgentState, [Point; 4])> = agents
+            .iter()
+            .zip(&p.agents)
+            .map(|(agent, a)| {
+                let state = AgentState {
+                    pose: Pose::new(a.x_m, a.y_m, a.heading_rad),
+                    speed_mps: a.speed_mps,
+                };
+                (state, agent.corners(&state))
+            })
+            .collect();
+        let signals = Signals::of_state(
+            &EgoInstant {
+                t_s: p.t_s,
+                state: &ego,
+                applied,
+                previous_applied,
+                dt_s,
+                corners: &model.body_corners(&ego),
+                oncoming_time_s,
+            },
+            &model,
+            &states,
             &road,
             &scenario.goal,
         );
+        previous_applied = applied;
+        previous_in_oncoming_lane = signals.ego.in_oncoming_lane;
         let verdict = supervisor.step(writer.write(&signals), p.t_s, dt_s);
         let decision = verdict.decision();
         if let Verdict::Replan(explanation) = verdict {
@@ -134,7 +159,7 @@ pub fn evaluate_trajectory(
         steps.push(EvaluatedStep {
             step: i as u64,
             t_s: p.t_s,
-            signals: (&signals).into(),
+            signals: (&signals.ego).into(),
             stakeholders: supervisor.record(),
             decision,
         });
@@ -146,7 +171,7 @@ pub fn evaluate_trajectory(
     })
 }
 
-fn validate(points: &[TrajectoryPoint]) -> Result<(), String> {
+fn validate(points: &[TrajectoryPoint], agents: usize) -> Result<(), String> {
     if points.is_empty() {
         return Err("the trajectory has no points".to_owned());
     }
@@ -157,7 +182,15 @@ fn validate(points: &[TrajectoryPoint]) -> Result<(), String> {
         ));
     }
     for (i, p) in points.iter().enumerate() {
-        let values = [
+        if p.agents.len() != agents {
+            return Err(format!(
+                "point {i} (t_s = {}) has {} agent states; the scenario has {agents} agents \
+                 (one state for each, in the scenario's order)",
+                p.t_s,
+                p.agents.len()
+            ));
+        }
+        let ego = [
             p.t_s,
             p.ego.x_m,
             p.ego.y_m,
@@ -165,12 +198,12 @@ fn validate(points: &[TrajectoryPoint]) -> Result<(), String> {
             p.ego.speed_mps,
             p.ego.accel_mps2,
             p.ego.steer_rad,
-            p.vru.x_m,
-            p.vru.y_m,
-            p.vru.heading_rad,
-            p.vru.speed_mps,
         ];
-        if values.iter().any(|v| !v.is_finite()) {
+        let agent_values = p
+            .agents
+            .iter()
+            .flat_map(|a| [a.x_m, a.y_m, a.heading_rad, a.speed_mps]);
+        if !ego.into_iter().chain(agent_values).all(f64::is_finite) {
             return Err(format!(
                 "point {i} (t_s = {}) has a value that is not a finite number",
                 p.t_s
@@ -224,12 +257,12 @@ mod tests {
                         accel_mps2: 0.0,
                         steer_rad: 0.0,
                     },
-                    vru: VruSample {
+                    agents: vec![AgentSample {
                         x_m: 2.0,
                         y_m: -12.3 + v * t,
                         heading_rad: std::f64::consts::FRAC_PI_2,
                         speed_mps: v,
-                    },
+                    }],
                 }
             })
             .collect()

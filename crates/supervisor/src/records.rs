@@ -11,7 +11,7 @@ use reasonable_plan::PlanStatus;
 use reasonable_sim::agent::AgentKind;
 use reasonable_sim::vehicle::{Input, VehicleState};
 
-use crate::signals::Signals;
+use crate::signals::EgoSignals;
 use crate::supervisor::Mode;
 use crate::trigger::Decision;
 
@@ -108,7 +108,8 @@ pub struct ReferenceRecord {
     pub conflict_predicted: bool,
 }
 
-/// An agent at one step: who, and where (reference point: the middle of its box's rear edge).
+/// An agent at one step: who, where (reference point: the middle of its box's rear edge),
+/// and how it stands to the ego (the agent signals of the vocabulary).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentRecord {
     pub id: String,
@@ -117,6 +118,8 @@ pub struct AgentRecord {
     pub y_m: f64,
     pub heading_rad: f64,
     pub speed_mps: f64,
+    #[serde(default)]
+    pub signals: NamedValues,
 }
 
 /// Everything recorded at one control step: the state at its start, the scores of that
@@ -141,8 +144,8 @@ pub struct StepRecord {
 /// The signals as recorded (same names and units as the DSL vocabulary).
 pub type SignalsRecord = NamedValues;
 
-impl From<&Signals> for SignalsRecord {
-    fn from(s: &Signals) -> Self {
+impl From<&EgoSignals> for SignalsRecord {
+    fn from(s: &EgoSignals) -> Self {
         NamedValues(
             s.named()
                 .iter()
@@ -307,7 +310,36 @@ pub struct Summary {
     pub final_score: NamedValues,
     /// How far the body went into the oncoming lane at most, m (0 = never).
     pub max_oncoming_intrusion_m: f64,
-    pub min_distance_to_vru_m: f64,
+    /// How long any part of the body was in the oncoming lane, s.
+    pub time_in_oncoming_lane_s: f64,
+    /// The largest lateral acceleration and jerk, in magnitude, m/s² and m/s³.
+    pub max_lateral_accel_mps2: f64,
+    pub max_jerk_mps3: f64,
+    /// Changes to a free lane of the ego's own direction.
+    pub lane_changes: u64,
+    /// How close the ego came to each agent, in the scenario's order.
+    pub agents: Vec<AgentSummary>,
     /// Steps whose MPC solve failed and used the fallback.
     pub mpc_fallbacks: u64,
+}
+
+/// How close the ego came to one agent over the run. `None`: not measured (a record from
+/// before version 4 of the store holds only the least reference-point distance), or, for the
+/// lateral clearance and the time to contact, the situation never arose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentSummary {
+    pub id: String,
+    pub kind: AgentKind,
+    /// The least distance between the two bodies, m, when it was, s, and the ego's speed
+    /// then, m/s.
+    pub min_clearance_m: Option<f64>,
+    pub min_clearance_t_s: Option<f64>,
+    pub ego_speed_at_min_clearance_mps: Option<f64>,
+    /// The least distance between the bodies while they were alongside (overlapping along the
+    /// road), m: the passing distance.
+    pub min_clearance_alongside_m: Option<f64>,
+    /// The paper's distance at its least, between the reference points, m.
+    pub min_ref_distance_m: Option<f64>,
+    /// The shortest time to contact, s (never on a collision course within 10 s: `None`).
+    pub min_ttc_s: Option<f64>,
 }

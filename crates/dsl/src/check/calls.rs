@@ -6,6 +6,9 @@ use super::*;
 impl Checker<'_, '_, '_> {
     pub(super) fn call(&mut self, func: &Ident, args: &[ast::Arg], span: Span) -> TExpr {
         let name = func.name.as_str();
+        if Self::is_aggregate(name, args) {
+            return self.aggregate(func, args, span);
+        }
         let Some(word) = words::function(name) else {
             for a in args {
                 self.expr(&a.value);

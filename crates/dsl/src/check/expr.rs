@@ -146,6 +146,12 @@ impl Checker<'_, '_, '_> {
                     if self.mode == Mode::Param {
                         return self.not_constant(n, "a `let`", span);
                     }
+                    if self.let_reads_agent.get(i).copied().unwrap_or(false) {
+                        if self.in_aggregate {
+                            return self.bound_value_in_aggregate(n, "let", span);
+                        }
+                        self.reads_agent = true;
+                    }
                     if self.mode == Mode::Condition
                         && let Some(acc) = self.let_reads_acc.get(i).cloned().flatten()
                     {
@@ -171,6 +177,9 @@ impl Checker<'_, '_, '_> {
                         self.let_ty.get(i).copied().unwrap_or(Ty::Error),
                         span,
                     )
+                }
+                Decl::Acc(_) if self.in_aggregate && self.mode != Mode::Param => {
+                    self.bound_value_in_aggregate(n, "timer", span)
                 }
                 Decl::Acc(i) => match self.mode {
                     Mode::Param => self.not_constant(n, "a timer", span),
@@ -211,7 +220,14 @@ impl Checker<'_, '_, '_> {
             if self.mode == Mode::Param {
                 return self.not_constant(n, "a signal", span);
             }
-            let ty = match self.vocab.spec(id).map(|s| s.ty) {
+            let spec = self.vocab.spec(id);
+            if spec.is_some_and(|s| s.scope == SignalScope::Agent) && !self.in_aggregate {
+                if !self.bound {
+                    return self.agent_signal_outside(n, span);
+                }
+                self.reads_agent = true;
+            }
+            let ty = match spec.map(|s| s.ty) {
                 Some(ValueType::Bool) => Ty::Bool,
                 Some(ValueType::Number(u)) => Ty::Num(u),
                 None => Ty::Error,

@@ -4,9 +4,11 @@
 //!
 //! One pass per file: this one drives a stakeholder block (declarations, then parameters,
 //! lets, timers, terms and the score, in dependency order); [`expr`] types expressions,
-//! [`calls`] the built-in functions and `decay`, [`templates`] the explanation templates,
+//! [`calls`] the built-in functions and `decay`, [`agents`] bindings (`for each cyclist`) and
+//! aggregates over agents (`any(cyclists: ...)`), [`templates`] the explanation templates,
 //! [`scores`] the score line, [`graph`] the dependency graph (cycles, evaluation order).
 
+mod agents;
 mod calls;
 mod expr;
 mod graph;
@@ -22,7 +24,7 @@ use crate::ast::{self, AccumulatorKind, ArithOp, CmpOp, ExprKind, Ident, Item, S
 use crate::diag::DiagSink;
 use crate::ir::*;
 use crate::units::{self, Unit};
-use crate::vocab::{ValueType, Vocabulary};
+use crate::vocab::{SignalScope, ValueType, Vocabulary};
 use crate::words;
 
 /// Default τ when a stakeholder has no `threshold` line (the paper's Table I).
@@ -78,6 +80,10 @@ pub(crate) fn check_stakeholder(
         let_reads_acc: Vec::new(),
         used: HashSet::new(),
         mode: Mode::Let,
+        bound: decl.binding.is_some(),
+        in_aggregate: false,
+        reads_agent: false,
+        let_reads_agent: Vec::new(),
     };
     let st = c.stakeholder_block(decl, source);
     let errors_after = c.sink.out.iter().filter(|d| d.is_error()).count();
@@ -102,6 +108,15 @@ struct Checker<'c, 's, 'a> {
     let_reads_acc: Vec<Option<String>>,
     used: HashSet<Decl>,
     mode: Mode,
+    /// The stakeholder is bound to agents (`for each cyclist`): agent signals are its agent's.
+    bound: bool,
+    /// Checking an aggregate's body: agent signals are each iterated agent's.
+    in_aggregate: bool,
+    /// The expression being checked reads an agent signal outside any aggregate (directly or
+    /// through a let): its value is the bound agent's.
+    reads_agent: bool,
+    /// For each let, whether it reads the bound agent's signals.
+    let_reads_agent: Vec<bool>,
 }
 
 struct ParamAst<'d> {
@@ -198,6 +213,8 @@ impl Checker<'_, '_, '_> {
                 .label("explanations use this title")
                 .hint("write who this is, e.g. `stakeholder driver \"the driver\" { ... }`");
         }
+
+        let binding = self.binding(decl);
 
         // Pass 1: declarations and settings.
         for item in &decl.items {
@@ -299,6 +316,7 @@ impl Checker<'_, '_, '_> {
         self.param_val = vec![f64::NAN; params.len()];
         self.let_ty = vec![Ty::Error; lets.len()];
         self.let_reads_acc = vec![None; lets.len()];
+        self.let_reads_agent = vec![false; lets.len()];
         let np = params.len();
         let defs: Vec<&ParamAst<'_>> = params.iter().chain(lets.iter()).collect();
         let node_of = |d: Decl| match d {
@@ -353,8 +371,10 @@ impl Checker<'_, '_, '_> {
                 let i = node - np;
                 let l = &lets[i];
                 self.mode = Mode::Let;
+                self.reads_agent = false;
                 let t = self.expr(l.value);
                 self.let_ty[i] = t.ty;
+                self.let_reads_agent[i] = self.reads_agent;
                 let mut reads = None;
                 t.visit_syms(&mut |s| {
                     if reads.is_some() {
@@ -494,6 +514,7 @@ impl Checker<'_, '_, '_> {
         Some(IrStakeholder {
             name: decl.name.name.clone(),
             title: decl.title.value.clone(),
+            binding,
             description: description.map(|d| d.0),
             threshold: threshold.map_or(DEFAULT_THRESHOLD, |t| t.0),
             source,

@@ -77,6 +77,11 @@ impl Checker<'_, '_, '_> {
             Some((n, s)) => (n.trim(), Some(s.trim())),
             None => (inner.trim(), None),
         };
+        if !self.decls.contains_key(name)
+            && let Some(piece) = self.agent_placeholder(name, span)
+        {
+            return self.bound.then_some(piece);
+        }
         let (what, ty, mut display) = if let Some(&(d, _)) = self.decls.get(name) {
             self.used.insert(d);
             match d {
@@ -97,6 +102,15 @@ impl Checker<'_, '_, '_> {
                 Decl::Term(i) => (ValueRef::Term(i), Ty::Num(Unit::DIMENSIONLESS), None),
             }
         } else if let Some(id) = self.vocab.id(name) {
+            if !self.bound
+                && self
+                    .vocab
+                    .spec(id)
+                    .is_some_and(|s| s.scope == SignalScope::Agent)
+            {
+                self.agent_signal_outside(name, span);
+                return None;
+            }
             let ty = match self.vocab.spec(id).map(|s| s.ty) {
                 Some(ValueType::Bool) => Ty::Bool,
                 Some(ValueType::Number(u)) => Ty::Num(u),

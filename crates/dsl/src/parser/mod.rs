@@ -71,6 +71,8 @@ fn human(rule: Rule) -> Option<&'static str> {
         score | kw_score => "`score`",
         explain | kw_explain => "`explain`",
         kw_while => "`while`",
+        binding | kw_for => "`for each`",
+        kw_each => "`each`",
         kw_if => "`if`",
         kw_then => "`then`",
         kw_else => "`else`",
@@ -297,6 +299,7 @@ impl Builder<'_, '_> {
     fn stakeholder(&mut self, p: Pair<'_, Rule>) -> StakeholderDecl {
         let mut name = None;
         let mut title = None;
+        let mut binding = None;
         let mut items = Vec::new();
         let mut header_start = self.span(&p).start;
         let mut header_end = header_start;
@@ -308,6 +311,13 @@ impl Builder<'_, '_> {
                     let t = self.text(c);
                     header_end = t.span.end;
                     title = Some(t);
+                }
+                Rule::binding => {
+                    header_end = self.span(&c).end;
+                    binding = c
+                        .into_inner()
+                        .find(|p| p.as_rule() == Rule::ident)
+                        .map(|p| self.ident(p));
                 }
                 Rule::lbrace | Rule::rbrace => {}
                 _ => {
@@ -327,6 +337,7 @@ impl Builder<'_, '_> {
                 span: Span::new(header_end, header_end),
                 offsets: vec![header_end],
             }),
+            binding,
             items,
             header_span: Span::new(header_start, header_end),
         }

@@ -45,31 +45,27 @@ pub(super) fn run(
         mode,
         pace,
     } = spec;
-    let stakeholders: Vec<String> = program
-        .stakeholders()
-        .iter()
-        .map(|s| s.name.clone())
-        .collect();
     let dt_s = scenario.time.dt_s;
     let limit_s = scenario.time.limit_s;
-    let new_run = NewRun {
-        created_ms: now_ms(),
-        mode,
-        pace: pace.to_string(),
-        scenario_name: scenario.scenario.name.clone(),
-        scenario_file,
-        scenario_text,
-        default_stakeholders,
-        stakeholders,
-        sources: stakeholder_sources,
-        dt_s,
-    };
+    let scenario_name = scenario.scenario.name.clone();
     let mut episode = match Episode::new(scenario, Some(program), mode) {
         Ok(e) => e,
         Err(errors) => {
             let _ = reply.send(Err(StartError::Invalid(errors)));
             return;
         }
+    };
+    let new_run = NewRun {
+        created_ms: now_ms(),
+        mode,
+        pace: pace.to_string(),
+        scenario_name,
+        scenario_file,
+        scenario_text,
+        default_stakeholders,
+        stakeholders: episode.stakeholder_names(),
+        sources: stakeholder_sources,
+        dt_s,
     };
     let id = match inner.store.create_run(&new_run) {
         Ok(id) => id,

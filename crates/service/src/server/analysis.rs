@@ -240,11 +240,21 @@ impl EvaluateInput {
                 &sources,
             ));
         };
+        let agents = scenario.agents();
+        let ids: Vec<&str> = agents.iter().map(|a| a.id.as_str()).collect();
         let points: Vec<TrajectoryPoint> = request
             .trajectory
             .iter()
-            .map(TrajectoryPoint::from)
-            .collect();
+            .enumerate()
+            .map(|(i, p)| {
+                p.to_point(&ids).map_err(|e| {
+                    ApiError::invalid(format!(
+                        "the trajectory is invalid: point {i} (t_s = {}) {e}",
+                        p.t_s
+                    ))
+                })
+            })
+            .collect::<Result<_, _>>()?;
         let evaluated = evaluate_trajectory(&program, &scenario, &points).map_err(|message| {
             ApiError::invalid(format!("the trajectory is invalid: {message}"))
         })?;
@@ -254,7 +264,7 @@ impl EvaluateInput {
 
 /// Score a trajectory from any planner.
 ///
-/// Given stakeholder files and the ego's and the VRU's states over time, every instant's
+/// Given stakeholder files and the ego's and every agent's states over time, every instant's
 /// signals, scores and terms, and where (and why) the supervisor would trigger a replan,
 /// with the same trigger policy as the closed loop. This is how to supervise your own
 /// planner. Without a scenario or stakeholder files, the paper's are used (see `notes`).

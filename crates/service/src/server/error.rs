@@ -169,6 +169,11 @@ impl ApiError {
         self
     }
 
+    pub fn with_detail(mut self, detail: impl Into<String>) -> ApiError {
+        self.detail = detail.into();
+        self
+    }
+
     pub fn with_errors(mut self, errors: Vec<SettingError>) -> ApiError {
         self.errors = errors;
         self

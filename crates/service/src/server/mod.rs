@@ -41,6 +41,7 @@ use crate::runtime::Runtime;
 use crate::store::{RunId, RunRow, Store, StoreError};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_dsl::{Program, Vocabulary, compile};
+use reasonable_supervisor::defaults;
 
 /// The service's settings (the runtime has its own: [`crate::runtime::RuntimeSettings`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -164,23 +165,42 @@ impl AppState {
             .ok_or_else(|| ApiError::run_not_found(id))
     }
 
-    /// The run's compiled stakeholders (from the files stored with it).
+    /// The run's compiled stakeholders (from the files stored with it). A run of the
+    /// embedded paper stakeholders stored by a build whose files no longer compile (written
+    /// for the one-VRU vocabulary) is explained with today's embedded files, the same
+    /// equations; other files that no longer compile are a 422 with their diagnostics.
     async fn program(&self, id: RunId) -> Result<Arc<Program>, ApiError> {
         if let Some(p) = self.programs().get(&id) {
             return Ok(p.clone());
         }
+        let defaults = self.run_row(id).await?.default_stakeholders;
         let sources = self
             .db(move |s| s.sources(id))
             .await?
             .ok_or_else(|| ApiError::run_not_found(id))?;
         let compiled = self
-            .compute(move || compile(&sources.stakeholders, &Vocabulary::standard()).program)
-            .await?;
-        let program = Arc::new(compiled.ok_or_else(|| {
-            ApiError::internal(format!(
-                "the stored stakeholder files of run {id} do not compile"
-            ))
-        })?);
+            .compute(move || {
+                let vocabulary = Vocabulary::standard();
+                let stored = compile(&sources.stakeholders, &vocabulary);
+                match stored.program {
+                    Some(p) => Ok(p),
+                    None if defaults => compile(&defaults::stakeholder_sources(), &vocabulary)
+                        .program
+                        .ok_or_else(|| {
+                            ApiError::internal("the embedded stakeholder files do not compile")
+                        }),
+                    None => Err(ApiError::invalid_stakeholders(
+                        &stored.diagnostics,
+                        &sources.stakeholders,
+                    )
+                    .with_detail(format!(
+                        "the stakeholder files stored with run {id} no longer compile with this \
+                         build"
+                    ))),
+                }
+            })
+            .await??;
+        let program = Arc::new(compiled);
         let mut cache = self.programs();
         if cache.len() >= PROGRAM_CACHE {
             cache.clear();

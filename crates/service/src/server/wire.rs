@@ -7,7 +7,7 @@ use utoipa::ToSchema;
 
 use reasonable_format::diagnostics::DiagnosticView;
 use reasonable_format::records::{ModeView, StepView, SummaryView};
-use reasonable_supervisor::offline::{EgoSample, TrajectoryPoint, VruSample};
+use reasonable_supervisor::offline::{AgentSample, EgoSample, TrajectoryPoint};
 
 use crate::store::{RunEnd, RunRow, RunStatus};
 
@@ -273,7 +273,7 @@ impl From<&RunEnd> for EndView {
 /// The ego at one instant (reference point: the rear axle).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct EgoSampleWire {
+pub(super) struct EgoSampleWire {
     pub x_m: f64,
     pub y_m: f64,
     /// Counter-clockwise from +x.
@@ -287,10 +287,14 @@ pub struct EgoSampleWire {
     pub steer_rad: f64,
 }
 
-/// The VRU at one instant (reference point: a cyclist's rear wheel).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+/// An agent at one instant (reference point: the middle of its box's rear edge, a cyclist's
+/// rear wheel).
+#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct VruSampleWire {
+pub(super) struct AgentSampleWire {
+    /// The scenario's id of the agent (`c1`); may be left out in the older `vru` field.
+    #[schema(example = "c1")]
+    pub id: Option<String>,
     pub x_m: f64,
     pub y_m: f64,
     pub heading_rad: f64,
@@ -298,34 +302,84 @@ pub struct VruSampleWire {
 }
 
 /// One instant of a trajectory.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-pub struct TrajectoryPointWire {
+pub(super) struct TrajectoryPointWire {
     /// Time since the start, s; strictly increasing.
     pub t_s: f64,
     pub ego: EgoSampleWire,
-    pub vru: VruSampleWire,
+    /// Every agent of the scenario, by id, in any order (their bodies are the scenario's).
+    #[serde(default)]
+    pub agents: Vec<AgentSampleWire>,
+    /// The older form for a scenario with one agent: its state. Not together with `agents`.
+    pub vru: Option<AgentSampleWire>,
 }
 
-impl From<&TrajectoryPointWire> for TrajectoryPoint {
-    fn from(p: &TrajectoryPointWire) -> TrajectoryPoint {
-        TrajectoryPoint {
-            t_s: p.t_s,
+impl TrajectoryPointWire {
+    /// The point with its agents in the order of the scenario's `ids`; `Err` says what does
+    /// not match.
+    pub(super) fn to_point(&self, ids: &[&str]) -> Result<TrajectoryPoint, String> {
+        let sample = |a: &AgentSampleWire| AgentSample {
+            x_m: a.x_m,
+            y_m: a.y_m,
+            heading_rad: a.heading_rad,
+            speed_mps: a.speed_mps,
+        };
+        let agents = match (&self.vru, self.agents.is_empty()) {
+            (Some(_), false) => {
+                return Err("has both `vru` and `agents`; send `agents` only".to_owned());
+            }
+            (Some(vru), true) => {
+                if ids.len() != 1 {
+                    return Err(format!(
+                        "gives `vru`, which is for a scenario with one agent; this scenario \
+                         has {}: send `agents` with the ids {}",
+                        ids.len(),
+                        ids.join(", ")
+                    ));
+                }
+                vec![sample(vru)]
+            }
+            (None, _) => {
+                if let Some(extra) = self
+                    .agents
+                    .iter()
+                    .find(|a| a.id.as_deref().is_none_or(|id| !ids.contains(&id)))
+                {
+                    return Err(match &extra.id {
+                        Some(id) => format!(
+                            "has agent `{id}`, which the scenario does not (its agents: {})",
+                            ids.join(", ")
+                        ),
+                        None => "has an agent without an `id`".to_owned(),
+                    });
+                }
+                let mut ordered = Vec::with_capacity(ids.len());
+                for id in ids {
+                    let mut matching = self.agents.iter().filter(|a| a.id.as_deref() == Some(id));
+                    match (matching.next(), matching.next()) {
+                        (Some(a), None) => ordered.push(sample(a)),
+                        (None, _) => return Err(format!("has no state for agent `{id}`")),
+                        (Some(_), Some(_)) => {
+                            return Err(format!("has agent `{id}` twice"));
+                        }
+                    }
+                }
+                ordered
+            }
+        };
+        Ok(TrajectoryPoint {
+            t_s: self.t_s,
             ego: EgoSample {
-                x_m: p.ego.x_m,
-                y_m: p.ego.y_m,
-                heading_rad: p.ego.heading_rad,
-                speed_mps: p.ego.speed_mps,
-                accel_mps2: p.ego.accel_mps2,
-                steer_rad: p.ego.steer_rad,
+                x_m: self.ego.x_m,
+                y_m: self.ego.y_m,
+                heading_rad: self.ego.heading_rad,
+                speed_mps: self.ego.speed_mps,
+                accel_mps2: self.ego.accel_mps2,
+                steer_rad: self.ego.steer_rad,
             },
-            vru: VruSample {
-                x_m: p.vru.x_m,
-                y_m: p.vru.y_m,
-                heading_rad: p.vru.heading_rad,
-                speed_mps: p.vru.speed_mps,
-            },
-        }
+            agents,
+        })
     }
 }
 

@@ -30,7 +30,7 @@ const SCHEMA_VERSION: i64 = 2;
 /// 1: statuses as free text (`"invalid_request: <why>"`); 2: statuses are enums, a refused
 /// replan's reason is `planner.detail`; 3: a step records every agent (`agents`), not one
 /// VRU's position (`vru_x_m`, `vru_y_m`).
-const RECORD_VERSION: i64 = 3;
+const RECORD_VERSION: i64 = 4;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS runs (
@@ -507,13 +507,16 @@ fn decode<T: serde::de::DeserializeOwned>(
 ) -> Result<T, StoreError> {
     match v {
         RECORD_VERSION => ciborium::from_reader(data).map_err(|e| corrupt(what, e)),
-        1 | 2 => {
+        1..=3 => {
             let mut value: ciborium::Value =
                 ciborium::from_reader(data).map_err(|e| corrupt(what, e))?;
             if v == 1 {
                 upgrade_v1(&mut value);
             }
-            upgrade_v2(&mut value);
+            if v <= 2 {
+                upgrade_v2(&mut value);
+            }
+            upgrade_v3(&mut value);
             value.deserialized().map_err(|e| corrupt(what, e))
         }
         other => Err(StoreError::Corrupt(format!(
@@ -577,6 +580,89 @@ fn upgrade_v2(record: &mut ciborium::Value) {
         (text("speed_mps"), Value::Float(f64::NAN)),
     ]);
     fields.push((text("agents"), Value::Array(vec![agent])));
+}
+
+/// A version-3 record in version 4's shape: a summary's `min_distance_to_vru_m` (between the
+/// reference points, the only distance then measured) becomes agent `c1`'s
+/// `min_ref_distance_m`, its body clearances unknown (`None`); the ego measures version 4
+/// added are unknown (NaN), and there were no lane changes. A step's signals about its one
+/// VRU become its agent's under today's names (`vru_distance` is `ref_distance`, `vru_gap`
+/// `ref_gap`, `vru_speed` `agent_speed`); the others of that time (`behind_vru`,
+/// `vru_lateral_distance`) have no counterpart and are dropped.
+fn upgrade_v3(record: &mut ciborium::Value) {
+    use ciborium::Value;
+    let Value::Map(fields) = record else {
+        return;
+    };
+    upgrade_v3_step(fields);
+    let Some(i) = fields
+        .iter()
+        .position(|(k, _)| k.as_text() == Some("min_distance_to_vru_m"))
+    else {
+        return;
+    };
+    let (_, distance) = fields.remove(i);
+    let text = |s: &str| Value::Text(s.to_owned());
+    let agent = Value::Map(vec![
+        (text("id"), text("c1")),
+        (text("kind"), text("cyclist")),
+        (text("min_clearance_m"), Value::Null),
+        (text("min_clearance_t_s"), Value::Null),
+        (text("ego_speed_at_min_clearance_mps"), Value::Null),
+        (text("min_clearance_alongside_m"), Value::Null),
+        (text("min_ref_distance_m"), distance),
+        (text("min_ttc_s"), Value::Null),
+    ]);
+    for key in [
+        "time_in_oncoming_lane_s",
+        "max_lateral_accel_mps2",
+        "max_jerk_mps3",
+    ] {
+        fields.push((text(key), Value::Float(f64::NAN)));
+    }
+    fields.push((text("lane_changes"), Value::Integer(0.into())));
+    fields.push((text("agents"), Value::Array(vec![agent])));
+}
+
+fn upgrade_v3_step(fields: &mut [(ciborium::Value, ciborium::Value)]) {
+    use ciborium::Value;
+    const RENAMED: [(&str, Option<&str>); 5] = [
+        ("vru_distance", Some("ref_distance")),
+        ("vru_gap", Some("ref_gap")),
+        ("vru_speed", Some("agent_speed")),
+        ("behind_vru", None),
+        ("vru_lateral_distance", None),
+    ];
+    let mut moved = Vec::new();
+    for (k, v) in fields.iter_mut() {
+        if k.as_text() == Some("signals")
+            && let Value::Map(signals) = v
+        {
+            signals.retain(|(name, value)| {
+                let Some((_, today)) = RENAMED.iter().find(|(old, _)| name.as_text() == Some(old))
+                else {
+                    return true;
+                };
+                if let Some(today) = today {
+                    moved.push((Value::Text((*today).to_owned()), value.clone()));
+                }
+                false
+            });
+        }
+    }
+    if moved.is_empty() {
+        return;
+    }
+    for (k, v) in fields.iter_mut() {
+        if k.as_text() == Some("agents")
+            && let Value::Array(agents) = v
+            && let Some(Value::Map(agent)) = agents.first_mut()
+        {
+            agent.retain(|(k, _)| k.as_text() != Some("signals"));
+            agent.push((Value::Text("signals".to_owned()), Value::Map(moved)));
+            return;
+        }
+    }
 }
 
 fn migrate(conn: &Connection) -> Result<(), StoreError> {

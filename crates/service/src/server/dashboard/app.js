@@ -45,7 +45,7 @@ const state = { main: null, compare: null, cursorT: null, runs: [], next: null, 
 
 const scoreChart = new Chart($("score-chart"), { label: "Scores over time", yLabel: "score", yMin: 0, yMax: 1.05, height: 250, onPick: pick });
 const speedChart = new Chart($("speed-chart"), { label: "Ego speed over time", yLabel: "speed (m/s)", width: 440, height: 170, onPick: pick });
-const distanceChart = new Chart($("distance-chart"), { label: "Distance to the VRU over time", yLabel: "distance to VRU (m)", width: 440, height: 170, onPick: pick });
+const distanceChart = new Chart($("distance-chart"), { label: "Least clearance to any agent (between the bodies) over time", yLabel: "clearance (m)", width: 440, height: 170, onPick: pick });
 const roadView = new RoadView($("road"));
 
 // ---------------------------------------------------------------- errors
@@ -63,6 +63,18 @@ function clearProblems() {
 
 // ---------------------------------------------------------------- following a run
 
+/** The least distance between the ego's body and any agent's at a step (null: no agent). */
+function leastClearance(agents) {
+  const c = (agents || []).map((a) => (a.signals ? a.signals.clearance : null)).filter(Number.isFinite);
+  return c.length ? Math.min(...c) : null;
+}
+
+/** The least of one summary field over the agents (null: none has it). */
+function leastOf(agents, field) {
+  const v = (agents || []).map((a) => a[field]).filter(Number.isFinite);
+  return v.length ? Math.min(...v) : null;
+}
+
 /** The parts of a step event the page keeps. */
 function compactStep(s) {
   return {
@@ -70,7 +82,7 @@ function compactStep(s) {
     ego: s.ego,
     agents: s.agents,
     decision: s.decision,
-    vru_distance_m: s.signals ? s.signals.vru_distance : null,
+    clearance_m: leastClearance(s.agents),
     scores: s.stakeholders.map((x) => ({ name: x.name, score: x.score, threshold: x.threshold })),
   };
 }
@@ -281,7 +293,7 @@ function render() {
   }
   scoreChart.render({ series: scoreSeries, markers, tMax, cursorT: state.cursorT });
   speedChart.render({ series: all.map((r) => series(r, (s) => s.ego.speed_mps, "speed")), markers, tMax, cursorT: state.cursorT });
-  distanceChart.render({ series: all.map((r) => series(r, (s) => s.vru_distance_m, "vru_distance")), markers, tMax, cursorT: state.cursorT });
+  distanceChart.render({ series: all.map((r) => series(r, (s) => s.clearance_m, "clearance")), markers, tMax, cursorT: state.cursorT });
   renderLegend(all);
 
   const scene = state.main?.scene || null;
@@ -381,7 +393,7 @@ function renderComparison() {
         row("replans", (s) => String(s.replans.length)),
         names.map((n) => row(`lowest score: ${n}`, (s) => num(s.min_score[n], 3))),
         row("into the oncoming lane", (s) => `${num(s.max_oncoming_intrusion_m, 2)} m`),
-        row("closest to the VRU", (s) => `${num(s.min_distance_to_vru_m, 2)} m`),
+        row("least clearance (bodies)", (s) => `${num(leastOf(s.agents, "min_clearance_m"), 2)} m`),
         row("collision", (s) => (s.collision ? "yes" : "no")),
       ),
     ),

@@ -154,7 +154,10 @@ export function summaryList(s) {
     { class: "summary" },
     h("li", {}, `${end}${s.collision ? ", COLLISION" : ", no collision"}${s.off_road ? ", off road" : ""}`),
     h("li", {}, `${s.replans.length} replan${s.replans.length === 1 ? "" : "s"}; lowest scores: ${pairs(s.min_score)}`),
-    h("li", {}, `deepest into the oncoming lane ${num(s.max_oncoming_intrusion_m, 2)} m; closest to the VRU ${num(s.min_distance_to_vru_m, 2)} m`),
+    h("li", {}, `deepest into the oncoming lane ${num(s.max_oncoming_intrusion_m, 2)} m, for ${num(s.time_in_oncoming_lane_s, 1)} s`),
+    (s.agents || []).map((a) =>
+      h("li", {}, `${a.kind} ${a.id}: closest ${num(a.min_clearance_m, 2)} m between the bodies${Number.isFinite(a.ego_speed_at_min_clearance_mps) ? ` at ${num(a.ego_speed_at_min_clearance_mps * 3.6, 0)} km/h` : ""}`),
+    ),
     s.mpc_fallbacks ? h("li", {}, `${s.mpc_fallbacks} tracker fallbacks`) : null,
   );
 }

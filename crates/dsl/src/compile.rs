@@ -148,6 +148,28 @@ impl Builder<'_> {
                 match f {
                     Func::Exp => self.emit(&[first], |dst| Instr::Exp { dst, a: first }),
                     Func::Abs => self.emit(&[first], |dst| Instr::Abs { dst, a: first }),
+                    Func::Sqrt => self.emit(&[first], |dst| Instr::Sqrt { dst, a: first }),
+                    Func::Ln => self.emit(&[first], |dst| Instr::Ln { dst, a: first }),
+                    Func::Tan => self.emit(&[first], |dst| Instr::Tan { dst, a: first }),
+                    Func::Sigmoid => self.emit(&[first], |dst| Instr::Sigmoid { dst, a: first }),
+                    Func::Previous | Func::Rate => {
+                        let last = self.alloc(f64::NAN, false);
+                        let seen = self.alloc(0.0, false);
+                        let x = first;
+                        if *f == Func::Previous {
+                            self.emit(&[x], |dst| Instr::Previous { dst, x, last, seen })
+                        } else {
+                            self.emit(&[x], |dst| Instr::Rate { dst, x, last, seen })
+                        }
+                    }
+                    Func::Highest => self.emit(&[first], |dst| Instr::Highest { dst, x: first }),
+                    Func::Lowest => self.emit(&[first], |dst| Instr::Lowest { dst, x: first }),
+                    Func::Pow => {
+                        let Some(&p) = rest.first() else {
+                            return self.constant(f64::NAN);
+                        };
+                        self.emit(&[first, p], |dst| Instr::Pow { dst, a: first, p })
+                    }
                     Func::Min | Func::Max => {
                         let mut acc = first;
                         for &b in rest {

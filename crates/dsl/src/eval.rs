@@ -64,6 +64,27 @@ pub(crate) enum Instr {
         dst: Slot,
         a: Slot,
     },
+    Sqrt {
+        dst: Slot,
+        a: Slot,
+    },
+    Ln {
+        dst: Slot,
+        a: Slot,
+    },
+    Pow {
+        dst: Slot,
+        a: Slot,
+        p: Slot,
+    },
+    Tan {
+        dst: Slot,
+        a: Slot,
+    },
+    Sigmoid {
+        dst: Slot,
+        a: Slot,
+    },
     Min {
         dst: Slot,
         a: Slot,
@@ -86,6 +107,29 @@ pub(crate) enum Instr {
         x: Slot,
         th: Slot,
         k: Slot,
+    },
+    /// `previous(x)`: `last` holds x of the previous step, `seen` is 1 once a step ran.
+    Previous {
+        dst: Slot,
+        x: Slot,
+        last: Slot,
+        seen: Slot,
+    },
+    /// `rate(x)`: (x - last) / dt; 0 at the first step; held, with `last`, while dt is 0.
+    Rate {
+        dst: Slot,
+        x: Slot,
+        last: Slot,
+        seen: Slot,
+    },
+    /// `highest(x)`, `lowest(x)`: the running extreme, kept in `dst` itself (NaN skipped).
+    Highest {
+        dst: Slot,
+        x: Slot,
+    },
+    Lowest {
+        dst: Slot,
+        x: Slot,
     },
     /// `acc += dt` while `cond` holds; a resetting one goes back to 0 when it does not.
     Accumulate {
@@ -113,6 +157,11 @@ pub(crate) fn exec(ins: &Instr, v: &mut [f64], dt_s: f64) {
         Instr::Select { dst, c, a, b } => v[s(dst)] = ops::select(v[s(c)], v[s(a)], v[s(b)]),
         Instr::Exp { dst, a } => v[s(dst)] = v[s(a)].exp(),
         Instr::Abs { dst, a } => v[s(dst)] = v[s(a)].abs(),
+        Instr::Sqrt { dst, a } => v[s(dst)] = v[s(a)].sqrt(),
+        Instr::Ln { dst, a } => v[s(dst)] = v[s(a)].ln(),
+        Instr::Pow { dst, a, p } => v[s(dst)] = ops::pow(v[s(a)], v[s(p)]),
+        Instr::Tan { dst, a } => v[s(dst)] = v[s(a)].tan(),
+        Instr::Sigmoid { dst, a } => v[s(dst)] = ops::sigmoid(v[s(a)]),
         Instr::Min { dst, a, b } => v[s(dst)] = ops::min(v[s(a)], v[s(b)]),
         Instr::Max { dst, a, b } => v[s(dst)] = ops::max(v[s(a)], v[s(b)]),
         Instr::Clamp { dst, x, lo, hi } => v[s(dst)] = ops::clamp(v[s(x)], v[s(lo)], v[s(hi)]),
@@ -123,6 +172,26 @@ pub(crate) fn exec(ins: &Instr, v: &mut [f64], dt_s: f64) {
             th,
             k,
         } => v[s(dst)] = ops::decay(below, v[s(x)], v[s(th)], v[s(k)]),
+        Instr::Previous { dst, x, last, seen } => {
+            let cur = v[s(x)];
+            v[s(dst)] = if v[s(seen)] != 0.0 { v[s(last)] } else { cur };
+            v[s(last)] = cur;
+            v[s(seen)] = 1.0;
+        }
+        Instr::Rate { dst, x, last, seen } => {
+            let cur = v[s(x)];
+            if v[s(seen)] == 0.0 {
+                v[s(dst)] = 0.0;
+                v[s(last)] = cur;
+                v[s(seen)] = 1.0;
+            } else if dt_s > 0.0 {
+                v[s(dst)] = (cur - v[s(last)]) / dt_s;
+                v[s(last)] = cur;
+            }
+        }
+        // f64::max and min return the other operand for NaN: a missing value is skipped.
+        Instr::Highest { dst, x } => v[s(dst)] = v[s(dst)].max(v[s(x)]),
+        Instr::Lowest { dst, x } => v[s(dst)] = v[s(dst)].min(v[s(x)]),
         Instr::Accumulate {
             acc,
             cond,

@@ -13,8 +13,8 @@ use std::collections::HashMap;
 use crate::ast::{ArithOp, CmpOp, LogicOp};
 use crate::diag::DiagSink;
 use crate::ir::*;
-use crate::units;
 use crate::vocab::Vocabulary;
+use crate::{ops, units};
 
 const LET_DEPTH: usize = 16;
 const BUDGET: usize = 200_000;
@@ -84,6 +84,62 @@ fn arith(op: ArithOp, a: Iv, b: Iv) -> Iv {
             }
         }
     }
+}
+
+/// `x^p` for a constant `p` (a point; anything wider is not bounded here).
+fn pow(x: Iv, p: Iv) -> Iv {
+    let whole_line = Iv::new(f64::NEG_INFINITY, f64::INFINITY);
+    if p.lo != p.hi {
+        return whole_line;
+    }
+    let p = p.lo;
+    if p == 0.0 {
+        return Iv::point(1.0);
+    }
+    let whole = p.fract() == 0.0;
+    // A fractional power is NaN below 0: keep the part in the domain.
+    let x = if whole {
+        x
+    } else {
+        Iv::new(x.lo.max(0.0), x.hi.max(0.0))
+    };
+    let (a, b) = (x.lo.powf(p), x.hi.powf(p));
+    let ends = Iv::new(a.min(b), a.max(b));
+    let straddles = x.lo < 0.0 && x.hi > 0.0;
+    if p > 0.0 {
+        // Monotone on each side of 0; an even power dips to 0 in between.
+        return if straddles {
+            ends.union(Iv::point(0.0))
+        } else {
+            ends
+        };
+    }
+    // A negative power has a pole at 0 (and -0.0 gives -∞ for odd powers).
+    if x.lo <= 0.0 && x.hi >= 0.0 {
+        let even = whole && (p / 2.0).fract() == 0.0;
+        return if even || !whole {
+            Iv::new(0.0, f64::INFINITY)
+        } else {
+            whole_line
+        };
+    }
+    ends
+}
+
+/// `tan` is increasing between its poles at π/2 + kπ; an interval that reaches one is
+/// unbounded.
+fn tan(x: Iv) -> Iv {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let whole_line = Iv::new(f64::NEG_INFINITY, f64::INFINITY);
+    if !(x.lo.is_finite() && x.hi.is_finite()) || x.hi - x.lo >= PI {
+        return whole_line;
+    }
+    let next_pole = FRAC_PI_2 + ((x.lo - FRAC_PI_2) / PI).ceil() * PI;
+    // A margin for the rounding of π: near a pole, say unbounded rather than guess.
+    if next_pole <= x.hi + 1e-9 || (x.lo - next_pole + PI).abs() < 1e-9 {
+        return whole_line;
+    }
+    Iv::new(x.lo.tan(), x.hi.tan())
 }
 
 fn compare(op: CmpOp, a: Iv, b: Iv) -> Iv {
@@ -247,6 +303,22 @@ impl Analyzer<'_> {
                     (None, None) => return None,
                 }
             }
+            Ex::Call(f, es) if f.is_stateful() => {
+                // Their argument is computed every step, under no branch's condition, and
+                // they report earlier steps' values: the un-narrowed range.
+                let env = std::mem::take(&mut self.env);
+                let memo = std::mem::take(&mut self.memo);
+                let x = es.first().and_then(|x| self.eval(x));
+                self.env = env;
+                self.memo = memo;
+                let x = x?;
+                match f {
+                    // The rate of a changing value is unbounded (any dt); of a constant, 0.
+                    Func::Rate if x.lo == x.hi => Iv::point(0.0),
+                    Func::Rate => Iv::new(f64::NEG_INFINITY, f64::INFINITY),
+                    _ => x,
+                }
+            }
             Ex::Call(f, es) => {
                 let mut vals = Vec::with_capacity(es.len());
                 for x in es {
@@ -277,6 +349,15 @@ impl Analyzer<'_> {
                         let m = Iv::new(first.lo.min(hi.lo), first.hi.min(hi.hi));
                         Iv::new(m.lo.max(lo.lo), m.hi.max(lo.hi))
                     }
+                    // Below 0 these are NaN, which the analysis leaves aside (as it does for
+                    // missing signals): only the part of the interval in the domain counts.
+                    Func::Sqrt => Iv::new(first.lo.max(0.0).sqrt(), first.hi.max(0.0).sqrt()),
+                    // ln(0) = -∞: an interval reaching 0 is unbounded below.
+                    Func::Ln => Iv::new(first.lo.max(0.0).ln(), first.hi.max(0.0).ln()),
+                    Func::Pow => pow(first, *rest.first()?),
+                    Func::Tan => tan(first),
+                    Func::Sigmoid => Iv::new(ops::sigmoid(first.lo), ops::sigmoid(first.hi)),
+                    Func::Previous | Func::Rate | Func::Highest | Func::Lowest => first,
                 }
             }
             Ex::Decay {

@@ -62,6 +62,27 @@ pub(crate) enum Func {
     Min,
     Max,
     Clamp,
+    Sqrt,
+    Ln,
+    /// `pow(x, p)`: the checker makes sure `p` is a constant.
+    Pow,
+    Tan,
+    Sigmoid,
+    /// The stateful helpers: their value depends on earlier steps (state kept in slots).
+    Previous,
+    Rate,
+    Highest,
+    Lowest,
+}
+
+impl Func {
+    /// Remembers earlier steps, so it is never a constant, even of a constant.
+    pub(crate) fn is_stateful(self) -> bool {
+        matches!(
+            self,
+            Func::Previous | Func::Rate | Func::Highest | Func::Lowest
+        )
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -169,6 +190,7 @@ impl TExpr {
                 a.const_value(params)?,
                 b.const_value(params)?,
             ),
+            Ex::Call(func, _) if func.is_stateful() => return None,
             Ex::Call(func, es) => {
                 let vals: Option<Vec<f64>> = es.iter().map(|e| e.const_value(params)).collect();
                 let vals = vals?;
@@ -179,6 +201,12 @@ impl TExpr {
                     Func::Min => rest.iter().fold(first, |a, &b| ops::min(a, b)),
                     Func::Max => rest.iter().fold(first, |a, &b| ops::max(a, b)),
                     Func::Clamp => ops::clamp(first, *rest.first()?, *rest.get(1)?),
+                    Func::Sqrt => first.sqrt(),
+                    Func::Ln => first.ln(),
+                    Func::Pow => ops::pow(first, *rest.first()?),
+                    Func::Tan => first.tan(),
+                    Func::Sigmoid => ops::sigmoid(first),
+                    Func::Previous | Func::Rate | Func::Highest | Func::Lowest => return None,
                 }
             }
             Ex::Decay {

@@ -49,6 +49,9 @@ mod units;
 mod vocab;
 mod words;
 
+#[cfg(test)]
+mod tests;
+
 pub use ast::AccumulatorKind;
 pub use check::DEFAULT_THRESHOLD;
 pub use eval::{

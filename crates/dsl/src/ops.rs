@@ -2,8 +2,7 @@
 //! evaluator at run time both call these, so a folded constant is exactly what evaluation
 //! would have produced.
 //!
-//! NaN ("not provided") propagates through arithmetic, `exp`, `abs`, `min`, `max`, `clamp` and
-//! `decay`; comparisons with NaN are false (IEEE 754), so conditions read a missing value as
+//! NaN ("not provided") propagates through arithmetic, every function and `decay`; comparisons with NaN are false (IEEE 754), so conditions read a missing value as
 //! "does not hold". Booleans are exactly 0.0 or 1.0.
 
 use crate::ast::{ArithOp, CmpOp};
@@ -110,6 +109,19 @@ pub(crate) fn decay(below: bool, x: f64, threshold: f64, rate: f64) -> f64 {
         // NaN input: stay NaN so the term is treated as unknown (and clamped to 0).
         f64::NAN
     }
+}
+
+/// `x^p`, except that a missing `x` stays missing (`f64::powf` gives 1 for NaN^0).
+#[inline]
+pub(crate) fn pow(x: f64, p: f64) -> f64 {
+    if x.is_nan() { f64::NAN } else { x.powf(p) }
+}
+
+/// The logistic function 1 / (1 + e^-x): in (0, 1) for finite x, 0 and 1 at -∞ and ∞
+/// (e^-x overflows to ∞ and 1/∞ is 0, so no NaN for large inputs), exactly 0.5 at 0.
+#[inline]
+pub(crate) fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
 }
 
 /// Scores and terms as published: [0, 1], NaN → 0 (a missing input never looks acceptable).

@@ -6,7 +6,7 @@
 //! an angle cannot silently be added to a plain number; multiply by a rate in `1/rad` to get a
 //! dimensionless value.
 
-use crate::words::{UNIT_ALIASES, UNIT_WORDS};
+use crate::words::{self, FOREIGN_UNITS, UNIT_ALIASES, UNIT_WORDS};
 use std::fmt;
 
 impl std::ops::Mul for Unit {
@@ -75,6 +75,16 @@ impl Unit {
             self.time.saturating_mul(exp),
             self.angle.saturating_mul(exp),
         )
+    }
+
+    /// The square root: half of every exponent, `None` when one is odd.
+    pub fn sqrt(self) -> Option<Unit> {
+        let half = |e: i16| (e % 2 == 0).then_some(e / 2);
+        Some(Unit::new(
+            half(self.length)?,
+            half(self.time)?,
+            half(self.angle)?,
+        ))
     }
 
     /// What kind of quantity this is, in words, for the common ones ("distance", "speed").
@@ -199,16 +209,7 @@ pub(crate) fn parse_unit(text: &str) -> Result<ParsedUnit, UnitError> {
         let (wunit, wscale) = match UNIT_WORDS.iter().find(|(w, _, _)| *w == word) {
             Some(&(_, u, s)) => (u, s),
             None => {
-                let hint = alias(word)
-                    .map(|a| format!("write `{a}`"))
-                    .or_else(|| {
-                        reasonable_base::text::did_you_mean(
-                            word,
-                            UNIT_WORDS.iter().map(|(w, _, _)| *w),
-                        )
-                    })
-                    .map(|h| format!("{h}; known units: {}", known_units_list()))
-                    .or_else(|| Some(format!("known units: {}", known_units_list())));
+                let hint = Some(unknown_unit_hint(word));
                 return Err(UnitError {
                     start: offset,
                     end: offset + word_len.max(1),
@@ -277,8 +278,73 @@ pub(crate) fn parse_unit(text: &str) -> Result<ParsedUnit, UnitError> {
     Ok(ParsedUnit { unit, scale })
 }
 
+/// What to write instead of an unknown unit word. A suggestion always has the dimension of
+/// what was meant: an alias or a foreign unit is known with its dimension; a guess by spelling
+/// is made only among those (long) spellings, since short unit words look alike across
+/// dimensions (`cm`/`km`, `g`/`h`). Anything else gets the unit words grouped by dimension.
+fn unknown_unit_hint(word: &str) -> String {
+    if let Some(a) = alias(word) {
+        return format!("write `{a}`; known units: {}", known_units_list());
+    }
+    if let Some(f) = words::foreign_unit(word) {
+        return foreign_hint(word, f);
+    }
+    let lower = word.to_ascii_lowercase();
+    if lower != word && is_unit_word(&lower) {
+        return format!("write `{lower}`: unit words are lower case");
+    }
+    if word.chars().count() >= 4 {
+        let spellings = UNIT_ALIASES
+            .iter()
+            .flat_map(|(s, _)| s.iter())
+            .chain(FOREIGN_UNITS.iter().flat_map(|f| f.spellings.iter()))
+            .copied()
+            .filter(|s| s.chars().count() >= 4);
+        if let Some(guess) = reasonable_base::text::did_you_mean(word, spellings)
+            && let Some(close) = guess.split('`').nth(1)
+        {
+            let then = match (alias(close), words::foreign_unit(close)) {
+                (Some(a), _) => format!("write `{a}`"),
+                (None, Some(f)) => foreign_hint(close, f),
+                (None, None) => String::new(),
+            };
+            return format!("{guess} If so, {then}; known units: {}", known_units_list());
+        }
+    }
+    format!("known units: {}", known_units_list())
+}
+
+fn foreign_hint(word: &str, f: &words::ForeignUnit) -> String {
+    // The factors are exact decimals: shown in full, in the foreign unit's usual symbol.
+    let symbol = f.spellings.first().copied().unwrap_or(word);
+    match f.write_as {
+        Some((_, factor, "")) => format!("write it as a plain number (1 {symbol} = {factor})"),
+        Some((_, factor, unit)) => format!("write it in {unit} (1 {symbol} = {factor} {unit})"),
+        None => format!(
+            "`{word}` is {}, which the language cannot express: its quantities are distances, \
+             times, angles and their combinations (speeds, accelerations, rates)",
+            f.quantity
+        ),
+    }
+}
+
+/// The unit words grouped by dimension, then how they combine.
 pub(crate) fn known_units_list() -> String {
-    "m, km, s, ms, h, rad, deg, and combinations such as m/s, km/h, m/s^2, 1/m, /s".to_string()
+    let mut groups: Vec<(Unit, Vec<&str>)> = Vec::new();
+    for &(word, unit, _) in UNIT_WORDS {
+        match groups.iter_mut().find(|(u, _)| *u == unit) {
+            Some((_, ws)) => ws.push(word),
+            None => groups.push((unit, vec![word])),
+        }
+    }
+    let listed: Vec<String> = groups
+        .iter()
+        .map(|(u, ws)| format!("{} {}", u.quantity_name().unwrap_or("other"), ws.join(", ")))
+        .collect();
+    format!(
+        "{}; and combinations such as m/s, km/h, m/s^2, 1/m, /s",
+        listed.join("; ")
+    )
 }
 
 /// A number for people: about three significant digits, trailing zeros dropped, so that
@@ -370,6 +436,76 @@ mod tests {
         assert!(e.hint.as_deref().unwrap_or("").starts_with("write `m`"));
         let e = parse_unit("m/sec").expect_err("unknown");
         assert_eq!((e.start, e.end), (2, 5));
+    }
+
+    #[test]
+    fn centimetres_miles_per_hour_and_gravity() {
+        assert_eq!(p("cm").unit, Unit::METRE);
+        assert!((p("cm").scale - 0.01).abs() < 1e-18);
+        // 1 mph = 0.44704 m/s exactly (tolerance: rounding of 1609.344 / 3600).
+        assert_eq!(p("mph").unit, Unit::METRE_PER_SECOND);
+        assert!((p("mph").scale - 0.44704).abs() < 1e-15);
+        assert_eq!(p("g").unit, Unit::METRE_PER_SECOND_SQUARED);
+        assert_eq!(p("g").scale, 9.80665);
+        // They combine like the others: cm/s², g/s (a jerk).
+        assert_eq!(p("cm/s^2").unit, Unit::METRE_PER_SECOND_SQUARED);
+        assert_eq!(p("g/s").unit, Unit::new(1, -3, 0));
+    }
+
+    fn hint(text: &str) -> String {
+        parse_unit(text)
+            .expect_err("unknown")
+            .hint
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn foreign_units_are_told_in_the_same_dimension() {
+        assert!(
+            hint("ft").starts_with("write it in m (1 ft = 0.3048 m)"),
+            "{}",
+            hint("ft")
+        );
+        assert!(hint("min").starts_with("write it in s (1 min = 60 s)"));
+        assert!(hint("knots").starts_with("write it in km/h (1 kn = 1.852 km/h)"));
+        assert!(hint("kg").contains("is a mass, which the language cannot express"));
+        assert!(hint("N").contains("a force"));
+        assert!(hint("percent").starts_with("write it as a plain number (1 percent = 0.01)"));
+        // Every suggested unit is a unit of the language with the foreign unit's dimension.
+        for f in FOREIGN_UNITS {
+            if let Some((dim, factor, unit)) = f.write_as {
+                let written = if unit.is_empty() {
+                    Unit::DIMENSIONLESS
+                } else {
+                    p(unit).unit
+                };
+                assert_eq!(written, dim, "{:?}", f.spellings);
+                assert!(factor > 0.0);
+            }
+            for s in f.spellings {
+                assert!(!is_unit_word(s), "{s} is a unit word");
+            }
+        }
+    }
+
+    #[test]
+    fn no_look_alike_of_another_dimension_is_suggested() {
+        // Short words get no spelling guess, only the grouped list.
+        for word in ["q", "xs", "hm", "gg", "kmm"] {
+            let h = hint(word);
+            assert!(
+                h.starts_with("known units: distance m, km, cm; time s, ms, h"),
+                "{word}: {h}"
+            );
+        }
+        // Long misspellings are guessed among spellings of a known dimension.
+        assert!(hint("secnds").starts_with("did you mean `seconds`? If so, write `s`"));
+        assert!(
+            hint("kilogramm").contains("a mass"),
+            "{}",
+            hint("kilogramm")
+        );
+        assert!(hint("MPH").starts_with("write `mph`"));
     }
 
     #[test]

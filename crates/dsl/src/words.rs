@@ -108,6 +108,70 @@ pub(crate) const FUNCTIONS: &[FunctionWord] = &[
         usage: "`clamp(x, low, high)`, all in one unit",
     },
     FunctionWord {
+        name: "sqrt",
+        func: Some(Func::Sqrt),
+        min_args: 1,
+        max_args: 1,
+        usage: "`sqrt(x)`; the unit of x must have even exponents (`sqrt(4 m²)` is 2 m)",
+    },
+    FunctionWord {
+        name: "ln",
+        func: Some(Func::Ln),
+        min_args: 1,
+        max_args: 1,
+        usage: "`ln(x)`, the natural logarithm, with x a plain number",
+    },
+    FunctionWord {
+        name: "pow",
+        func: Some(Func::Pow),
+        min_args: 2,
+        max_args: 2,
+        usage: "`pow(x, p)` with p a constant: any p for a plain number x, a whole number p \
+                when x has a unit",
+    },
+    FunctionWord {
+        name: "tan",
+        func: Some(Func::Tan),
+        min_args: 1,
+        max_args: 1,
+        usage: "`tan(x)`, with x an angle (rad, deg) or a plain number",
+    },
+    FunctionWord {
+        name: "sigmoid",
+        func: Some(Func::Sigmoid),
+        min_args: 1,
+        max_args: 1,
+        usage: "`sigmoid(x)` = 1 / (1 + e^-x), with x a plain number",
+    },
+    FunctionWord {
+        name: "previous",
+        func: Some(Func::Previous),
+        min_args: 1,
+        max_args: 1,
+        usage: "`previous(x)`: x at the previous step (x itself at the first)",
+    },
+    FunctionWord {
+        name: "rate",
+        func: Some(Func::Rate),
+        min_args: 1,
+        max_args: 1,
+        usage: "`rate(x)`: (x - previous(x)) / dt, in x's unit per second (0 at the first step)",
+    },
+    FunctionWord {
+        name: "highest",
+        func: Some(Func::Highest),
+        min_args: 1,
+        max_args: 1,
+        usage: "`highest(x)`: the largest x since the run started",
+    },
+    FunctionWord {
+        name: "lowest",
+        func: Some(Func::Lowest),
+        min_args: 1,
+        max_args: 1,
+        usage: "`lowest(x)`: the smallest x since the run started",
+    },
+    FunctionWord {
         name: "decay",
         func: None,
         min_args: 1,
@@ -143,7 +207,182 @@ pub(crate) const UNIT_WORDS: &[(&str, Unit, f64)] = &[
     ("h", Unit::SECOND, 3600.0),
     ("rad", Unit::RADIAN, 1.0),
     ("deg", Unit::RADIAN, PI / 180.0),
+    ("cm", Unit::METRE, 0.01),
+    // 1 mile = 1609.344 m exactly, per hour.
+    ("mph", Unit::METRE_PER_SECOND, 1609.344 / 3600.0),
+    // Standard gravity (CGPM 1901), for accelerations written `0.3 g`.
+    ("g", Unit::METRE_PER_SECOND_SQUARED, 9.80665),
 ];
+
+/// A unit people write that the language does not have, and what to write instead.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ForeignUnit {
+    pub(crate) spellings: &'static [&'static str],
+    /// The kind of quantity, in words ("a distance").
+    pub(crate) quantity: &'static str,
+    /// `Some((dimension, factor, unit))`: 1 of it is `factor` `unit`, a unit of the language of
+    /// that dimension ("" for a plain number). `None`: the language cannot express the quantity
+    /// at all.
+    pub(crate) write_as: Option<(Unit, f64, &'static str)>,
+}
+
+/// Foreign units (matched as written, then in lower case): a hint names a unit of the same
+/// dimension, never a look-alike spelling of another quantity.
+pub(crate) const FOREIGN_UNITS: &[ForeignUnit] = &[
+    ForeignUnit {
+        spellings: &["ft", "foot", "feet"],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 0.3048, "m")),
+    },
+    ForeignUnit {
+        spellings: &["in", "inch", "inches"],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 2.54, "cm")),
+    },
+    ForeignUnit {
+        spellings: &["yd", "yard", "yards"],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 0.9144, "m")),
+    },
+    ForeignUnit {
+        spellings: &["mi", "mile", "miles"],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 1.609344, "km")),
+    },
+    ForeignUnit {
+        spellings: &["nmi"],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 1.852, "km")),
+    },
+    ForeignUnit {
+        spellings: &[
+            "mm",
+            "millimeter",
+            "millimeters",
+            "millimetre",
+            "millimetres",
+        ],
+        quantity: "a distance",
+        write_as: Some((Unit::METRE, 0.1, "cm")),
+    },
+    ForeignUnit {
+        spellings: &["kn", "kt", "kts", "knot", "knots"],
+        quantity: "a speed",
+        write_as: Some((Unit::METRE_PER_SECOND, 1.852, "km/h")),
+    },
+    ForeignUnit {
+        spellings: &["fps"],
+        quantity: "a speed",
+        write_as: Some((Unit::METRE_PER_SECOND, 0.3048, "m/s")),
+    },
+    ForeignUnit {
+        spellings: &["min", "mins", "minute", "minutes"],
+        quantity: "a time",
+        write_as: Some((Unit::SECOND, 60.0, "s")),
+    },
+    ForeignUnit {
+        spellings: &["day", "days"],
+        quantity: "a time",
+        write_as: Some((Unit::SECOND, 24.0, "h")),
+    },
+    ForeignUnit {
+        spellings: &["us", "microsecond", "microseconds"],
+        quantity: "a time",
+        write_as: Some((Unit::SECOND, 0.001, "ms")),
+    },
+    ForeignUnit {
+        spellings: &["Hz", "hz", "hertz"],
+        quantity: "a rate per second",
+        write_as: Some((Unit::new(0, -1, 0), 1.0, "/s")),
+    },
+    ForeignUnit {
+        spellings: &["rpm"],
+        quantity: "an angular rate",
+        write_as: Some((Unit::new(0, -1, 1), 6.0, "deg/s")),
+    },
+    ForeignUnit {
+        spellings: &["mrad"],
+        quantity: "an angle",
+        write_as: Some((Unit::RADIAN, 0.001, "rad")),
+    },
+    ForeignUnit {
+        spellings: &["rev", "turn", "turns"],
+        quantity: "an angle",
+        write_as: Some((Unit::RADIAN, 360.0, "deg")),
+    },
+    ForeignUnit {
+        spellings: &["percent", "pct"],
+        quantity: "a fraction",
+        write_as: Some((Unit::DIMENSIONLESS, 0.01, "")),
+    },
+    ForeignUnit {
+        spellings: &[
+            "kg",
+            "gram",
+            "grams",
+            "gramme",
+            "kilogram",
+            "kilograms",
+            "mg",
+            "t",
+            "tonne",
+            "tonnes",
+            "ton",
+            "tons",
+            "lb",
+            "lbs",
+            "pound",
+            "pounds",
+        ],
+        quantity: "a mass",
+        write_as: None,
+    },
+    ForeignUnit {
+        spellings: &["N", "kN", "newton", "newtons"],
+        quantity: "a force",
+        write_as: None,
+    },
+    ForeignUnit {
+        spellings: &["J", "kJ", "Wh", "kWh", "joule", "joules"],
+        quantity: "an energy",
+        write_as: None,
+    },
+    ForeignUnit {
+        spellings: &["W", "kW", "hp", "watt", "watts"],
+        quantity: "a power",
+        write_as: None,
+    },
+    ForeignUnit {
+        spellings: &[
+            "K",
+            "C",
+            "F",
+            "degC",
+            "degF",
+            "kelvin",
+            "celsius",
+            "fahrenheit",
+        ],
+        quantity: "a temperature",
+        write_as: None,
+    },
+    ForeignUnit {
+        spellings: &["Pa", "kPa", "bar", "psi"],
+        quantity: "a pressure",
+        write_as: None,
+    },
+];
+
+/// The foreign unit spelled `word` (as written first, so `N` is a force, then lower case).
+pub(crate) fn foreign_unit(word: &str) -> Option<&'static ForeignUnit> {
+    let exact = FOREIGN_UNITS.iter().find(|f| f.spellings.contains(&word));
+    exact.or_else(|| {
+        let lower = word.to_ascii_lowercase();
+        FOREIGN_UNITS
+            .iter()
+            .find(|f| f.spellings.iter().any(|s| s.to_ascii_lowercase() == lower))
+    })
+}
 
 /// Common spellings that are not unit words (lower case), and what to write instead.
 pub(crate) const UNIT_ALIASES: &[(&[&str], &str)] = &[
@@ -157,8 +396,14 @@ pub(crate) const UNIT_ALIASES: &[(&[&str], &str)] = &[
     (&["hr", "hrs", "hour", "hours"], "h"),
     (&["kph", "kmh", "kmph"], "km/h"),
     (&["mps"], "m/s"),
-    (&["degree", "degrees", "°"], "deg"),
-    (&["radian", "radians"], "rad"),
+    (&["degree", "degrees", "degs", "°"], "deg"),
+    (&["radian", "radians", "rads"], "rad"),
+    (
+        &["centimeter", "centimeters", "centimetre", "centimetres"],
+        "cm",
+    ),
+    (&["mile_per_hour", "miles_per_hour"], "mph"),
+    (&["gs", "gee", "gees", "gravity"], "g"),
 ];
 
 #[cfg(test)]

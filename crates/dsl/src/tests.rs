@@ -1,0 +1,375 @@
+//! Whole-pipeline tests of the language's functions, units and score lines: source text in,
+//! values or diagnostics out, against reference answers.
+
+use reasonable_base::text::{Diagnostic, Source};
+
+use crate::{Compilation, Evaluator, Program, SignalFrame, Vocabulary, compile};
+
+fn compiled(text: &str) -> Compilation {
+    let src = Source::new("t.reasons", text);
+    compile(std::slice::from_ref(&src), &Vocabulary::standard())
+}
+
+/// One stakeholder `s` with these declarations and `score = product(TERMS)`.
+fn block(decls: &str, terms: &str) -> String {
+    format!("stakeholder s \"S\" {{\n{decls}\nscore = product({terms})\n}}\n")
+}
+
+fn program(text: &str) -> Program {
+    let c = compiled(text);
+    let src = Source::new("t.reasons", text);
+    let rendered = c.render(std::slice::from_ref(&src));
+    c.program.unwrap_or_else(|| panic!("compiles:\n{rendered}"))
+}
+
+fn errors(text: &str) -> Vec<Diagnostic> {
+    compiled(text)
+        .diagnostics
+        .into_iter()
+        .filter(Diagnostic::is_error)
+        .collect()
+}
+
+fn codes(text: &str) -> Vec<String> {
+    compiled(text)
+        .diagnostics
+        .into_iter()
+        .map(|d| d.code)
+        .collect()
+}
+
+fn frame(signals: &[(&str, f64)]) -> SignalFrame {
+    let vocab = Vocabulary::standard();
+    let mut f = SignalFrame::new(&vocab);
+    for &(name, v) in signals {
+        f.set_by_name(&vocab, name, v).expect("signal");
+    }
+    f
+}
+
+/// The raw value of term `r` of a one-term stakeholder after one step of 0.1 s.
+fn value_of(decls: &str, signals: &[(&str, f64)]) -> f64 {
+    let p = program(&block(decls, "r"));
+    let mut ev = p.evaluator();
+    ev.step(&frame(signals), 0.1).raw_term(0, 0)
+}
+
+fn steps(ev: &mut Evaluator, frames: &[SignalFrame], dt_s: f64) -> Vec<f64> {
+    frames
+        .iter()
+        .map(|f| ev.step(f, dt_s).raw_term(0, 0))
+        .collect()
+}
+
+// ---- functions ------------------------------------------------------------------------------
+
+#[test]
+fn sqrt_halves_the_unit() {
+    // sqrt(4 m²) = 2 m exactly (sqrt is correctly rounded).
+    assert_eq!(
+        value_of("param a = sqrt(4 m^2)\nreason r \"r\" = a / (1 m)", &[]),
+        2.0
+    );
+    // sqrt(v · v) is a speed: |v|.
+    let v = value_of(
+        "reason r \"r\" = sqrt(ego_speed * ego_speed) / (1 m/s)",
+        &[("ego_speed", -3.0)],
+    );
+    assert_eq!(v, 3.0);
+    // Of a negative number: NaN, so the term is unknown (published as 0).
+    assert!(value_of("reason r \"r\" = sqrt(-1)", &[]).is_nan());
+}
+
+#[test]
+fn sqrt_of_an_odd_unit_is_an_error_with_a_hint() {
+    let e = errors(&block("reason r \"r\" = sqrt(vru_distance) / (1 m)", "r"));
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(e[0].code, "E0307");
+    assert!(
+        e[0].hint
+            .as_deref()
+            .unwrap_or("")
+            .contains("sqrt(x / (1 m))")
+    );
+}
+
+#[test]
+fn ln_pow_tan_sigmoid_reference_values() {
+    // Tolerances: one or two ulps of the libm results.
+    let ln = value_of(
+        "reason r \"r\" = ln(vru_speed / (1 m/s))",
+        &[("vru_speed", 2.0)],
+    );
+    assert!((ln - std::f64::consts::LN_2).abs() < 1e-15, "{ln}");
+    assert_eq!(value_of("reason r \"r\" = ln(1)", &[]), 0.0);
+    let p = value_of("reason r \"r\" = pow(2, 0.5) / 2", &[]);
+    assert!((p - std::f64::consts::SQRT_2 / 2.0).abs() < 1e-15, "{p}");
+    // pow of a quantity with a whole exponent: (3 m)² / (9 m²) = 1.
+    assert_eq!(value_of("reason r \"r\" = pow(3 m, 2) / (9 m^2)", &[]), 1.0);
+    let inv = value_of(
+        "reason r \"r\" = pow(ego_speed, -1) * (1 m/s)",
+        &[("ego_speed", 4.0)],
+    );
+    assert_eq!(inv, 0.25);
+    let t = value_of("reason r \"r\" = tan(45 deg)", &[]);
+    assert!((t - 1.0).abs() < 1e-15, "{t}");
+    let t = value_of("reason r \"r\" = tan(ego_steer)", &[("ego_steer", 0.5)]);
+    assert!((t - 0.5f64.tan()).abs() < 1e-15, "{t}");
+    // sigmoid(0) is exactly one half; far out it saturates without NaN.
+    assert_eq!(value_of("reason r \"r\" = sigmoid(0)", &[]), 0.5);
+    assert_eq!(
+        value_of(
+            "reason r \"r\" = sigmoid(ego_accel / (1 m/s^2))",
+            &[("ego_accel", 0.0)]
+        ),
+        0.5
+    );
+    let s = value_of(
+        "reason r \"r\" = sigmoid(-1000 * ego_accel / (1 m/s^2))",
+        &[("ego_accel", 1.0)],
+    );
+    assert_eq!(s, 0.0);
+    let s = value_of("reason r \"r\" = sigmoid(2)", &[]);
+    assert!((s - 1.0 / (1.0 + (-2.0f64).exp())).abs() < 1e-16, "{s}");
+}
+
+#[test]
+fn pow_keeps_a_missing_value_missing() {
+    // f64::powf(NaN, 0) is 1; a missing signal must not look fine.
+    assert!(value_of("reason r \"r\" = pow(ego_accel / (1 m/s^2), 0)", &[]).is_nan());
+}
+
+#[test]
+fn function_units_are_checked() {
+    let cases = [
+        ("reason r \"r\" = ln(vru_distance)", "E0302"),
+        ("reason r \"r\" = sigmoid(ego_speed)", "E0302"),
+        ("reason r \"r\" = tan(vru_distance)", "E0302"),
+        ("reason r \"r\" = pow(vru_distance, 0.5) / (1 m)", "E0308"),
+        ("reason r \"r\" = pow(2, ego_speed / (1 m/s))", "E0308"),
+        ("reason r \"r\" = pow(2, 2 m)", "E0308"),
+        ("reason r \"r\" = pow(2)", "E0203"),
+    ];
+    for (decl, code) in cases {
+        let e = errors(&block(decl, "r"));
+        assert_eq!(
+            e.iter().map(|d| d.code.as_str()).collect::<Vec<_>>(),
+            vec![code],
+            "{decl}"
+        );
+    }
+    // The unit of the result: pow(d, 2) is an area, so comparing with metres fails.
+    let e = errors(&block(
+        "reason r \"r\" = if pow(vru_distance, 2) < 4 m then 1 else 0",
+        "r",
+    ));
+    assert_eq!(e[0].code, "E0301");
+    assert!(
+        codes(&block(
+            "reason r \"r\" = if pow(vru_distance, 2) < 4 m^2 then 1 else 0",
+            "r"
+        ))
+        .is_empty()
+    );
+}
+
+#[test]
+fn ranges_of_the_new_functions() {
+    // sigmoid stays in (0, 1): no range warning.
+    assert!(
+        codes(&block(
+            "reason r \"r\" = sigmoid(ego_accel / (1 m/s^2))",
+            "r"
+        ))
+        .is_empty()
+    );
+    // ln of [0, ∞) reaches -∞ at 0.
+    let c = compiled(&block("reason r \"r\" = ln(vru_distance / (1 m))", "r"));
+    assert_eq!(c.diagnostics.len(), 1);
+    assert_eq!(c.diagnostics[0].code, "W0001");
+    assert!(
+        c.diagnostics[0].label.contains("[-∞, ∞]"),
+        "{:?}",
+        c.diagnostics[0]
+    );
+    // tan over a steering range within (-π/2, π/2) is bounded: tan(1) / tan(1) is 1.
+    assert!(
+        codes(&block(
+            "reason r \"r\" = tan(ego_steer) / tan(1 rad) / 2 + 0.5",
+            "r"
+        ))
+        .is_empty()
+    );
+    // pow: an even power of [-1, 1] rad is in [0, 1].
+    assert!(
+        codes(&block(
+            "reason r \"r\" = pow(ego_steer, 2) / (1 rad^2)",
+            "r"
+        ))
+        .is_empty()
+    );
+}
+
+// ---- stateful helpers -----------------------------------------------------------------------
+
+fn speeds(values: &[f64]) -> Vec<SignalFrame> {
+    values.iter().map(|&v| frame(&[("ego_speed", v)])).collect()
+}
+
+#[test]
+fn previous_is_the_last_steps_value_and_itself_at_first() {
+    let p = program(&block(
+        "reason r \"r\" = previous(ego_speed) / (1 m/s)",
+        "r",
+    ));
+    let mut ev = p.evaluator();
+    assert_eq!(
+        steps(&mut ev, &speeds(&[3.0, 5.0, 4.0]), 0.1),
+        vec![3.0, 3.0, 5.0]
+    );
+    // A step with dt = 0 is still a step.
+    assert_eq!(steps(&mut ev, &speeds(&[7.0]), 0.0), vec![4.0]);
+    // reset() forgets: the first step again gives the value itself.
+    ev.reset();
+    assert_eq!(steps(&mut ev, &speeds(&[9.0]), 0.1), vec![9.0]);
+    // Of a missing value: NaN at the next step, then the history goes on.
+    let mut ev = p.evaluator();
+    let got = steps(&mut ev, &speeds(&[1.0, f64::NAN, 2.0, 3.0]), 0.1);
+    assert_eq!(got[..2], [1.0, 1.0]);
+    assert!(got[2].is_nan());
+    assert_eq!(got[3], 2.0);
+}
+
+#[test]
+fn previous_of_a_condition() {
+    let p = program(&block(
+        "reason r \"r\" = if previous(behind_vru) and not behind_vru then 0 else 1",
+        "r",
+    ));
+    let mut ev = p.evaluator();
+    let frames: Vec<SignalFrame> = [1.0, 1.0, 0.0, 0.0]
+        .iter()
+        .map(|&b| frame(&[("behind_vru", b)]))
+        .collect();
+    assert_eq!(steps(&mut ev, &frames, 0.1), vec![1.0, 1.0, 0.0, 1.0]);
+}
+
+#[test]
+fn rate_of_a_ramp_is_its_slope() {
+    // ego_speed ramps 2 m/s per 0.1 s step: the rate is 20 m/s², and the jerk of an
+    // acceleration ramping 0.2 m/s² per step is 2 m/s³. Tolerance: rounding of the
+    // differences, 1e-9.
+    let p = program(&block(
+        "let jerk = rate(ego_accel)\nreason r \"r\" = rate(ego_speed) / (1 m/s^2) + 0 * jerk / (1 m/s^3)",
+        "r",
+    ));
+    let mut ev = p.evaluator();
+    let ramp: Vec<SignalFrame> = (0..5)
+        .map(|i| frame(&[("ego_speed", 2.0 * i as f64), ("ego_accel", 0.2 * i as f64)]))
+        .collect();
+    let got = steps(&mut ev, &ramp, 0.1);
+    assert_eq!(got[0], 0.0, "0 at the first step");
+    for v in &got[1..] {
+        assert!((v - 20.0).abs() < 1e-9, "{got:?}");
+    }
+    // The jerk, through the let.
+    let jerk = ev
+        .evaluation()
+        .input_values(0, 0)
+        .find(|i| i.name == "jerk")
+        .map(|i| i.value)
+        .expect("jerk is an input");
+    assert!((jerk - 2.0).abs() < 1e-9, "{jerk}");
+    // Rate of a ramp 2 m/s per step is 2 m/s per ... second when dt = 1 s.
+    let p = program(&block("reason r \"r\" = rate(ego_speed) / (1 m/s^2)", "r"));
+    let mut ev = p.evaluator();
+    assert_eq!(
+        steps(&mut ev, &speeds(&[0.0, 2.0, 4.0]), 1.0),
+        vec![0.0, 2.0, 2.0]
+    );
+}
+
+#[test]
+fn rate_holds_while_time_stands_still_and_recovers_from_nan() {
+    let p = program(&block("reason r \"r\" = rate(ego_speed) / (1 m/s^2)", "r"));
+    let mut ev = p.evaluator();
+    assert_eq!(steps(&mut ev, &speeds(&[0.0, 1.0]), 0.5), vec![0.0, 2.0]);
+    // dt = 0 (or invalid): the rate and its reference stay; the change counts at the next step.
+    assert_eq!(steps(&mut ev, &speeds(&[5.0]), 0.0), vec![2.0]);
+    assert_eq!(steps(&mut ev, &speeds(&[5.0]), f64::NAN), vec![2.0]);
+    assert_eq!(steps(&mut ev, &speeds(&[2.0]), 0.5), vec![2.0]);
+    // A missing value: NaN at that step and the next, then a rate again.
+    let got = steps(&mut ev, &speeds(&[f64::NAN, 3.0, 4.0]), 0.5);
+    assert!(got[0].is_nan() && got[1].is_nan(), "{got:?}");
+    assert_eq!(got[2], 2.0);
+    // Its unit is x's per second: a speed's rate compares with an acceleration.
+    assert!(
+        codes(&block(
+            "reason r \"r\" = if rate(ego_speed) > 3 m/s^2 then 0 else 1",
+            "r"
+        ))
+        .is_empty()
+    );
+    assert_eq!(
+        errors(&block(
+            "reason r \"r\" = if rate(ego_speed) > 3 m/s then 0 else 1",
+            "r"
+        ))[0]
+            .code,
+        "E0301"
+    );
+}
+
+#[test]
+fn highest_and_lowest_run_since_the_start_and_skip_missing_values() {
+    let p = program(&block(
+        "reason hi \"hi\" = highest(ego_speed) / (1 m/s)\nreason lo \"lo\" = lowest(ego_speed) / (1 m/s)",
+        "hi, lo",
+    ));
+    let mut ev = p.evaluator();
+    let mut got = Vec::new();
+    for f in speeds(&[f64::NAN, 3.0, 5.0, f64::NAN, 1.0, 4.0]) {
+        let e = ev.step(&f, 0.1);
+        got.push((e.raw_term(0, 0), e.raw_term(0, 1)));
+    }
+    assert!(
+        got[0].0.is_nan() && got[0].1.is_nan(),
+        "NaN until a value is provided"
+    );
+    assert_eq!(
+        got[1..],
+        [(3.0, 3.0), (5.0, 3.0), (5.0, 3.0), (5.0, 1.0), (5.0, 1.0)]
+    );
+    // A clone carries the state on independently.
+    let mut what_if = ev.clone();
+    assert_eq!(what_if.step(&speeds(&[9.0])[0], 0.1).raw_term(0, 0), 9.0);
+    assert_eq!(ev.step(&speeds(&[2.0])[0], 0.1).raw_term(0, 0), 5.0);
+}
+
+#[test]
+fn stateful_helpers_are_not_constants_and_keep_ranges_sound() {
+    let e = errors(&block("param p = previous(2)\nreason r \"r\" = p / 2", "r"));
+    assert_eq!(e[0].code, "E0206", "{e:?}");
+    // Inside a branch, previous(x) is not narrowed by the branch's condition: x was
+    // anything in its range at the last step. lateral_offset is in [-10, 10] m.
+    let c = compiled(&block(
+        "reason r \"r\" = if lateral_offset > 0 m then previous(lateral_offset) / (10 m) else 1",
+        "r",
+    ));
+    assert_eq!(
+        c.diagnostics
+            .iter()
+            .map(|d| d.code.as_str())
+            .collect::<Vec<_>>(),
+        vec!["W0001"]
+    );
+    // The rate of a constant is 0; of a signal, unbounded.
+    assert!(codes(&block("reason r \"r\" = 1 + rate(2) * 1 s", "r")).is_empty());
+    assert_eq!(
+        codes(&block(
+            "reason r \"r\" = exp(-rate(vru_distance) * 1 s/m)",
+            "r"
+        )),
+        vec!["W0001"]
+    );
+}

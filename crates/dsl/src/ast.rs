@@ -94,16 +94,29 @@ pub(crate) enum Item {
         explain: Option<Text>,
     },
     Score {
-        rule: Ident,
-        args: Vec<ScoreArg>,
+        group: ScoreGroup,
         span: Span,
     },
 }
 
+/// `rule(arg, arg, ...)` in a score line, at the top or nested.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ScoreGroup {
+    pub rule: Ident,
+    pub args: Vec<ScoreArg>,
+    pub span: Span,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct ScoreArg {
-    pub term: Ident,
+    pub part: ScorePart,
     pub weight: Option<(f64, Span)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum ScorePart {
+    Term(Ident),
+    Group(ScoreGroup),
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -359,7 +359,8 @@ pub(crate) fn build(
             description: st.description.clone(),
             threshold: st.threshold,
             file: source_names.get(st.source).cloned().unwrap_or_default(),
-            rule: st.rule,
+            rule: st.combination.rule,
+            combination: st.combination.clone(),
             terms,
             accumulators: st
                 .accs
@@ -390,10 +391,20 @@ pub(crate) fn build(
                 })
                 .collect(),
         });
+        let mut groups = Vec::new();
+        let mut group_slots = vec![None; st.combination.group_count()];
+        let inputs = group_inputs(&mut b, &st.combination, &term_slots, &mut groups);
+        for g in &groups {
+            if let Some(slot) = group_slots.get_mut(g.group) {
+                *slot = Some((g.raw, g.clamped));
+            }
+        }
         plans.push(ScorePlan {
-            rule: st.rule,
+            rule: st.combination.rule,
+            inputs,
+            groups,
+            group_slots,
             term_slots,
-            weights: st.weights.clone(),
             acc_slots: sc.accs,
             templates,
         });
@@ -416,6 +427,47 @@ pub(crate) fn build(
         info,
         signals,
     })
+}
+
+/// The inputs of rule `c`; its nested rules go to `groups` first (children before parents,
+/// the order they are combined in), each with a raw and a clamped slot of its own.
+fn group_inputs(
+    b: &mut Builder<'_>,
+    c: &Combination,
+    term_slots: &[Slot],
+    groups: &mut Vec<GroupPlan>,
+) -> Vec<GroupInput> {
+    c.parts
+        .iter()
+        .map(|p| match &p.of {
+            Combined::Term(i) => {
+                // A term's published value is its own slot, clamped as it is read.
+                let slot = term_slots.get(*i).copied().unwrap_or(0);
+                GroupInput {
+                    raw: slot,
+                    clamped: slot,
+                    weight: p.weight,
+                }
+            }
+            Combined::Group(inner) => {
+                let inputs = group_inputs(b, inner, term_slots, groups);
+                let raw = b.alloc(f64::NAN, false);
+                let clamped = b.alloc(0.0, false);
+                groups.push(GroupPlan {
+                    rule: inner.rule,
+                    group: inner.group,
+                    inputs,
+                    raw,
+                    clamped,
+                });
+                GroupInput {
+                    raw,
+                    clamped,
+                    weight: p.weight,
+                }
+            }
+        })
+        .collect()
 }
 
 /// What a term reads, transitively through lets and timer conditions, first-read first.

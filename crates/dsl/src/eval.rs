@@ -10,7 +10,7 @@
 use std::sync::Arc;
 
 use crate::ast::{AccumulatorKind, ArithOp, CmpOp};
-use crate::ir::CombinationRule;
+use crate::ir::{Combination, CombinationRule};
 use crate::ops;
 use crate::units::{self, Unit};
 use crate::vocab::{SignalFrame, SignalId, ValueType};
@@ -229,7 +229,9 @@ pub struct TermInfo {
     pub name: String,
     /// Human title, e.g. "time efficiency".
     pub title: String,
-    /// Normalised weight in the score (1 for `product` and `min`).
+    /// Effective weight in the score: the product of the term's normalised weights along the
+    /// nesting (1 for `product` and `min`; in `mean(a: 2, min(b, c): 1)`, 2/3 for `a` and
+    /// 1/3 for `b` and `c`).
     pub weight: f64,
     pub inputs: Vec<InputInfo>,
     pub has_explanation: bool,
@@ -261,7 +263,11 @@ pub struct StakeholderInfo {
     pub threshold: f64,
     /// The source it was declared in ([`Source::name`](reasonable_base::text::Source)).
     pub file: String,
+    /// The score line's outer rule (`min` in `min(product(safety, comfort), lane)`); the
+    /// same as `combination.rule`.
     pub rule: CombinationRule,
+    /// The whole score line, nested rules and normalised weights included.
+    pub combination: Combination,
     pub terms: Vec<TermInfo>,
     pub accumulators: Vec<AccumulatorInfo>,
     pub params: Vec<ParamInfo>,
@@ -295,12 +301,37 @@ pub(crate) struct LoadSignal {
     pub is_bool: bool,
 }
 
+/// One part of a rule: a term (`raw` and `clamped` are its slot, clamped as read) or a
+/// nested rule (its own two slots).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct GroupInput {
+    pub raw: Slot,
+    pub clamped: Slot,
+    pub weight: f64,
+}
+
+/// A nested rule, combined into its two slots before the rules that read it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct GroupPlan {
+    pub rule: CombinationRule,
+    /// Its number in the [`Combination`](crate::Combination).
+    pub group: usize,
+    pub inputs: Vec<GroupInput>,
+    pub raw: Slot,
+    pub clamped: Slot,
+}
+
 /// Per stakeholder: where its terms and timers are, and how to combine the terms.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct ScorePlan {
+    /// The outer rule and its parts; the score is their combination.
     pub rule: CombinationRule,
+    pub inputs: Vec<GroupInput>,
+    /// Nested rules, children before parents; empty for a flat score line.
+    pub groups: Vec<GroupPlan>,
+    /// By group number: the (raw, clamped) slots of a nested rule (`None` for the outer).
+    pub group_slots: Vec<Option<(Slot, Slot)>>,
     pub term_slots: Vec<Slot>,
-    pub weights: Vec<f64>,
     pub acc_slots: Vec<Slot>,
     pub templates: Vec<Option<Vec<CPiece>>>,
 }
@@ -531,27 +562,36 @@ impl Evaluator {
     }
 }
 
-/// (raw, published) score of one stakeholder from its term slots.
+/// (raw, published) score of one stakeholder: nested rules first, into their slots, then
+/// the outer rule.
 #[inline]
-fn combine(plan: &ScorePlan, slots: &[f64]) -> (f64, f64) {
-    let terms = plan.term_slots.iter().map(|&t| slots[s(t)]);
-    let (raw, score) = match plan.rule {
-        CombinationRule::Product => {
-            terms.fold((1.0, 1.0), |(r, c), v| (r * v, c * ops::clamp01(v)))
-        }
-        CombinationRule::Min => terms.fold((f64::INFINITY, f64::INFINITY), |(r, c), v| {
-            (ops::min(r, v), ops::min(c, ops::clamp01(v)))
+fn combine(plan: &ScorePlan, slots: &mut [f64]) -> (f64, f64) {
+    for g in &plan.groups {
+        let (raw, clamped) = apply(g.rule, &g.inputs, slots);
+        slots[s(g.raw)] = raw;
+        slots[s(g.clamped)] = clamped;
+    }
+    apply(plan.rule, &plan.inputs, slots)
+}
+
+/// A rule over its parts: the raw values combined as they are, and the clamped ones (each
+/// part clamped to [0, 1], NaN → 0; the result clamped again).
+#[inline]
+fn apply(rule: CombinationRule, inputs: &[GroupInput], slots: &[f64]) -> (f64, f64) {
+    let parts = inputs
+        .iter()
+        .map(|i| (slots[s(i.raw)], ops::clamp01(slots[s(i.clamped)]), i.weight));
+    let (raw, score) = match rule {
+        CombinationRule::Product => parts.fold((1.0, 1.0), |(r, c), (v, cv, _)| (r * v, c * cv)),
+        CombinationRule::Min => parts.fold((f64::INFINITY, f64::INFINITY), |(r, c), (v, cv, _)| {
+            (ops::min(r, v), ops::min(c, cv))
         }),
-        CombinationRule::GeometricMean => terms
-            .zip(&plan.weights)
-            .fold((1.0, 1.0), |(r, c), (v, &w)| {
-                (r * v.powf(w), c * ops::clamp01(v).powf(w))
-            }),
-        CombinationRule::ArithmeticMean => terms
-            .zip(&plan.weights)
-            .fold((0.0, 0.0), |(r, c), (v, &w)| {
-                (r + w * v, c + w * ops::clamp01(v))
-            }),
+        CombinationRule::GeometricMean => parts.fold((1.0, 1.0), |(r, c), (v, cv, w)| {
+            (r * v.powf(w), c * cv.powf(w))
+        }),
+        CombinationRule::ArithmeticMean => {
+            parts.fold((0.0, 0.0), |(r, c), (v, cv, w)| (r + w * v, c + w * cv))
+        }
     };
     (raw, ops::clamp01(score))
 }
@@ -580,6 +620,36 @@ impl Evaluation {
             .get(stakeholder)
             .copied()
             .unwrap_or(f64::NAN)
+    }
+
+    /// The value of rule `group` of the stakeholder's [`Combination`](crate::Combination) in
+    /// [0, 1], as it enters the rule around it: group 0 is the score itself, a nested rule
+    /// (`product(safety, comfort)` in `min(product(safety, comfort), lane)`) its own
+    /// combination of its clamped parts, clamped. 0 before the first step and out of range.
+    pub fn group(&self, stakeholder: usize, group: usize) -> f64 {
+        if group == 0 {
+            return self.score(stakeholder);
+        }
+        self.group_slot(stakeholder, group)
+            .map_or(0.0, |(_, clamped)| ops::clamp01(self.slots[s(clamped)]))
+    }
+
+    /// A rule's combination of the unclamped values (group 0: [`raw_score`](Self::raw_score)).
+    pub fn raw_group(&self, stakeholder: usize, group: usize) -> f64 {
+        if group == 0 {
+            return self.raw_score(stakeholder);
+        }
+        self.group_slot(stakeholder, group)
+            .map_or(f64::NAN, |(raw, _)| self.slots[s(raw)])
+    }
+
+    fn group_slot(&self, stakeholder: usize, group: usize) -> Option<(Slot, Slot)> {
+        *self
+            .program
+            .plans
+            .get(stakeholder)?
+            .group_slots
+            .get(group)?
     }
 
     /// A term's value in [0, 1] (clamped as it enters the score; NaN → 0).

@@ -303,6 +303,70 @@ impl CombinationRule {
     }
 }
 
+/// How a stakeholder's terms combine into its score: a rule over parts, each a term or a
+/// nested rule (`min(product(safety, comfort), lane)`). Every term appears exactly once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Combination {
+    pub rule: CombinationRule,
+    /// This rule's number: 0 for the score line's outer rule, then the nested ones in the
+    /// order they are written ([`Evaluation::group`](crate::Evaluation::group) reads its
+    /// value).
+    pub group: usize,
+    pub parts: Vec<CombinationPart>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CombinationPart {
+    /// Normalised within this rule (the weights of a `geomean` or `mean` sum to 1); 1 for
+    /// `product` and `min`.
+    pub weight: f64,
+    pub of: Combined,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Combined {
+    /// A term, by its index in the stakeholder's terms.
+    Term(usize),
+    Group(Combination),
+}
+
+impl Combination {
+    /// How many rules there are, this one and every nested one.
+    pub fn group_count(&self) -> usize {
+        1 + self
+            .parts
+            .iter()
+            .map(|p| match &p.of {
+                Combined::Term(_) => 0,
+                Combined::Group(g) => g.group_count(),
+            })
+            .sum::<usize>()
+    }
+
+    /// True when some part is itself a rule.
+    pub fn is_nested(&self) -> bool {
+        self.parts
+            .iter()
+            .any(|p| matches!(p.of, Combined::Group(_)))
+    }
+
+    /// The terms under this rule, at any depth, in the order written.
+    pub fn terms(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        self.collect_terms(&mut out);
+        out
+    }
+
+    fn collect_terms(&self, out: &mut Vec<usize>) {
+        for p in &self.parts {
+            match &p.of {
+                Combined::Term(t) => out.push(*t),
+                Combined::Group(g) => g.collect_terms(out),
+            }
+        }
+    }
+}
+
 /// A node evaluated each step, in dependency order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Node {
@@ -323,7 +387,8 @@ pub(crate) struct IrStakeholder {
     pub terms: Vec<IrTerm>,
     /// Lets and accumulators in an order where each comes after everything it reads.
     pub order: Vec<Node>,
-    pub rule: CombinationRule,
-    /// One weight per term (declaration order), normalised to sum to 1 for the means.
+    pub combination: Combination,
+    /// One weight per term (declaration order): its effective weight, the product of its
+    /// normalised weights along the nesting.
     pub weights: Vec<f64>,
 }

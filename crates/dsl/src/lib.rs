@@ -58,7 +58,7 @@ pub use eval::{
     AccumulatorInfo, EvalError, Evaluation, Evaluator, InputInfo, InputKind, InputValue, ParamInfo,
     Program, StakeholderInfo, TermInfo, UsedSignal,
 };
-pub use ir::CombinationRule;
+pub use ir::{Combination, CombinationPart, CombinationRule, Combined};
 pub use source::{
     MAX_NESTING, MAX_SOURCE_BYTES, RejectedSource, SourceFiles, check_source_size,
     source_from_bytes,

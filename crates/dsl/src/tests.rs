@@ -373,3 +373,106 @@ fn stateful_helpers_are_not_constants_and_keep_ranges_sound() {
         vec!["W0001"]
     );
 }
+
+// ---- nested combination rules ---------------------------------------------------------------
+
+fn scored(decls: &str, score: &str) -> (Program, Evaluator) {
+    let p = program(&format!(
+        "stakeholder s \"S\" {{\n{decls}\nscore = {score}\n}}\n"
+    ));
+    let mut ev = p.evaluator();
+    ev.step(&frame(&[]), 0.1);
+    (p, ev)
+}
+
+#[test]
+fn a_rule_of_rules() {
+    let (p, ev) = scored(
+        "reason safety \"safety\" = 0.5\nreason comfort \"comfort\" = 0.8\nreason lane \"lane\" = 0.9",
+        "min(product(safety, comfort), lane)",
+    );
+    let e = ev.evaluation();
+    // min(0.5 · 0.8, 0.9) = 0.4; tolerance: one rounding of the product.
+    assert!((e.score(0) - 0.4).abs() < 1e-15, "{}", e.score(0));
+    assert_eq!(e.group(0, 0), e.score(0));
+    assert!((e.group(0, 1) - 0.4).abs() < 1e-15);
+    assert_eq!(e.term(0, 2), 0.9);
+    let info = &p.stakeholders()[0];
+    assert_eq!(info.rule, crate::CombinationRule::Min);
+    assert!(info.combination.is_nested());
+    assert_eq!(info.combination.group_count(), 2);
+    assert_eq!(info.combination.terms(), vec![0, 1, 2]);
+    match &info.combination.parts[0].of {
+        crate::Combined::Group(g) => {
+            assert_eq!((g.rule, g.group), (crate::CombinationRule::Product, 1));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(info.terms.iter().all(|t| t.weight == 1.0));
+}
+
+#[test]
+fn weights_normalise_within_each_rule() {
+    let (p, ev) = scored(
+        "reason a \"a\" = 0.9\nreason b \"b\" = 0.3\nreason c \"c\" = 0.6",
+        "mean(a: 2, min(b, c): 1)",
+    );
+    // (2 · 0.9 + 1 · min(0.3, 0.6)) / 3 = 0.7; tolerance: roundings of the weights.
+    assert!((ev.evaluation().score(0) - 0.7).abs() < 1e-15);
+    let w: Vec<f64> = p.stakeholders()[0].terms.iter().map(|t| t.weight).collect();
+    for (got, want) in w.iter().zip([2.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0]) {
+        assert!((got - want).abs() < 1e-15, "{w:?}");
+    }
+    // geomean inside product: 0.64^(1/2) · 0.25^(1/2) · 1 = 0.8 · 0.5.
+    let (_, ev) = scored(
+        "reason a \"a\" = 0.64\nreason b \"b\" = 0.25\nreason c \"c\" = 1",
+        "product(geomean(a: 1, b: 1), c)",
+    );
+    assert!((ev.evaluation().score(0) - 0.4).abs() < 1e-15);
+}
+
+#[test]
+fn nested_rules_clamp_as_the_flat_ones_do() {
+    // A raw term of 1.5 counts as 1 in the published score; raw values keep it.
+    let (_, ev) = scored(
+        "reason a \"a\" = 1.5\nreason b \"b\" = 0.5\nreason c \"c\" = 0.8",
+        "min(product(a, b), c)",
+    );
+    let e = ev.evaluation();
+    assert_eq!(e.score(0), 0.5);
+    assert_eq!(e.group(0, 1), 0.5);
+    assert_eq!(e.raw_group(0, 1), 0.75);
+    assert_eq!(e.raw_score(0), 0.75);
+    assert_eq!(e.raw_term(0, 0), 1.5);
+    assert_eq!(e.term(0, 0), 1.0);
+    // Out of range: 0 and NaN, as for scores.
+    assert_eq!(e.group(0, 9), 0.0);
+    assert!(e.raw_group(0, 9).is_nan());
+    // Before the first step every group reads 0.
+    let p = program(
+        "stakeholder s \"S\" {\nreason a \"a\" = 1\nreason b \"b\" = 1\nscore = min(product(a), b)\n}\n",
+    );
+    assert_eq!(p.evaluator().evaluation().group(0, 1), 0.0);
+}
+
+#[test]
+fn the_score_line_uses_every_term_once_across_the_nesting() {
+    let decls = "reason a \"a\" = 1\nreason b \"b\" = 1\nreason c \"c\" = 1\n";
+    let score = |line: &str| {
+        errors(&format!(
+            "stakeholder s \"S\" {{\n{decls}score = {line}\n}}\n"
+        ))
+        .into_iter()
+        .map(|d| d.code)
+        .collect::<Vec<_>>()
+    };
+    assert!(score("min(product(a, b), c)").is_empty());
+    assert!(score("mean(a: 2, min(b, c): 1)").is_empty());
+    assert!(score("min(product(a, mean(b: 1, c: 3)))").is_empty());
+    assert_eq!(score("min(product(a, b), a, c)"), vec!["E0108"]);
+    assert_eq!(score("min(product(a, b))"), vec!["E0107"]);
+    assert_eq!(score("mean(a: 1, product(b: 2, c): 1)"), vec!["E0110"]);
+    assert_eq!(score("min(a, b, c): 1"), vec!["E0004"]);
+    assert_eq!(score("min(a, prod(b, c))"), vec!["E0109"]);
+    assert_eq!(score("min(a, mean(b: 0, c))"), vec!["E0110"]);
+}

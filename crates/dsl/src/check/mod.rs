@@ -186,7 +186,7 @@ impl Checker<'_, '_, '_> {
     ) -> Option<IrStakeholder> {
         let mut description: Option<(String, Span)> = None;
         let mut threshold: Option<(f64, Span)> = None;
-        let mut score: Option<(&Ident, &[ast::ScoreArg], Span)> = None;
+        let mut score: Option<(&ast::ScoreGroup, Span)> = None;
         let mut params = Vec::new();
         let mut lets: Vec<ParamAst<'_>> = Vec::new();
         let mut accs = Vec::new();
@@ -280,15 +280,15 @@ impl Checker<'_, '_, '_> {
                         explain: explain.as_ref(),
                     });
                 }
-                Item::Score { rule, args, span } => {
-                    if let Some((_, _, prev)) = &score {
+                Item::Score { group, span } => {
+                    if let Some((_, prev)) = &score {
                         let at = self.pos(prev.start);
                         self.sink
                             .error("E0104", *span, "`score` is given twice")
                             .label("second score")
                             .hint(format!("the first one is at {at}; keep one"));
                     } else {
-                        score = Some((rule, args.as_slice(), *span));
+                        score = Some((group, *span));
                     }
                 }
             }
@@ -463,7 +463,10 @@ impl Checker<'_, '_, '_> {
         }
 
         // Pass 6: the score.
-        let (rule, weights) = self.score_line(score, &terms, decl);
+        let scores::ScoreLine {
+            combination,
+            weights,
+        } = self.score_line(score, &terms, decl);
 
         // Pass 7: never-used declarations (not worth saying while there are errors: the
         // use may be in the part that failed).
@@ -502,7 +505,7 @@ impl Checker<'_, '_, '_> {
             accs: acc_ir,
             terms: term_ir,
             order,
-            rule,
+            combination,
             weights,
         })
     }

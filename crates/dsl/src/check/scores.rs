@@ -1,15 +1,35 @@
-//! The score line: the combination rule and the (normalised) weights of the terms.
+//! The score line: the combination rules (nested ones too), each term used exactly once, and
+//! the weights, normalised within each rule.
 
 use super::*;
+
+/// What the score line checks produce: the tree, and each term's effective weight (the
+/// product of its normalised weights along the nesting).
+pub(super) struct ScoreLine {
+    pub combination: Combination,
+    pub weights: Vec<f64>,
+}
 
 impl Checker<'_, '_, '_> {
     pub(super) fn score_line(
         &mut self,
-        score: Option<(&Ident, &[ast::ScoreArg], Span)>,
+        score: Option<(&ast::ScoreGroup, Span)>,
         terms: &[TermAst<'_>],
         decl: &ast::StakeholderDecl,
-    ) -> (CombinationRule, Vec<f64>) {
-        let mut weights = vec![1.0; terms.len()];
+    ) -> ScoreLine {
+        let flat = |n: usize| ScoreLine {
+            combination: Combination {
+                rule: CombinationRule::Product,
+                group: 0,
+                parts: (0..n)
+                    .map(|i| CombinationPart {
+                        weight: 1.0,
+                        of: Combined::Term(i),
+                    })
+                    .collect(),
+            },
+            weights: vec![1.0; n],
+        };
         if terms.is_empty() {
             self.sink
                 .error(
@@ -19,14 +39,14 @@ impl Checker<'_, '_, '_> {
                 )
                 .label("no `reason` in this block")
                 .hint("add one, e.g. `reason comfort \"comfort\" = decay(t_close, above: t_th, rate: k)`");
-            return (CombinationRule::Product, weights);
+            return flat(0);
         }
         let term_list = terms
             .iter()
             .map(|t| t.name.name.as_str())
             .collect::<Vec<_>>()
             .join(", ");
-        let Some((rule_id, args, _span)) = score else {
+        let Some((top, _span)) = score else {
             self.sink
                 .error(
                     "E0105",
@@ -35,8 +55,46 @@ impl Checker<'_, '_, '_> {
                 )
                 .label("how do its terms combine?")
                 .hint(format!("add e.g. `score = product({term_list})`"));
-            return (CombinationRule::Product, weights);
+            return flat(terms.len());
         };
+        let mut listed = vec![false; terms.len()];
+        let mut groups = 0;
+        let (combination, top_rule) = self.score_group(top, terms, &mut listed, &mut groups);
+        for (i, t) in terms.iter().enumerate() {
+            if !listed[i] {
+                self.sink
+                    .error(
+                        "E0107",
+                        t.name.span,
+                        format!("reason term `{}` is not used in the score", t.name.name),
+                    )
+                    .label("never combined")
+                    .hint(format!(
+                        "add it to the score, e.g. `score = {}({term_list})`, or remove it",
+                        top_rule.map_or("product", CombinationRule::keyword)
+                    ));
+            }
+        }
+        let mut weights = vec![1.0; terms.len()];
+        effective_weights(&combination, 1.0, &mut weights);
+        ScoreLine {
+            combination,
+            weights,
+        }
+    }
+
+    /// One `rule(...)`, numbered in the order written (the outer one is 0). Returns the rule
+    /// as written too (`None` when unknown; the tree then says `product`).
+    fn score_group(
+        &mut self,
+        g: &ast::ScoreGroup,
+        terms: &[TermAst<'_>],
+        listed: &mut [bool],
+        groups: &mut usize,
+    ) -> (Combination, Option<CombinationRule>) {
+        let group = *groups;
+        *groups += 1;
+        let rule_id = &g.rule;
         let rule = match words::RULES.iter().find(|r| r.keyword() == rule_id.name) {
             Some(rule) => Some(*rule),
             None => {
@@ -62,98 +120,126 @@ impl Checker<'_, '_, '_> {
             rule,
             Some(CombinationRule::GeometricMean | CombinationRule::ArithmeticMean)
         );
-        let mut listed = vec![false; terms.len()];
-        for a in args {
-            let idx = terms.iter().position(|t| t.name.name == a.term.name);
-            match idx {
-                Some(i) if listed[i] => {
+        let mut parts = Vec::with_capacity(g.args.len());
+        for a in &g.args {
+            let of = match &a.part {
+                ast::ScorePart::Group(inner) => {
+                    let (c, _) = self.score_group(inner, terms, listed, groups);
+                    Some(Combined::Group(c))
+                }
+                ast::ScorePart::Term(term) => self.score_term(term, terms, listed),
+            };
+            let mut weight = 1.0;
+            if let Some((w, wspan)) = a.weight {
+                if rule.is_some() && !weighted {
                     self.sink
                         .error(
-                            "E0108",
-                            a.term.span,
-                            format!("term `{}` is listed twice in the score", a.term.name),
+                            "E0110",
+                            wspan,
+                            format!("`{}` takes no weights", rule_id.name),
                         )
-                        .label("again")
-                        .hint("list each term once; use a weight with `geomean` or `mean`");
-                }
-                Some(i) => {
-                    listed[i] = true;
-                    if let Some((w, wspan)) = a.weight {
-                        if rule.is_some() && !weighted {
-                            self.sink
-                                .error(
-                                    "E0110",
-                                    wspan,
-                                    format!("`{}` takes no weights", rule_id.name),
-                                )
-                                .label("weight")
-                                .hint("weights apply to `geomean` and `mean`");
-                        } else if !(w.is_finite() && w > 0.0) {
-                            self.sink
-                                .error(
-                                    "E0110",
-                                    wspan,
-                                    format!(
-                                        "a weight must be a positive number, found {}",
-                                        units::format_number(w, None)
-                                    ),
-                                )
-                                .label("not positive");
-                        } else {
-                            weights[i] = w;
-                        }
-                    }
-                }
-                None => {
-                    let hint = match self.decls.get(&a.term.name) {
-                        Some(&(d, _)) => Some(format!(
-                            "`{}` is a {}; only `reason` terms are combined in the score",
-                            a.term.name,
-                            d.kind_name()
-                        )),
-                        None => reasonable_base::text::did_you_mean(
-                            &a.term.name,
-                            terms.iter().map(|t| t.name.name.as_str()),
-                        ),
-                    };
+                        .label("weight")
+                        .hint("weights apply to `geomean` and `mean`");
+                } else if !(w.is_finite() && w > 0.0) {
                     self.sink
                         .error(
-                            "E0108",
-                            a.term.span,
+                            "E0110",
+                            wspan,
                             format!(
-                                "unknown reason term `{}` in the score of `{}`",
-                                a.term.name, self.stakeholder
+                                "a weight must be a positive number, found {}",
+                                units::format_number(w, None)
                             ),
                         )
-                        .label("not a term")
-                        .maybe_hint(hint);
+                        .label("not positive");
+                } else {
+                    weight = w;
+                }
+            }
+            if let Some(of) = of {
+                parts.push(CombinationPart { weight, of });
+            }
+        }
+        if weighted {
+            let total: f64 = parts.iter().map(|p| p.weight).sum();
+            if total > 0.0 {
+                for p in &mut parts {
+                    p.weight /= total;
                 }
             }
         }
-        for (i, t) in terms.iter().enumerate() {
-            if !listed[i] {
+        (
+            Combination {
+                rule: rule.unwrap_or(CombinationRule::Product),
+                group,
+                parts,
+            },
+            rule,
+        )
+    }
+
+    /// A term in the score: known, and not listed before anywhere in the line.
+    fn score_term(
+        &mut self,
+        term: &Ident,
+        terms: &[TermAst<'_>],
+        listed: &mut [bool],
+    ) -> Option<Combined> {
+        match terms.iter().position(|t| t.name.name == term.name) {
+            Some(i) if listed[i] => {
                 self.sink
                     .error(
-                        "E0107",
-                        t.name.span,
-                        format!("reason term `{}` is not used in the score", t.name.name),
+                        "E0108",
+                        term.span,
+                        format!("term `{}` is listed twice in the score", term.name),
                     )
-                    .label("never combined")
-                    .hint(format!(
-                        "add it to the score, e.g. `score = {}({term_list})`, or remove it",
-                        rule.map_or("product", CombinationRule::keyword)
-                    ));
+                    .label("again")
+                    .hint("list each term once; use a weight with `geomean` or `mean`");
+                None
+            }
+            Some(i) => {
+                listed[i] = true;
+                Some(Combined::Term(i))
+            }
+            None => {
+                let hint = match self.decls.get(&term.name) {
+                    Some(&(d, _)) => Some(format!(
+                        "`{}` is a {}; only `reason` terms are combined in the score",
+                        term.name,
+                        d.kind_name()
+                    )),
+                    None => reasonable_base::text::did_you_mean(
+                        &term.name,
+                        terms.iter().map(|t| t.name.name.as_str()),
+                    ),
+                };
+                self.sink
+                    .error(
+                        "E0108",
+                        term.span,
+                        format!(
+                            "unknown reason term `{}` in the score of `{}`",
+                            term.name, self.stakeholder
+                        ),
+                    )
+                    .label("not a term")
+                    .maybe_hint(hint);
+                None
             }
         }
-        let rule = rule.unwrap_or(CombinationRule::Product);
-        if weighted {
-            let total: f64 = weights.iter().sum();
-            if total > 0.0 {
-                for w in &mut weights {
-                    *w /= total;
+    }
+}
+
+/// Each term's weight in the score: the product of its normalised weights along the nesting.
+fn effective_weights(c: &Combination, above: f64, out: &mut [f64]) {
+    for p in &c.parts {
+        let w = above * p.weight;
+        match &p.of {
+            Combined::Term(i) => {
+                if let Some(slot) = out.get_mut(*i) {
+                    *slot = w;
                 }
             }
+            Combined::Group(inner) => effective_weights(inner, w, out),
         }
-        (rule, weights)
     }
 }

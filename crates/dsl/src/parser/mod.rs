@@ -79,7 +79,7 @@ fn human(rule: Rule) -> Option<&'static str> {
         kw_not => "`not`",
         kw_true | kw_false | boolean => "`true` or `false`",
         ident | name | arg_name => "a name",
-        score_arg => "a term name",
+        score_arg | score_rule => "a term name",
         number | signed_number => "a number",
         text | string | string_inner => "a string in double quotes",
         expr | if_expr | or_expr | and_expr | not_expr | cmp_expr | sum | product | unary
@@ -340,7 +340,7 @@ impl Builder<'_, '_> {
         let mut expr = None;
         let mut explain = None;
         let mut number = None;
-        let mut score_args = Vec::new();
+        let mut score_group = None;
         for c in p.into_inner() {
             match c.as_rule() {
                 Rule::ident => ident = Some(self.ident(c)),
@@ -353,7 +353,7 @@ impl Builder<'_, '_> {
                         .map(|t| self.text(t));
                 }
                 Rule::signed_number => number = Some((self.number(&c), self.span(&c))),
-                Rule::score_arg => score_args.push(self.score_arg(c)),
+                Rule::score_rule => score_group = Some(self.score_group(c)),
                 _ => {}
             }
         }
@@ -391,29 +391,51 @@ impl Builder<'_, '_> {
                 explain,
             },
             Rule::score => Item::Score {
-                rule: ident.unwrap_or_else(missing),
-                args: score_args,
+                group: score_group?,
                 span,
             },
             _ => return None,
         })
     }
 
+    /// `rule(args)`; recursion bounded by the pre-scan's nesting limit.
+    fn score_group(&self, p: Pair<'_, Rule>) -> ScoreGroup {
+        let span = self.span(&p);
+        let mut rule = None;
+        let mut args = Vec::new();
+        for c in p.into_inner() {
+            match c.as_rule() {
+                Rule::ident => rule = Some(self.ident(c)),
+                Rule::score_arg => args.push(self.score_arg(c)),
+                _ => {}
+            }
+        }
+        ScoreGroup {
+            rule: rule.unwrap_or(Ident {
+                name: String::new(),
+                span,
+            }),
+            args,
+            span,
+        }
+    }
+
     fn score_arg(&self, p: Pair<'_, Rule>) -> ScoreArg {
-        let mut term = None;
+        let mut part = None;
         let mut weight = None;
         for c in p.into_inner() {
             match c.as_rule() {
-                Rule::ident => term = Some(self.ident(c)),
+                Rule::ident => part = Some(ScorePart::Term(self.ident(c))),
+                Rule::score_rule => part = Some(ScorePart::Group(self.score_group(c))),
                 Rule::signed_number => weight = Some((self.number(&c), self.span(&c))),
                 _ => {}
             }
         }
         ScoreArg {
-            term: term.unwrap_or(Ident {
+            part: part.unwrap_or(ScorePart::Term(Ident {
                 name: String::new(),
                 span: Span::default(),
-            }),
+            })),
             weight,
         }
     }

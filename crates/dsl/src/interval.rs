@@ -10,7 +10,7 @@
 
 use std::collections::HashMap;
 
-use crate::ast::{ArithOp, CmpOp, LogicOp};
+use crate::ast::{ArithOp, CmpOp, LogicOp, Span};
 use crate::diag::DiagSink;
 use crate::ir::*;
 use crate::vocab::Vocabulary;
@@ -191,9 +191,13 @@ fn mirror(op: CmpOp) -> CmpOp {
 /// Where `x` must lie for `x op other` to hold.
 fn allowed(op: CmpOp, other: Iv) -> Option<Iv> {
     let inf = f64::INFINITY;
+    // Strict comparisons leave the bound out (one float further), so that the guard in
+    // `if v > 0 m/s then d / v else ...` is seen to keep the divisor off 0.
     match op {
-        CmpOp::Lt | CmpOp::Le => Some(Iv::new(-inf, other.hi)),
-        CmpOp::Gt | CmpOp::Ge => Some(Iv::new(other.lo, inf)),
+        CmpOp::Lt => Some(Iv::new(-inf, other.hi.next_down())),
+        CmpOp::Le => Some(Iv::new(-inf, other.hi)),
+        CmpOp::Gt => Some(Iv::new(other.lo.next_up(), inf)),
+        CmpOp::Ge => Some(Iv::new(other.lo, inf)),
         CmpOp::Eq => Some(other),
         CmpOp::Ne => None,
     }
@@ -208,6 +212,8 @@ struct Analyzer<'a> {
     memo: HashMap<usize, Option<Iv>>,
     budget: usize,
     let_depth: usize,
+    /// Divisors whose range holds 0, where first seen (the widest context comes first).
+    zero_divisors: Vec<(Span, Iv)>,
 }
 
 impl Analyzer<'_> {
@@ -262,6 +268,13 @@ impl Analyzer<'_> {
                 let mut acc = self.eval(first)?;
                 for (op, x) in rest {
                     let v = self.eval(x)?;
+                    if *op == ArithOp::Div
+                        && v.lo <= 0.0
+                        && v.hi >= 0.0
+                        && !self.zero_divisors.iter().any(|(s, _)| *s == x.span)
+                    {
+                        self.zero_divisors.push((x.span, v));
+                    }
                     acc = arith(*op, acc, v);
                 }
                 acc
@@ -456,11 +469,18 @@ pub(crate) fn warn_ranges(st: &IrStakeholder, vocab: &Vocabulary, sink: &mut Dia
         memo: HashMap::new(),
         budget: BUDGET,
         let_depth: 0,
+        zero_divisors: Vec::new(),
     };
     for node in &st.order {
-        if let Node::Let(i) = node {
-            let v = a.eval(&st.lets[*i].expr);
-            a.base_lets[*i] = v;
+        match node {
+            Node::Let(i) => {
+                let v = a.eval(&st.lets[*i].expr);
+                a.base_lets[*i] = v;
+            }
+            // Only for its divisions: a condition's range says nothing about [0, 1].
+            Node::Acc(i) => {
+                a.eval(&st.accs[*i].cond);
+            }
         }
     }
     for term in &st.terms {
@@ -501,6 +521,39 @@ pub(crate) fn warn_ranges(st: &IrStakeholder, vocab: &Vocabulary, sink: &mut Dia
         sink.warning("W0001", term.expr.span, message)
             .label(format!("takes values in {range} over the signals' ranges"))
             .hint(hint);
+    }
+    warn_zero_divisors(&a.zero_divisors, sink);
+}
+
+/// W0003: a division whose divisor's range holds 0 (∞ or NaN at run time, and a NaN term
+/// counts as 0).
+fn warn_zero_divisors(divisors: &[(Span, Iv)], sink: &mut DiagSink<'_>) {
+    for (span, iv) in divisors {
+        let range = format!(
+            "[{}, {}]",
+            units::format_number(iv.lo, None),
+            units::format_number(iv.hi, None)
+        );
+        let text = sink.text.get(span.start..span.end).unwrap_or("x");
+        // `(a / b)` reads better without its parentheses inside `max(...)`.
+        let divisor = text
+            .strip_prefix('(')
+            .and_then(|t| t.strip_suffix(')'))
+            .unwrap_or(text)
+            .to_string();
+        let message = if iv.lo == 0.0 && iv.hi == 0.0 {
+            "division by zero".to_string()
+        } else {
+            format!("the divisor `{text}` can be 0")
+        };
+        sink.warning("W0003", *span, message)
+            .label(format!("takes values in {range} over the signals' ranges"))
+            .hint(format!(
+                "dividing by 0 gives ∞ or NaN (a term that is NaN counts as 0); keep the divisor \
+                 away from 0, e.g. `max({divisor}, small)` with `small` a positive constant in \
+                 its unit, or guard the division: `if {divisor} > small then ... / {divisor} \
+                 else ...`"
+            ));
     }
 }
 

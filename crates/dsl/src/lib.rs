@@ -105,15 +105,35 @@ impl Compilation {
 pub fn compile(sources: &[Source], vocabulary: &Vocabulary) -> Compilation {
     let mut diagnostics = Vec::new();
     let mut checked = Vec::new();
-    // Name → "file:line:col" of its first declaration.
-    let mut seen: HashMap<String, String> = HashMap::new();
+    // Parse every file first: checking one stakeholder needs the others' names, to say that
+    // a name belongs to another stakeholder rather than that it is unknown.
+    let mut parsed = Vec::with_capacity(sources.len());
     for (index, src) in sources.iter().enumerate() {
         if let Some(d) = source::size_error(&src.name, src.text.len()) {
-            diagnostics.push(d);
+            parsed.push(Err(d));
             continue;
         }
         let mut sink = DiagSink::new(&src.name, &src.text);
         let file = parser::parse_file(&mut sink);
+        parsed.push(Ok((index, sink, file)));
+    }
+    let others = check::OtherNames::of(
+        parsed
+            .iter()
+            .filter_map(|p| p.as_ref().ok())
+            .map(|(_, _, f)| f),
+    );
+    // Name → "file:line:col" of its first declaration.
+    let mut seen: HashMap<String, String> = HashMap::new();
+    for p in parsed {
+        let (index, mut sink, file) = match p {
+            Ok(p) => p,
+            Err(d) => {
+                diagnostics.push(d);
+                continue;
+            }
+        };
+        let src = &sources[index];
         if !sink.has_errors() && file.stakeholders.is_empty() {
             sink.error(
                 "E0005",
@@ -153,7 +173,7 @@ pub fn compile(sources: &[Source], vocabulary: &Vocabulary) -> Compilation {
                     false
                 }
             };
-            let ir = check::check_stakeholder(decl, index, vocabulary, &mut sink);
+            let ir = check::check_stakeholder(decl, index, vocabulary, &others, &mut sink);
             if let Some(ir) = ir
                 && !duplicate
             {

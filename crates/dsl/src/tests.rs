@@ -476,3 +476,125 @@ fn the_score_line_uses_every_term_once_across_the_nesting() {
     assert_eq!(score("min(a, prod(b, c))"), vec!["E0109"]);
     assert_eq!(score("min(a, mean(b: 0, c))"), vec!["E0110"]);
 }
+
+// ---- diagnostics for new users --------------------------------------------------------------
+
+#[test]
+fn a_named_argument_written_with_equals_gets_the_colon() {
+    let e = errors(&block(
+        "param k = 0.2 /m\nreason r \"r\" = decay(vru_distance, below=8 m, rate: k)",
+        "r",
+    ));
+    assert_eq!(e[0].code, "E0004");
+    assert_eq!(
+        e[0].hint.as_deref(),
+        Some("named arguments take a colon: write `below: 8 m`")
+    );
+    let e = errors("stakeholder s \"S\" {\nreason a \"a\" = 1\nscore = mean(a=2)\n}\n");
+    assert_eq!(
+        e[0].hint.as_deref(),
+        Some("a weight is written with a colon: write `a: 2`")
+    );
+}
+
+#[test]
+fn a_divisor_that_can_be_zero_is_a_warning_unless_guarded() {
+    let c = compiled(&block(
+        "reason r \"r\" = clamp(1 m / vru_distance, 0, 1)",
+        "r",
+    ));
+    assert_eq!(
+        c.diagnostics
+            .iter()
+            .map(|d| d.code.as_str())
+            .collect::<Vec<_>>(),
+        vec!["W0003"]
+    );
+    assert_eq!(
+        c.diagnostics[0].message,
+        "the divisor `vru_distance` can be 0"
+    );
+    // A strict guard keeps it off 0; `>=` does not.
+    assert!(
+        codes(&block(
+            "reason r \"r\" = if vru_distance > 0 m then clamp(1 m / vru_distance, 0, 1) else 0",
+            "r"
+        ))
+        .is_empty()
+    );
+    assert_eq!(
+        codes(&block(
+            "reason r \"r\" = if vru_distance >= 0 m then clamp(1 m / vru_distance, 0, 1) else 0",
+            "r"
+        )),
+        vec!["W0003"]
+    );
+    // In a timer's condition too, and a literal 0.
+    assert_eq!(
+        codes(&block(
+            "timer t_fast while ego_speed / vru_speed > 2\nreason r \"r\" = decay(t_fast, above: 1 s, rate: 1 /s)",
+            "r"
+        )),
+        vec!["W0003"]
+    );
+    let c = compiled(&block(
+        "reason r \"r\" = clamp(ego_speed / 0, 0 m/s, 1 m/s) / (1 m/s)",
+        "r",
+    ));
+    assert_eq!(c.diagnostics[0].message, "division by zero");
+}
+
+#[test]
+fn another_stakeholders_name_says_whose_it_is() {
+    let vocab = Vocabulary::standard();
+    let sources = [
+        Source::new(
+            "cyclist.reasons",
+            block("timer t_close while vru_distance < 8 m\nreason comfort \"c\" = decay(t_close, above: 5 s, rate: 0.2 /s)", "comfort")
+                .replace("stakeholder s \"S\"", "stakeholder cyclist \"the cyclist\""),
+        ),
+        Source::new(
+            "driver.reasons",
+            block("reason r \"r\" = if t_close > 10 s then 0.5 else 1", "r")
+                .replace("stakeholder s \"S\"", "stakeholder driver \"the driver\""),
+        ),
+    ];
+    let c = compile(&sources, &vocab);
+    let e: Vec<&Diagnostic> = c.diagnostics.iter().filter(|d| d.is_error()).collect();
+    assert_eq!(e.len(), 1, "{}", c.render(&sources));
+    assert_eq!(e[0].code, "E0209");
+    assert_eq!(e[0].file, "driver.reasons");
+    assert_eq!(
+        e[0].message,
+        "`t_close` is a timer of stakeholder `cyclist`"
+    );
+    assert!(
+        e[0].hint
+            .as_deref()
+            .unwrap_or("")
+            .starts_with("a stakeholder reads only its own names and the signals")
+    );
+}
+
+#[test]
+fn common_words_for_signals_suggest_the_signal() {
+    for (word, signal) in [
+        ("ego_velocity", "ego_speed"),
+        ("speed", "ego_speed"),
+        ("velocity", "ego_speed"),
+        ("distance", "vru_distance"),
+        ("heading", "ego_heading"),
+        ("acceleration", "ego_accel"),
+    ] {
+        let e = errors(&block(
+            &format!("reason r \"r\" = if abs({word}) > 0 then 0 else 1"),
+            "r",
+        ));
+        assert_eq!(e[0].code, "E0201", "{word}");
+        assert_eq!(
+            e[0].hint.as_deref(),
+            Some(format!("did you mean `{signal}`?").as_str()),
+            "{word}"
+        );
+    }
+}

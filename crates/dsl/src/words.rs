@@ -198,6 +198,112 @@ pub(crate) const RULES: &[CombinationRule] = &[
     CombinationRule::ArithmeticMean,
 ];
 
+/// Words people write for a signal, and the signal's name (matched in lower case). Only
+/// suggested when the vocabulary has that signal.
+pub(crate) const SIGNAL_SYNONYMS: &[(&[&str], &str)] = &[
+    (
+        &[
+            "speed",
+            "velocity",
+            "ego_velocity",
+            "ego_v",
+            "ego_vel",
+            "vehicle_speed",
+            "car_speed",
+        ],
+        "ego_speed",
+    ),
+    (
+        &[
+            "acceleration",
+            "accel",
+            "acc",
+            "ego_acceleration",
+            "ego_acc",
+            "ego_a",
+        ],
+        "ego_accel",
+    ),
+    (
+        &[
+            "heading",
+            "yaw",
+            "ego_yaw",
+            "orientation",
+            "ego_orientation",
+            "theta",
+        ],
+        "ego_heading",
+    ),
+    (
+        &[
+            "steer",
+            "steering",
+            "steering_angle",
+            "ego_steering",
+            "delta",
+        ],
+        "ego_steer",
+    ),
+    (
+        &[
+            "distance",
+            "dist",
+            "vru_dist",
+            "distance_to_vru",
+            "cyclist_distance",
+            "distance_to_cyclist",
+        ],
+        "vru_distance",
+    ),
+    (
+        &["vru_velocity", "vru_v", "cyclist_speed", "cyclist_velocity"],
+        "vru_speed",
+    ),
+    (
+        &["gap", "longitudinal_gap", "vru_longitudinal_gap"],
+        "vru_gap",
+    ),
+    (
+        &["lateral_distance", "vru_lateral", "vru_lat_distance"],
+        "vru_lateral_distance",
+    ),
+    (
+        &[
+            "offset",
+            "lane_offset",
+            "lateral",
+            "d_veh",
+            "ego_lateral_offset",
+        ],
+        "lateral_offset",
+    ),
+    (
+        &[
+            "oncoming",
+            "in_oncoming",
+            "oncoming_lane",
+            "ego_in_oncoming_lane",
+        ],
+        "in_oncoming_lane",
+    ),
+    (&["behind", "is_behind", "ego_behind_vru"], "behind_vru"),
+    (
+        &["goal", "goal_dist", "distance_to_goal", "dist_to_goal"],
+        "goal_distance",
+    ),
+    (&["time", "sim_time", "t_s", "elapsed"], "t"),
+];
+
+/// The signal `word` is a common name for.
+pub(crate) fn signal_synonym(word: &str) -> Option<&'static str> {
+    let lower = word.to_ascii_lowercase();
+    SIGNAL_SYNONYMS
+        .iter()
+        .find(|(words, _)| words.contains(&lower.as_str()))
+        .map(|(_, signal)| *signal)
+}
+
 /// The unit words a file may use, their dimension and their size in SI.
 pub(crate) const UNIT_WORDS: &[(&str, Unit, f64)] = &[
     ("m", Unit::METRE, 1.0),
@@ -409,6 +515,20 @@ pub(crate) const UNIT_ALIASES: &[(&[&str], &str)] = &[
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn synonyms_name_signals_of_the_vocabulary() {
+        let vocab = crate::Vocabulary::standard();
+        for (words, signal) in SIGNAL_SYNONYMS {
+            assert!(vocab.id(signal).is_some(), "{signal} is not a signal");
+            for w in *words {
+                assert!(vocab.id(w).is_none(), "{w} is itself a signal");
+                assert_eq!(w.to_ascii_lowercase(), *w);
+            }
+        }
+        assert_eq!(signal_synonym("Velocity"), Some("ego_speed"));
+        assert_eq!(signal_synonym("heading"), Some("ego_heading"));
+    }
 
     #[test]
     fn the_grammar_reserves_exactly_the_keywords() {

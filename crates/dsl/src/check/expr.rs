@@ -228,6 +228,17 @@ impl Checker<'_, '_, '_> {
                 ));
             return TExpr::error(span);
         }
+        if let Some(whose) = self.others.whose(n, &self.stakeholder) {
+            self.sink
+                .error("E0209", span, whose)
+                .label(format!("not a name of `{}`", self.stakeholder))
+                .hint(format!(
+                    "a stakeholder reads only its own names and the signals; to use the same \
+                     quantity in `{}`, declare it there too",
+                    self.stakeholder
+                ));
+            return TExpr::error(span);
+        }
         let candidates: Vec<&str> = self
             .decls
             .iter()
@@ -235,8 +246,12 @@ impl Checker<'_, '_, '_> {
             .map(|(k, _)| k.as_str())
             .chain(self.vocab.names())
             .collect();
-        let hint =
-            reasonable_base::text::did_you_mean(n, candidates.iter().copied()).or_else(|| {
+        let synonym = words::signal_synonym(n)
+            .filter(|s| self.vocab.id(s).is_some())
+            .map(|s| format!("did you mean `{s}`?"));
+        let hint = synonym
+            .or_else(|| reasonable_base::text::did_you_mean(n, candidates.iter().copied()))
+            .or_else(|| {
                 units::parse_unit(n)
                     .err()
                     .and_then(|e| e.hint)

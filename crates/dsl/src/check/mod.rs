@@ -58,17 +58,71 @@ enum Mode {
     Term,
 }
 
+/// The names every stakeholder declares, so that reading another's can be told apart from a
+/// typo: name → (stakeholder, what it is there), in the order written.
+#[derive(Debug, Default)]
+pub(crate) struct OtherNames {
+    names: HashMap<String, Vec<(String, &'static str)>>,
+}
+
+impl OtherNames {
+    pub(crate) fn of<'f>(files: impl Iterator<Item = &'f ast::File>) -> Self {
+        let mut names: HashMap<String, Vec<(String, &'static str)>> = HashMap::new();
+        for st in files.flat_map(|f| &f.stakeholders) {
+            for item in &st.items {
+                let (name, kind) = match item {
+                    Item::Param { name, .. } => (name, "parameter"),
+                    Item::Let { name, .. } => (name, "let"),
+                    Item::Accumulator {
+                        name,
+                        kind: AccumulatorKind::Cumulative,
+                        ..
+                    } => (name, "timer"),
+                    Item::Accumulator { name, .. } => (name, "streak"),
+                    Item::Reason { name, .. } => (name, "reason term"),
+                    _ => continue,
+                };
+                names
+                    .entry(name.name.clone())
+                    .or_default()
+                    .push((st.name.name.clone(), kind));
+            }
+        }
+        OtherNames { names }
+    }
+
+    /// "`t_close` is a timer of stakeholder `cyclist`" when `name` is declared by some
+    /// stakeholder other than `reader`.
+    pub(crate) fn whose(&self, name: &str, reader: &str) -> Option<String> {
+        let owners: Vec<&(String, &str)> = self
+            .names
+            .get(name)?
+            .iter()
+            .filter(|(st, _)| st != reader)
+            .collect();
+        let ((first, kind), rest) = owners.split_first()?;
+        Some(if rest.is_empty() {
+            format!("`{name}` is a {kind} of stakeholder `{first}`")
+        } else {
+            let all: Vec<String> = owners.iter().map(|(st, _)| format!("`{st}`")).collect();
+            format!("`{name}` is declared by stakeholders {}", all.join(", "))
+        })
+    }
+}
+
 /// Checks one stakeholder block. `None` when it has errors.
 pub(crate) fn check_stakeholder(
     decl: &ast::StakeholderDecl,
     source: usize,
     vocab: &Vocabulary,
+    others: &OtherNames,
     sink: &mut DiagSink<'_>,
 ) -> Option<IrStakeholder> {
     let errors_before = sink.out.iter().filter(|d| d.is_error()).count();
     let mut c = Checker {
         errors_at_start: errors_before,
         vocab,
+        others,
         sink,
         stakeholder: decl.name.name.clone(),
         decls: HashMap::new(),
@@ -92,6 +146,7 @@ struct Checker<'c, 's, 'a> {
     /// Errors in the file before this stakeholder was checked.
     errors_at_start: usize,
     vocab: &'c Vocabulary,
+    others: &'c OtherNames,
     sink: &'s mut DiagSink<'a>,
     stakeholder: String,
     decls: HashMap<String, (Decl, Span)>,

@@ -112,8 +112,17 @@ impl Checker<'_, '_, '_> {
                 .collect();
             let hint = if name.is_empty() {
                 Some("write a name between the braces, e.g. `{t_behind}`".to_string())
+            } else if let Some(whose) = self.others.whose(name, &self.stakeholder) {
+                Some(format!(
+                    "{whose}; a stakeholder reads only its own names and the signals"
+                ))
             } else {
-                reasonable_base::text::did_you_mean(name, candidates.iter().copied())
+                words::signal_synonym(name)
+                    .filter(|s| self.vocab.id(s).is_some())
+                    .map(|s| format!("did you mean `{s}`?"))
+                    .or_else(|| {
+                        reasonable_base::text::did_you_mean(name, candidates.iter().copied())
+                    })
             };
             self.sink
                 .error(

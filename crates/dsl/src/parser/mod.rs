@@ -205,6 +205,17 @@ fn syntax_hint(
         ));
     }
     let word = found.trim_matches('`');
+    if found == "`=`"
+        && let Some(named) = named_with_equals(text, at)
+    {
+        let line = text[..at].rsplit('\n').next().unwrap_or("");
+        let what = if line.trim_start().starts_with("score") {
+            "a weight is written with a colon"
+        } else {
+            "named arguments take a colon"
+        };
+        return Some(format!("{what}: write `{named}`"));
+    }
     if is_keyword(word) && expected.contains("a name") {
         return Some(format!(
             "`{word}` is a keyword and cannot be used as a name"
@@ -269,6 +280,43 @@ fn syntax_hint(
         }
         .to_string(),
     )
+}
+
+/// `below: 8 m` when the `=` at `at` follows a lone name that opens an argument, as in
+/// `decay(x, below=8 m, ...)` or `mean(a=2, ...)`: what it should have been.
+fn named_with_equals(text: &str, at: usize) -> Option<String> {
+    let before = text[..at].trim_end();
+    let name_len = before
+        .chars()
+        .rev()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .count();
+    let (head, name) = before.split_at(before.len() - name_len);
+    if name.is_empty() || !(head.trim_end().ends_with('(') || head.trim_end().ends_with(',')) {
+        return None;
+    }
+    // The value: up to the `,` or `)` that ends this argument.
+    let rest = &text[at + 1..];
+    let mut depth = 0usize;
+    let mut end = rest.len();
+    for (i, c) in rest.char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' if depth == 0 => {
+                end = i;
+                break;
+            }
+            ')' => depth -= 1,
+            ',' | '\n' if depth == 0 => {
+                end = i;
+                break;
+            }
+            _ => {}
+        }
+    }
+    let value = rest[..end].trim();
+    let value = if value.is_empty() { "..." } else { value };
+    Some(format!("{name}: {value}"))
 }
 
 fn is_keyword(word: &str) -> bool {

@@ -10,7 +10,7 @@
 use std::sync::Arc;
 
 use crate::ast::{AccumulatorKind, ArithOp, CmpOp};
-use crate::ir::{CombinationRule, IrStakeholder};
+use crate::ir::{Combination, CombinationRule, IrStakeholder};
 use crate::ops;
 use crate::units::{self, Unit};
 use crate::vocab::{SignalFrame, SignalId, ValueType, Vocabulary};
@@ -64,6 +64,27 @@ pub(crate) enum Instr {
         dst: Slot,
         a: Slot,
     },
+    Sqrt {
+        dst: Slot,
+        a: Slot,
+    },
+    Ln {
+        dst: Slot,
+        a: Slot,
+    },
+    Pow {
+        dst: Slot,
+        a: Slot,
+        p: Slot,
+    },
+    Tan {
+        dst: Slot,
+        a: Slot,
+    },
+    Sigmoid {
+        dst: Slot,
+        a: Slot,
+    },
     Min {
         dst: Slot,
         a: Slot,
@@ -86,6 +107,29 @@ pub(crate) enum Instr {
         x: Slot,
         th: Slot,
         k: Slot,
+    },
+    /// `previous(x)`: `last` holds x of the previous step, `seen` is 1 once a step ran.
+    Previous {
+        dst: Slot,
+        x: Slot,
+        last: Slot,
+        seen: Slot,
+    },
+    /// `rate(x)`: (x - last) / dt; 0 at the first step; held, with `last`, while dt is 0.
+    Rate {
+        dst: Slot,
+        x: Slot,
+        last: Slot,
+        seen: Slot,
+    },
+    /// `highest(x)`, `lowest(x)`: the running extreme, kept in `dst` itself (NaN skipped).
+    Highest {
+        dst: Slot,
+        x: Slot,
+    },
+    Lowest {
+        dst: Slot,
+        x: Slot,
     },
     /// `acc += dt` while `cond` holds; a resetting one goes back to 0 when it does not.
     Accumulate {
@@ -113,6 +157,11 @@ pub(crate) fn exec(ins: &Instr, v: &mut [f64], dt_s: f64) {
         Instr::Select { dst, c, a, b } => v[s(dst)] = ops::select(v[s(c)], v[s(a)], v[s(b)]),
         Instr::Exp { dst, a } => v[s(dst)] = v[s(a)].exp(),
         Instr::Abs { dst, a } => v[s(dst)] = v[s(a)].abs(),
+        Instr::Sqrt { dst, a } => v[s(dst)] = v[s(a)].sqrt(),
+        Instr::Ln { dst, a } => v[s(dst)] = v[s(a)].ln(),
+        Instr::Pow { dst, a, p } => v[s(dst)] = ops::pow(v[s(a)], v[s(p)]),
+        Instr::Tan { dst, a } => v[s(dst)] = v[s(a)].tan(),
+        Instr::Sigmoid { dst, a } => v[s(dst)] = ops::sigmoid(v[s(a)]),
         Instr::Min { dst, a, b } => v[s(dst)] = ops::min(v[s(a)], v[s(b)]),
         Instr::Max { dst, a, b } => v[s(dst)] = ops::max(v[s(a)], v[s(b)]),
         Instr::Clamp { dst, x, lo, hi } => v[s(dst)] = ops::clamp(v[s(x)], v[s(lo)], v[s(hi)]),
@@ -123,6 +172,26 @@ pub(crate) fn exec(ins: &Instr, v: &mut [f64], dt_s: f64) {
             th,
             k,
         } => v[s(dst)] = ops::decay(below, v[s(x)], v[s(th)], v[s(k)]),
+        Instr::Previous { dst, x, last, seen } => {
+            let cur = v[s(x)];
+            v[s(dst)] = if v[s(seen)] != 0.0 { v[s(last)] } else { cur };
+            v[s(last)] = cur;
+            v[s(seen)] = 1.0;
+        }
+        Instr::Rate { dst, x, last, seen } => {
+            let cur = v[s(x)];
+            if v[s(seen)] == 0.0 {
+                v[s(dst)] = 0.0;
+                v[s(last)] = cur;
+                v[s(seen)] = 1.0;
+            } else if dt_s > 0.0 {
+                v[s(dst)] = (cur - v[s(last)]) / dt_s;
+                v[s(last)] = cur;
+            }
+        }
+        // f64::max and min return the other operand for NaN: a missing value is skipped.
+        Instr::Highest { dst, x } => v[s(dst)] = v[s(dst)].max(v[s(x)]),
+        Instr::Lowest { dst, x } => v[s(dst)] = v[s(dst)].min(v[s(x)]),
         Instr::Accumulate {
             acc,
             cond,
@@ -160,7 +229,9 @@ pub struct TermInfo {
     pub name: String,
     /// Human title, e.g. "time efficiency".
     pub title: String,
-    /// Normalised weight in the score (1 for `product` and `min`).
+    /// Effective weight in the score: the product of the term's normalised weights along the
+    /// nesting (1 for `product` and `min`; in `mean(a: 2, min(b, c): 1)`, 2/3 for `a` and
+    /// 1/3 for `b` and `c`).
     pub weight: f64,
     pub inputs: Vec<InputInfo>,
     pub has_explanation: bool,
@@ -209,7 +280,11 @@ pub struct StakeholderInfo {
     pub threshold: f64,
     /// The source it was declared in ([`Source::name`](reasonable_base::text::Source)).
     pub file: String,
+    /// The score line's outer rule (`min` in `min(product(safety, comfort), lane)`); the
+    /// same as `combination.rule`.
     pub rule: CombinationRule,
+    /// The whole score line, nested rules and normalised weights included.
+    pub combination: Combination,
     pub terms: Vec<TermInfo>,
     pub accumulators: Vec<AccumulatorInfo>,
     pub params: Vec<ParamInfo>,
@@ -245,12 +320,37 @@ pub(crate) struct LoadSignal {
     pub is_bool: bool,
 }
 
+/// One part of a rule: a term (`raw` and `clamped` are its slot, clamped as read) or a
+/// nested rule (its own two slots).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct GroupInput {
+    pub raw: Slot,
+    pub clamped: Slot,
+    pub weight: f64,
+}
+
+/// A nested rule, combined into its two slots before the rules that read it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct GroupPlan {
+    pub rule: CombinationRule,
+    /// Its number in the [`Combination`](crate::Combination).
+    pub group: usize,
+    pub inputs: Vec<GroupInput>,
+    pub raw: Slot,
+    pub clamped: Slot,
+}
+
 /// Per stakeholder: where its terms and timers are, and how to combine the terms.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct ScorePlan {
+    /// The outer rule and its parts; the score is their combination.
     pub rule: CombinationRule,
+    pub inputs: Vec<GroupInput>,
+    /// Nested rules, children before parents; empty for a flat score line.
+    pub groups: Vec<GroupPlan>,
+    /// By group number: the (raw, clamped) slots of a nested rule (`None` for the outer).
+    pub group_slots: Vec<Option<(Slot, Slot)>>,
     pub term_slots: Vec<Slot>,
-    pub weights: Vec<f64>,
     pub acc_slots: Vec<Slot>,
     pub templates: Vec<Option<Vec<CPiece>>>,
 }
@@ -551,27 +651,36 @@ impl Evaluator {
     }
 }
 
-/// (raw, published) score of one stakeholder from its term slots.
+/// (raw, published) score of one stakeholder: nested rules first, into their slots, then
+/// the outer rule.
 #[inline]
-fn combine(plan: &ScorePlan, slots: &[f64]) -> (f64, f64) {
-    let terms = plan.term_slots.iter().map(|&t| slots[s(t)]);
-    let (raw, score) = match plan.rule {
-        CombinationRule::Product => {
-            terms.fold((1.0, 1.0), |(r, c), v| (r * v, c * ops::clamp01(v)))
-        }
-        CombinationRule::Min => terms.fold((f64::INFINITY, f64::INFINITY), |(r, c), v| {
-            (ops::min(r, v), ops::min(c, ops::clamp01(v)))
+fn combine(plan: &ScorePlan, slots: &mut [f64]) -> (f64, f64) {
+    for g in &plan.groups {
+        let (raw, clamped) = apply(g.rule, &g.inputs, slots);
+        slots[s(g.raw)] = raw;
+        slots[s(g.clamped)] = clamped;
+    }
+    apply(plan.rule, &plan.inputs, slots)
+}
+
+/// A rule over its parts: the raw values combined as they are, and the clamped ones (each
+/// part clamped to [0, 1], NaN → 0; the result clamped again).
+#[inline]
+fn apply(rule: CombinationRule, inputs: &[GroupInput], slots: &[f64]) -> (f64, f64) {
+    let parts = inputs
+        .iter()
+        .map(|i| (slots[s(i.raw)], ops::clamp01(slots[s(i.clamped)]), i.weight));
+    let (raw, score) = match rule {
+        CombinationRule::Product => parts.fold((1.0, 1.0), |(r, c), (v, cv, _)| (r * v, c * cv)),
+        CombinationRule::Min => parts.fold((f64::INFINITY, f64::INFINITY), |(r, c), (v, cv, _)| {
+            (ops::min(r, v), ops::min(c, cv))
         }),
-        CombinationRule::GeometricMean => terms
-            .zip(&plan.weights)
-            .fold((1.0, 1.0), |(r, c), (v, &w)| {
-                (r * v.powf(w), c * ops::clamp01(v).powf(w))
-            }),
-        CombinationRule::ArithmeticMean => terms
-            .zip(&plan.weights)
-            .fold((0.0, 0.0), |(r, c), (v, &w)| {
-                (r + w * v, c + w * ops::clamp01(v))
-            }),
+        CombinationRule::GeometricMean => parts.fold((1.0, 1.0), |(r, c), (v, cv, w)| {
+            (r * v.powf(w), c * cv.powf(w))
+        }),
+        CombinationRule::ArithmeticMean => {
+            parts.fold((0.0, 0.0), |(r, c), (v, cv, w)| (r + w * v, c + w * cv))
+        }
     };
     (raw, ops::clamp01(score))
 }
@@ -600,6 +709,36 @@ impl Evaluation {
             .get(stakeholder)
             .copied()
             .unwrap_or(f64::NAN)
+    }
+
+    /// The value of rule `group` of the stakeholder's [`Combination`](crate::Combination) in
+    /// [0, 1], as it enters the rule around it: group 0 is the score itself, a nested rule
+    /// (`product(safety, comfort)` in `min(product(safety, comfort), lane)`) its own
+    /// combination of its clamped parts, clamped. 0 before the first step and out of range.
+    pub fn group(&self, stakeholder: usize, group: usize) -> f64 {
+        if group == 0 {
+            return self.score(stakeholder);
+        }
+        self.group_slot(stakeholder, group)
+            .map_or(0.0, |(_, clamped)| ops::clamp01(self.slots[s(clamped)]))
+    }
+
+    /// A rule's combination of the unclamped values (group 0: [`raw_score`](Self::raw_score)).
+    pub fn raw_group(&self, stakeholder: usize, group: usize) -> f64 {
+        if group == 0 {
+            return self.raw_score(stakeholder);
+        }
+        self.group_slot(stakeholder, group)
+            .map_or(f64::NAN, |(raw, _)| self.slots[s(raw)])
+    }
+
+    fn group_slot(&self, stakeholder: usize, group: usize) -> Option<(Slot, Slot)> {
+        *self
+            .program
+            .plans
+            .get(stakeholder)?
+            .group_slots
+            .get(group)?
     }
 
     /// A term's value in [0, 1] (clamped as it enters the score; NaN → 0).

@@ -10,11 +10,11 @@
 
 use std::collections::HashMap;
 
-use crate::ast::{ArithOp, CmpOp, LogicOp};
+use crate::ast::{ArithOp, CmpOp, LogicOp, Span};
 use crate::diag::DiagSink;
 use crate::ir::*;
-use crate::units;
 use crate::vocab::Vocabulary;
+use crate::{ops, units};
 
 const LET_DEPTH: usize = 16;
 const BUDGET: usize = 200_000;
@@ -86,6 +86,62 @@ fn arith(op: ArithOp, a: Iv, b: Iv) -> Iv {
     }
 }
 
+/// `x^p` for a constant `p` (a point; anything wider is not bounded here).
+fn pow(x: Iv, p: Iv) -> Iv {
+    let whole_line = Iv::new(f64::NEG_INFINITY, f64::INFINITY);
+    if p.lo != p.hi {
+        return whole_line;
+    }
+    let p = p.lo;
+    if p == 0.0 {
+        return Iv::point(1.0);
+    }
+    let whole = p.fract() == 0.0;
+    // A fractional power is NaN below 0: keep the part in the domain.
+    let x = if whole {
+        x
+    } else {
+        Iv::new(x.lo.max(0.0), x.hi.max(0.0))
+    };
+    let (a, b) = (x.lo.powf(p), x.hi.powf(p));
+    let ends = Iv::new(a.min(b), a.max(b));
+    let straddles = x.lo < 0.0 && x.hi > 0.0;
+    if p > 0.0 {
+        // Monotone on each side of 0; an even power dips to 0 in between.
+        return if straddles {
+            ends.union(Iv::point(0.0))
+        } else {
+            ends
+        };
+    }
+    // A negative power has a pole at 0 (and -0.0 gives -∞ for odd powers).
+    if x.lo <= 0.0 && x.hi >= 0.0 {
+        let even = whole && (p / 2.0).fract() == 0.0;
+        return if even || !whole {
+            Iv::new(0.0, f64::INFINITY)
+        } else {
+            whole_line
+        };
+    }
+    ends
+}
+
+/// `tan` is increasing between its poles at π/2 + kπ; an interval that reaches one is
+/// unbounded.
+fn tan(x: Iv) -> Iv {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let whole_line = Iv::new(f64::NEG_INFINITY, f64::INFINITY);
+    if !(x.lo.is_finite() && x.hi.is_finite()) || x.hi - x.lo >= PI {
+        return whole_line;
+    }
+    let next_pole = FRAC_PI_2 + ((x.lo - FRAC_PI_2) / PI).ceil() * PI;
+    // A margin for the rounding of π: near a pole, say unbounded rather than guess.
+    if next_pole <= x.hi + 1e-9 || (x.lo - next_pole + PI).abs() < 1e-9 {
+        return whole_line;
+    }
+    Iv::new(x.lo.tan(), x.hi.tan())
+}
+
 fn compare(op: CmpOp, a: Iv, b: Iv) -> Iv {
     let (t, f) = match op {
         CmpOp::Lt => (a.hi < b.lo, a.lo >= b.hi),
@@ -135,9 +191,13 @@ fn mirror(op: CmpOp) -> CmpOp {
 /// Where `x` must lie for `x op other` to hold.
 fn allowed(op: CmpOp, other: Iv) -> Option<Iv> {
     let inf = f64::INFINITY;
+    // Strict comparisons leave the bound out (one float further), so that the guard in
+    // `if v > 0 m/s then d / v else ...` is seen to keep the divisor off 0.
     match op {
-        CmpOp::Lt | CmpOp::Le => Some(Iv::new(-inf, other.hi)),
-        CmpOp::Gt | CmpOp::Ge => Some(Iv::new(other.lo, inf)),
+        CmpOp::Lt => Some(Iv::new(-inf, other.hi.next_down())),
+        CmpOp::Le => Some(Iv::new(-inf, other.hi)),
+        CmpOp::Gt => Some(Iv::new(other.lo.next_up(), inf)),
+        CmpOp::Ge => Some(Iv::new(other.lo, inf)),
         CmpOp::Eq => Some(other),
         CmpOp::Ne => None,
     }
@@ -152,6 +212,8 @@ struct Analyzer<'a> {
     memo: HashMap<usize, Option<Iv>>,
     budget: usize,
     let_depth: usize,
+    /// Divisors whose range holds 0, where first seen (the widest context comes first).
+    zero_divisors: Vec<(Span, Iv)>,
 }
 
 impl Analyzer<'_> {
@@ -206,6 +268,13 @@ impl Analyzer<'_> {
                 let mut acc = self.eval(first)?;
                 for (op, x) in rest {
                     let v = self.eval(x)?;
+                    if *op == ArithOp::Div
+                        && v.lo <= 0.0
+                        && v.hi >= 0.0
+                        && !self.zero_divisors.iter().any(|(s, _)| *s == x.span)
+                    {
+                        self.zero_divisors.push((x.span, v));
+                    }
                     acc = arith(*op, acc, v);
                 }
                 acc
@@ -247,6 +316,22 @@ impl Analyzer<'_> {
                     (None, None) => return None,
                 }
             }
+            Ex::Call(f, es) if f.is_stateful() => {
+                // Their argument is computed every step, under no branch's condition, and
+                // they report earlier steps' values: the un-narrowed range.
+                let env = std::mem::take(&mut self.env);
+                let memo = std::mem::take(&mut self.memo);
+                let x = es.first().and_then(|x| self.eval(x));
+                self.env = env;
+                self.memo = memo;
+                let x = x?;
+                match f {
+                    // The rate of a changing value is unbounded (any dt); of a constant, 0.
+                    Func::Rate if x.lo == x.hi => Iv::point(0.0),
+                    Func::Rate => Iv::new(f64::NEG_INFINITY, f64::INFINITY),
+                    _ => x,
+                }
+            }
             Ex::Call(f, es) => {
                 let mut vals = Vec::with_capacity(es.len());
                 for x in es {
@@ -277,6 +362,15 @@ impl Analyzer<'_> {
                         let m = Iv::new(first.lo.min(hi.lo), first.hi.min(hi.hi));
                         Iv::new(m.lo.max(lo.lo), m.hi.max(lo.hi))
                     }
+                    // Below 0 these are NaN, which the analysis leaves aside (as it does for
+                    // missing signals): only the part of the interval in the domain counts.
+                    Func::Sqrt => Iv::new(first.lo.max(0.0).sqrt(), first.hi.max(0.0).sqrt()),
+                    // ln(0) = -∞: an interval reaching 0 is unbounded below.
+                    Func::Ln => Iv::new(first.lo.max(0.0).ln(), first.hi.max(0.0).ln()),
+                    Func::Pow => pow(first, *rest.first()?),
+                    Func::Tan => tan(first),
+                    Func::Sigmoid => Iv::new(ops::sigmoid(first.lo), ops::sigmoid(first.hi)),
+                    Func::Previous | Func::Rate | Func::Highest | Func::Lowest => first,
                 }
             }
             // Over no agent an aggregate is false, true, 0, +inf or -inf.
@@ -386,11 +480,18 @@ pub(crate) fn warn_ranges(st: &IrStakeholder, vocab: &Vocabulary, sink: &mut Dia
         memo: HashMap::new(),
         budget: BUDGET,
         let_depth: 0,
+        zero_divisors: Vec::new(),
     };
     for node in &st.order {
-        if let Node::Let(i) = node {
-            let v = a.eval(&st.lets[*i].expr);
-            a.base_lets[*i] = v;
+        match node {
+            Node::Let(i) => {
+                let v = a.eval(&st.lets[*i].expr);
+                a.base_lets[*i] = v;
+            }
+            // Only for its divisions: a condition's range says nothing about [0, 1].
+            Node::Acc(i) => {
+                a.eval(&st.accs[*i].cond);
+            }
         }
     }
     for term in &st.terms {
@@ -431,6 +532,39 @@ pub(crate) fn warn_ranges(st: &IrStakeholder, vocab: &Vocabulary, sink: &mut Dia
         sink.warning("W0001", term.expr.span, message)
             .label(format!("takes values in {range} over the signals' ranges"))
             .hint(hint);
+    }
+    warn_zero_divisors(&a.zero_divisors, sink);
+}
+
+/// W0003: a division whose divisor's range holds 0 (∞ or NaN at run time, and a NaN term
+/// counts as 0).
+fn warn_zero_divisors(divisors: &[(Span, Iv)], sink: &mut DiagSink<'_>) {
+    for (span, iv) in divisors {
+        let range = format!(
+            "[{}, {}]",
+            units::format_number(iv.lo, None),
+            units::format_number(iv.hi, None)
+        );
+        let text = sink.text.get(span.start..span.end).unwrap_or("x");
+        // `(a / b)` reads better without its parentheses inside `max(...)`.
+        let divisor = text
+            .strip_prefix('(')
+            .and_then(|t| t.strip_suffix(')'))
+            .unwrap_or(text)
+            .to_string();
+        let message = if iv.lo == 0.0 && iv.hi == 0.0 {
+            "division by zero".to_string()
+        } else {
+            format!("the divisor `{text}` can be 0")
+        };
+        sink.warning("W0003", *span, message)
+            .label(format!("takes values in {range} over the signals' ranges"))
+            .hint(format!(
+                "dividing by 0 gives ∞ or NaN (a term that is NaN counts as 0); keep the divisor \
+                 away from 0, e.g. `max({divisor}, small)` with `small` a positive constant in \
+                 its unit, or guard the division: `if {divisor} > small then ... / {divisor} \
+                 else ...`"
+            ));
     }
 }
 

@@ -62,6 +62,27 @@ pub(crate) enum Func {
     Min,
     Max,
     Clamp,
+    Sqrt,
+    Ln,
+    /// `pow(x, p)`: the checker makes sure `p` is a constant.
+    Pow,
+    Tan,
+    Sigmoid,
+    /// The stateful helpers: their value depends on earlier steps (state kept in slots).
+    Previous,
+    Rate,
+    Highest,
+    Lowest,
+}
+
+impl Func {
+    /// Remembers earlier steps, so it is never a constant, even of a constant.
+    pub(crate) fn is_stateful(self) -> bool {
+        matches!(
+            self,
+            Func::Previous | Func::Rate | Func::Highest | Func::Lowest
+        )
+    }
 }
 
 /// How an aggregate combines its body over the agents it ranges over; over none it is
@@ -212,6 +233,7 @@ impl TExpr {
                 a.const_value(params)?,
                 b.const_value(params)?,
             ),
+            Ex::Call(func, _) if func.is_stateful() => return None,
             Ex::Call(func, es) => {
                 let vals: Option<Vec<f64>> = es.iter().map(|e| e.const_value(params)).collect();
                 let vals = vals?;
@@ -222,6 +244,12 @@ impl TExpr {
                     Func::Min => rest.iter().fold(first, |a, &b| ops::min(a, b)),
                     Func::Max => rest.iter().fold(first, |a, &b| ops::max(a, b)),
                     Func::Clamp => ops::clamp(first, *rest.first()?, *rest.get(1)?),
+                    Func::Sqrt => first.sqrt(),
+                    Func::Ln => first.ln(),
+                    Func::Pow => ops::pow(first, *rest.first()?),
+                    Func::Tan => first.tan(),
+                    Func::Sigmoid => ops::sigmoid(first),
+                    Func::Previous | Func::Rate | Func::Highest | Func::Lowest => return None,
                 }
             }
             Ex::Decay {
@@ -322,6 +350,70 @@ impl CombinationRule {
     }
 }
 
+/// How a stakeholder's terms combine into its score: a rule over parts, each a term or a
+/// nested rule (`min(product(safety, comfort), lane)`). Every term appears exactly once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Combination {
+    pub rule: CombinationRule,
+    /// This rule's number: 0 for the score line's outer rule, then the nested ones in the
+    /// order they are written ([`Evaluation::group`](crate::Evaluation::group) reads its
+    /// value).
+    pub group: usize,
+    pub parts: Vec<CombinationPart>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CombinationPart {
+    /// Normalised within this rule (the weights of a `geomean` or `mean` sum to 1); 1 for
+    /// `product` and `min`.
+    pub weight: f64,
+    pub of: Combined,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Combined {
+    /// A term, by its index in the stakeholder's terms.
+    Term(usize),
+    Group(Combination),
+}
+
+impl Combination {
+    /// How many rules there are, this one and every nested one.
+    pub fn group_count(&self) -> usize {
+        1 + self
+            .parts
+            .iter()
+            .map(|p| match &p.of {
+                Combined::Term(_) => 0,
+                Combined::Group(g) => g.group_count(),
+            })
+            .sum::<usize>()
+    }
+
+    /// True when some part is itself a rule.
+    pub fn is_nested(&self) -> bool {
+        self.parts
+            .iter()
+            .any(|p| matches!(p.of, Combined::Group(_)))
+    }
+
+    /// The terms under this rule, at any depth, in the order written.
+    pub fn terms(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        self.collect_terms(&mut out);
+        out
+    }
+
+    fn collect_terms(&self, out: &mut Vec<usize>) {
+        for p in &self.parts {
+            match &p.of {
+                Combined::Term(t) => out.push(*t),
+                Combined::Group(g) => g.collect_terms(out),
+            }
+        }
+    }
+}
+
 /// A node evaluated each step, in dependency order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Node {
@@ -344,7 +436,8 @@ pub(crate) struct IrStakeholder {
     pub terms: Vec<IrTerm>,
     /// Lets and accumulators in an order where each comes after everything it reads.
     pub order: Vec<Node>,
-    pub rule: CombinationRule,
-    /// One weight per term (declaration order), normalised to sum to 1 for the means.
+    pub combination: Combination,
+    /// One weight per term (declaration order): its effective weight, the product of its
+    /// normalised weights along the nesting.
     pub weights: Vec<f64>,
 }

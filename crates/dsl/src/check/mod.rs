@@ -60,17 +60,71 @@ enum Mode {
     Term,
 }
 
+/// The names every stakeholder declares, so that reading another's can be told apart from a
+/// typo: name → (stakeholder, what it is there), in the order written.
+#[derive(Debug, Default)]
+pub(crate) struct OtherNames {
+    names: HashMap<String, Vec<(String, &'static str)>>,
+}
+
+impl OtherNames {
+    pub(crate) fn of<'f>(files: impl Iterator<Item = &'f ast::File>) -> Self {
+        let mut names: HashMap<String, Vec<(String, &'static str)>> = HashMap::new();
+        for st in files.flat_map(|f| &f.stakeholders) {
+            for item in &st.items {
+                let (name, kind) = match item {
+                    Item::Param { name, .. } => (name, "parameter"),
+                    Item::Let { name, .. } => (name, "let"),
+                    Item::Accumulator {
+                        name,
+                        kind: AccumulatorKind::Cumulative,
+                        ..
+                    } => (name, "timer"),
+                    Item::Accumulator { name, .. } => (name, "streak"),
+                    Item::Reason { name, .. } => (name, "reason term"),
+                    _ => continue,
+                };
+                names
+                    .entry(name.name.clone())
+                    .or_default()
+                    .push((st.name.name.clone(), kind));
+            }
+        }
+        OtherNames { names }
+    }
+
+    /// "`t_close` is a timer of stakeholder `cyclist`" when `name` is declared by some
+    /// stakeholder other than `reader`.
+    pub(crate) fn whose(&self, name: &str, reader: &str) -> Option<String> {
+        let owners: Vec<&(String, &str)> = self
+            .names
+            .get(name)?
+            .iter()
+            .filter(|(st, _)| st != reader)
+            .collect();
+        let ((first, kind), rest) = owners.split_first()?;
+        Some(if rest.is_empty() {
+            format!("`{name}` is a {kind} of stakeholder `{first}`")
+        } else {
+            let all: Vec<String> = owners.iter().map(|(st, _)| format!("`{st}`")).collect();
+            format!("`{name}` is declared by stakeholders {}", all.join(", "))
+        })
+    }
+}
+
 /// Checks one stakeholder block. `None` when it has errors.
 pub(crate) fn check_stakeholder(
     decl: &ast::StakeholderDecl,
     source: usize,
     vocab: &Vocabulary,
+    others: &OtherNames,
     sink: &mut DiagSink<'_>,
 ) -> Option<IrStakeholder> {
     let errors_before = sink.out.iter().filter(|d| d.is_error()).count();
     let mut c = Checker {
         errors_at_start: errors_before,
         vocab,
+        others,
         sink,
         stakeholder: decl.name.name.clone(),
         decls: HashMap::new(),
@@ -98,6 +152,7 @@ struct Checker<'c, 's, 'a> {
     /// Errors in the file before this stakeholder was checked.
     errors_at_start: usize,
     vocab: &'c Vocabulary,
+    others: &'c OtherNames,
     sink: &'s mut DiagSink<'a>,
     stakeholder: String,
     decls: HashMap<String, (Decl, Span)>,
@@ -201,7 +256,7 @@ impl Checker<'_, '_, '_> {
     ) -> Option<IrStakeholder> {
         let mut description: Option<(String, Span)> = None;
         let mut threshold: Option<(f64, Span)> = None;
-        let mut score: Option<(&Ident, &[ast::ScoreArg], Span)> = None;
+        let mut score: Option<(&ast::ScoreGroup, Span)> = None;
         let mut params = Vec::new();
         let mut lets: Vec<ParamAst<'_>> = Vec::new();
         let mut accs = Vec::new();
@@ -297,15 +352,15 @@ impl Checker<'_, '_, '_> {
                         explain: explain.as_ref(),
                     });
                 }
-                Item::Score { rule, args, span } => {
-                    if let Some((_, _, prev)) = &score {
+                Item::Score { group, span } => {
+                    if let Some((_, prev)) = &score {
                         let at = self.pos(prev.start);
                         self.sink
                             .error("E0104", *span, "`score` is given twice")
                             .label("second score")
                             .hint(format!("the first one is at {at}; keep one"));
                     } else {
-                        score = Some((rule, args.as_slice(), *span));
+                        score = Some((group, *span));
                     }
                 }
             }
@@ -483,7 +538,10 @@ impl Checker<'_, '_, '_> {
         }
 
         // Pass 6: the score.
-        let (rule, weights) = self.score_line(score, &terms, decl);
+        let scores::ScoreLine {
+            combination,
+            weights,
+        } = self.score_line(score, &terms, decl);
 
         // Pass 7: never-used declarations (not worth saying while there are errors: the
         // use may be in the part that failed).
@@ -523,7 +581,7 @@ impl Checker<'_, '_, '_> {
             accs: acc_ir,
             terms: term_ir,
             order,
-            rule,
+            combination,
             weights,
         })
     }

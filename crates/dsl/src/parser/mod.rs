@@ -81,7 +81,7 @@ fn human(rule: Rule) -> Option<&'static str> {
         kw_not => "`not`",
         kw_true | kw_false | boolean => "`true` or `false`",
         ident | name | arg_name => "a name",
-        score_arg => "a term name",
+        score_arg | score_rule => "a term name",
         number | signed_number => "a number",
         text | string | string_inner => "a string in double quotes",
         expr | if_expr | or_expr | and_expr | not_expr | cmp_expr | sum | product | unary
@@ -207,6 +207,17 @@ fn syntax_hint(
         ));
     }
     let word = found.trim_matches('`');
+    if found == "`=`"
+        && let Some(named) = named_with_equals(text, at)
+    {
+        let line = text[..at].rsplit('\n').next().unwrap_or("");
+        let what = if line.trim_start().starts_with("score") {
+            "a weight is written with a colon"
+        } else {
+            "named arguments take a colon"
+        };
+        return Some(format!("{what}: write `{named}`"));
+    }
     if is_keyword(word) && expected.contains("a name") {
         return Some(format!(
             "`{word}` is a keyword and cannot be used as a name"
@@ -271,6 +282,43 @@ fn syntax_hint(
         }
         .to_string(),
     )
+}
+
+/// `below: 8 m` when the `=` at `at` follows a lone name that opens an argument, as in
+/// `decay(x, below=8 m, ...)` or `mean(a=2, ...)`: what it should have been.
+fn named_with_equals(text: &str, at: usize) -> Option<String> {
+    let before = text[..at].trim_end();
+    let name_len = before
+        .chars()
+        .rev()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .count();
+    let (head, name) = before.split_at(before.len() - name_len);
+    if name.is_empty() || !(head.trim_end().ends_with('(') || head.trim_end().ends_with(',')) {
+        return None;
+    }
+    // The value: up to the `,` or `)` that ends this argument.
+    let rest = &text[at + 1..];
+    let mut depth = 0usize;
+    let mut end = rest.len();
+    for (i, c) in rest.char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' if depth == 0 => {
+                end = i;
+                break;
+            }
+            ')' => depth -= 1,
+            ',' | '\n' if depth == 0 => {
+                end = i;
+                break;
+            }
+            _ => {}
+        }
+    }
+    let value = rest[..end].trim();
+    let value = if value.is_empty() { "..." } else { value };
+    Some(format!("{name}: {value}"))
 }
 
 fn is_keyword(word: &str) -> bool {
@@ -351,7 +399,7 @@ impl Builder<'_, '_> {
         let mut expr = None;
         let mut explain = None;
         let mut number = None;
-        let mut score_args = Vec::new();
+        let mut score_group = None;
         for c in p.into_inner() {
             match c.as_rule() {
                 Rule::ident => ident = Some(self.ident(c)),
@@ -364,7 +412,7 @@ impl Builder<'_, '_> {
                         .map(|t| self.text(t));
                 }
                 Rule::signed_number => number = Some((self.number(&c), self.span(&c))),
-                Rule::score_arg => score_args.push(self.score_arg(c)),
+                Rule::score_rule => score_group = Some(self.score_group(c)),
                 _ => {}
             }
         }
@@ -402,29 +450,51 @@ impl Builder<'_, '_> {
                 explain,
             },
             Rule::score => Item::Score {
-                rule: ident.unwrap_or_else(missing),
-                args: score_args,
+                group: score_group?,
                 span,
             },
             _ => return None,
         })
     }
 
+    /// `rule(args)`; recursion bounded by the pre-scan's nesting limit.
+    fn score_group(&self, p: Pair<'_, Rule>) -> ScoreGroup {
+        let span = self.span(&p);
+        let mut rule = None;
+        let mut args = Vec::new();
+        for c in p.into_inner() {
+            match c.as_rule() {
+                Rule::ident => rule = Some(self.ident(c)),
+                Rule::score_arg => args.push(self.score_arg(c)),
+                _ => {}
+            }
+        }
+        ScoreGroup {
+            rule: rule.unwrap_or(Ident {
+                name: String::new(),
+                span,
+            }),
+            args,
+            span,
+        }
+    }
+
     fn score_arg(&self, p: Pair<'_, Rule>) -> ScoreArg {
-        let mut term = None;
+        let mut part = None;
         let mut weight = None;
         for c in p.into_inner() {
             match c.as_rule() {
-                Rule::ident => term = Some(self.ident(c)),
+                Rule::ident => part = Some(ScorePart::Term(self.ident(c))),
+                Rule::score_rule => part = Some(ScorePart::Group(self.score_group(c))),
                 Rule::signed_number => weight = Some((self.number(&c), self.span(&c))),
                 _ => {}
             }
         }
         ScoreArg {
-            term: term.unwrap_or(Ident {
+            part: part.unwrap_or(ScorePart::Term(Ident {
                 name: String::new(),
                 span: Span::default(),
-            }),
+            })),
             weight,
         }
     }

@@ -497,7 +497,7 @@ pub(crate) fn steps_dt(
 }
 
 /// A clear error listing the signals the program reads but the trace lacks (an agent signal
-/// must be there for every agent).
+/// must be there for every agent whose instance or aggregate reads it).
 pub(crate) fn missing_signals(
     program: &Program,
     trace: &Trace,
@@ -507,8 +507,8 @@ pub(crate) fn missing_signals(
     for s in program.signals_used() {
         match vocab.spec(s.id).map(|spec| spec.scope) {
             Some(SignalScope::Agent) => {
-                for a in &trace.agents {
-                    if !a.provided.contains(&s.id) {
+                for (i, a) in trace.agents.iter().enumerate() {
+                    if program.reads_agent_signal(i, s.id) && !a.provided.contains(&s.id) {
                         missing.push((format!("agent.{}.{}", a.id, s.name), s.ty));
                     }
                 }

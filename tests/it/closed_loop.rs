@@ -7,24 +7,15 @@
 use std::path::Path;
 
 use reasonable_control::MpcStatus;
-use reasonable_dsl::{Vocabulary, compile};
 use reasonable_format::records::{ReplanView, SummaryView};
 use reasonable_format::table::steps_csv;
 use reasonable_plan::PlanStatus;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
-use reasonable_supervisor::episode::Episode;
-use reasonable_supervisor::records::{
-    EndReason, ReplanRecord, ReplanStatus, SolverStatus, StepRecord, Summary,
-};
-use reasonable_supervisor::scenario::Scenario;
+use reasonable_supervisor::records::{EndReason, ReplanStatus, SolverStatus, StepRecord};
 use reasonable_supervisor::trigger::{Decision, HeldBack};
 
-struct Run {
-    steps: Vec<StepRecord>,
-    replans: Vec<ReplanRecord>,
-    summary: Summary,
-}
+use crate::episodes::{Run, agent_signal, paper_program, run, signal};
 
 /// The paper's experiment (the embedded scenario and stakeholders).
 fn paper_run(mode: Mode) -> Run {
@@ -33,38 +24,7 @@ fn paper_run(mode: Mode) -> Run {
 
 /// A scenario (TOML) with the paper's stakeholders, run to its end.
 fn run_with(scenario_toml: &str, mode: Mode) -> Run {
-    let program = compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
-        .program
-        .expect("the paper's stakeholders compile");
-    let scenario = Scenario::parse("test.toml", scenario_toml).expect("the scenario parses");
-    let mut episode = Episode::new(scenario, Some(program), mode).expect("the scenario is valid");
-    let (mut steps, mut replans) = (Vec::new(), Vec::new());
-    let summary = episode
-        .run(|o| {
-            steps.push(o.record.clone());
-            replans.extend(o.replan.clone());
-        })
-        .expect("the run ends");
-    Run {
-        steps,
-        replans,
-        summary,
-    }
-}
-
-fn signal(r: &StepRecord, name: &str) -> f64 {
-    r.signals
-        .get(name)
-        .unwrap_or_else(|| panic!("signal {name} recorded"))
-}
-
-/// Agent `id`'s signal `name` at this step.
-fn agent_signal(r: &StepRecord, id: &str, name: &str) -> f64 {
-    r.agents
-        .iter()
-        .find(|a| a.id == id)
-        .and_then(|a| a.signals.get(name))
-        .unwrap_or_else(|| panic!("agent {id}'s signal {name} recorded"))
+    run("test.toml", scenario_toml, paper_program(), mode)
 }
 
 /// The ego is behind the paper's cyclist (its rear axle behind the cyclist's rear wheel).

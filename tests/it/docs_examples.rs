@@ -1,5 +1,6 @@
 //! The docs stay true: README commands run as written and print what the README shows,
-//! every scenario example in docs/scenario.md parses, and docs/scenario.md names every key.
+//! every scenario example in docs/scenario.md parses, docs/scenario.md names every key,
+//! docs/outputs.md every file, key and column a run writes, docs/dsl.md every signal.
 //! (The DSL's examples are checked by dsl_docs.rs, the HTTP examples by the API tests.)
 
 use std::path::{Path, PathBuf};
@@ -178,5 +179,154 @@ fn readme_commands_run_as_written_and_print_what_it_shows() {
             .path()
             .join("out/cyclist_overtake-baseline/steps.csv")
             .is_file()
+    );
+}
+
+/// Keys of a JSON object, recursively as `a.b` (arrays: their first element's keys).
+fn json_keys(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                out.push(key.clone());
+                json_keys(&key, v, out);
+            }
+        }
+        serde_json::Value::Array(items) => {
+            if let Some(first) = items.first() {
+                json_keys(prefix, first, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+#[test]
+fn the_outputs_reference_names_every_file_key_and_column() {
+    let doc = read("docs/outputs.md");
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let out = Command::new(env!("CARGO_BIN_EXE_reasonable"))
+        .args(["run", "scenarios/two_cyclists.toml", "--quiet", "--out"])
+        .arg(dir.path())
+        .current_dir(repo())
+        .output()
+        .expect("the binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let documented = |name: &str| doc.contains(&format!("`{name}`"));
+    let mut missing = Vec::new();
+    for file in [
+        "summary.json",
+        "steps.jsonl",
+        "replans.jsonl",
+        "timings.csv",
+        "steps.csv",
+    ] {
+        assert!(dir.path().join(file).is_file(), "{file} written");
+        if !documented(file) {
+            missing.push(file.to_owned());
+        }
+    }
+    // Every key of the summary, of a step and of a replan, by its last segment; the
+    // stakeholders' own names (`cyclist[c1]`, terms, timers) are data, not keys.
+    let data = |k: &str| {
+        [
+            "min_score.",
+            "final_score.",
+            "scores.",
+            "terms.",
+            "accumulators.",
+            "signals.",
+        ]
+        .iter()
+        .any(|p| k.contains(p))
+    };
+    // The summary is one document; steps and replans one per line.
+    let first_line = |file: &str| {
+        let text = std::fs::read_to_string(dir.path().join(file)).expect("readable");
+        let doc = if file.ends_with(".jsonl") {
+            text.lines().next().expect("a line").to_owned()
+        } else {
+            text
+        };
+        serde_json::from_str::<serde_json::Value>(&doc).expect("json")
+    };
+    let mut keys = Vec::new();
+    json_keys("", &first_line("summary.json"), &mut keys);
+    json_keys("", &first_line("steps.jsonl"), &mut keys);
+    json_keys("", &first_line("replans.jsonl"), &mut keys);
+    for key in keys.iter().filter(|k| !data(k)) {
+        let last = key.rsplit('.').next().unwrap_or(key);
+        if !documented(last) {
+            missing.push(key.clone());
+        }
+    }
+    // Every CSV column, agents' and stakeholders' names as the placeholders the doc uses.
+    for file in ["steps.csv", "timings.csv"] {
+        let text = std::fs::read_to_string(dir.path().join(file)).expect("readable");
+        let header = text.lines().next().expect("a header");
+        for column in header.split(',') {
+            let column = agent_placeholder(column);
+            let general = if let Some(rest) = column.strip_prefix("agent.<id>.") {
+                // Agent signals are documented in docs/dsl.md; position and kind here.
+                if ["kind", "x_m", "y_m", "heading_rad", "speed_mps"].contains(&rest) {
+                    column.clone()
+                } else {
+                    "agent.<id>.<signal>".to_owned()
+                }
+            } else if column.starts_with("score.") {
+                "score.<name>".to_owned()
+            } else if column.starts_with("term.") {
+                "term.<name>.<term>".to_owned()
+            } else if column.starts_with("timer.") {
+                "timer.<name>.<timer>".to_owned()
+            } else {
+                column.clone()
+            };
+            if !documented(&general) {
+                missing.push(format!("{file}: {general}"));
+            }
+        }
+    }
+    missing.sort();
+    missing.dedup();
+    assert!(
+        missing.is_empty(),
+        "docs/outputs.md does not document: {missing:?}"
+    );
+}
+
+/// `agent.c1.x_m` -> `agent.<id>.x_m`.
+fn agent_placeholder(column: &str) -> String {
+    match column.splitn(3, '.').collect::<Vec<_>>().as_slice() {
+        ["agent", _, rest] => format!("agent.<id>.{rest}"),
+        _ => column.to_owned(),
+    }
+}
+
+#[test]
+fn the_dsl_reference_lists_every_signal_with_its_unit() {
+    let doc = read("docs/dsl.md");
+    let vocab = reasonable_dsl::Vocabulary::standard();
+    let mut missing = Vec::new();
+    for spec in vocab.signals() {
+        // A table row that names the signal (alone or with a sibling: `ego_x`, `ego_y`).
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with('|') && l.contains(&format!("`{}`", spec.name)));
+        if row.is_none() {
+            missing.push(spec.name.clone());
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "docs/dsl.md's signal tables miss: {missing:?}"
     );
 }

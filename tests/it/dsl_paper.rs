@@ -60,11 +60,13 @@ impl World {
         let (program, vocab) = program();
         let ev = program.evaluator();
         let mut frame = frame(&vocab);
-        // A neutral world: in lane, cyclist far ahead, nothing else matters.
+        // A neutral world: in lane, the cyclist riding the car's way far ahead, nothing else
+        // matters.
         for (k, v) in [
             ("lateral_offset", 1.0),
             ("ref_distance", 30.0),
             ("ref_gap", 30.0),
+            ("same_direction", 1.0),
         ] {
             set(&mut frame, &vocab, k, v);
         }
@@ -252,7 +254,7 @@ fn explanations_render_values_with_units() {
         .expect("driver has a template");
     assert_eq!(
         text,
-        "the car had followed the cyclist within 12 m for 11.8 s, more than the 10 s tolerated"
+        "the car had been held up behind the road user ahead, within 12 m, for 11.8 s, more than the 10 s tolerated"
     );
     let p = w.idx("policymaker");
     w.set("lateral_offset", -1.25);
@@ -279,7 +281,15 @@ fn term_inputs_list_what_the_term_reads() {
     let names: Vec<&str> = inputs.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(
         names,
-        vec!["following_closely", "d_th", "t_behind", "t_th", "k4"]
+        vec![
+            "following_closely",
+            "behind_cyclist",
+            "d_th",
+            "behind_vehicle",
+            "t_behind",
+            "t_th",
+            "k4"
+        ]
     );
     let value = |n: &str| inputs.iter().find(|(k, _)| k == n).map(|(_, v)| *v);
     assert_eq!(value("t_behind"), Some(11.78));
@@ -290,7 +300,29 @@ fn term_inputs_list_what_the_term_reads() {
         .iter()
         .map(|s| s.name.as_str())
         .collect();
-    assert_eq!(used, vec!["lateral_offset", "ref_distance", "ref_gap"]);
+    // Every signal the files read, in vocabulary order (the driver's aggregates over cars
+    // and obstacles too, though this world has none: `reads_agent_signal` says which agent
+    // signals an agent's row must hold).
+    assert_eq!(
+        used,
+        vec![
+            "lateral_offset",
+            "gap",
+            "ref_distance",
+            "ref_gap",
+            "ahead",
+            "oncoming",
+            "crossing",
+            "in_ego_lane",
+            "following"
+        ]
+    );
+    let id = |n: &str| w.vocab.id(n).expect("a signal");
+    assert!(w.program.reads_agent_signal(0, id("ref_distance")));
+    assert!(
+        !w.program.reads_agent_signal(0, id("gap")),
+        "no obstacle here"
+    );
     // The cyclist's instance reads its agent's distance: an input of its safety term.
     let c = w.idx("cyclist[c1]");
     let e = w.ev.evaluation();
@@ -298,7 +330,10 @@ fn term_inputs_list_what_the_term_reads() {
         .input_values(c, 0)
         .map(|i| (i.name.to_string(), i.value))
         .collect();
-    assert_eq!(safety[0], ("ref_distance".to_string(), 10.0));
+    assert!(
+        safety.contains(&("ref_distance".to_string(), 10.0)),
+        "{safety:?}"
+    );
 }
 
 #[test]
@@ -362,8 +397,9 @@ fn program_and_evaluator_can_cross_threads() {
 #[test]
 fn constants_are_folded_into_a_short_program() {
     let (p, _) = program();
-    // policymaker: max, neg, decay; cyclist: gt, lt, and, accumulate, 2 decays, select;
-    // driver (`any` over its one cyclist): gt, lt, and, accumulate, decay, select. Parameters
-    // and literals are slots, not instructions.
-    assert_eq!(p.instruction_count(), 3 + 7 + 6);
+    // policymaker: max, neg, decay; cyclist: not, gt, lt, 2 ands, accumulate, 2 decays,
+    // 2 selects (its safety's `if oncoming`); driver (`any` over its one cyclist; over no car
+    // and no obstacle, folded to "no"): 2 nots, gt, lt, 3 ands, the `or` with that "no",
+    // accumulate, decay, select. Parameters and literals are slots, not instructions.
+    assert_eq!(p.instruction_count(), 3 + 10 + 11);
 }

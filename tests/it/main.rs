@@ -8,6 +8,7 @@
 //! missing tool fails them.
 #![allow(clippy::unwrap_used)]
 
+mod episodes;
 mod support;
 
 mod api_analysis;
@@ -30,5 +31,6 @@ mod layers;
 mod mpc_closed_loop;
 mod mpc_fallback;
 mod plan_astar;
+mod scenarios;
 mod serve_process;
 mod store_fixture;

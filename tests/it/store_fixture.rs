@@ -50,6 +50,7 @@ async fn a_database_of_the_first_schema_reads_as_it_did() {
                 summary.insert(key.into(), Value::Null);
             }
             summary.insert("lane_changes".into(), 0.into());
+            summary.insert("plan_refreshes".into(), 0.into());
             summary.insert(
                 "agents".into(),
                 serde_json::json!([{

@@ -452,10 +452,21 @@ impl Program {
         self.inner.info.iter().position(|s| s.name == name)
     }
 
-    /// The vocabulary signals the program reads; a frame must provide these (others are
-    /// ignored).
+    /// Every signal the stakeholders' text reads, in vocabulary order, whatever agents the
+    /// program is built for ([`Self::reads_agent_signal`] tells an agent's row which of the
+    /// agent signals it must hold).
     pub fn signals_used(&self) -> &[UsedSignal] {
         &self.inner.signals
+    }
+
+    /// Whether the program reads agent signal `id` of the agent in row `agent` of the frame
+    /// (the agents it was built for, [`Self::with_agents`]): an aggregate over cyclists reads
+    /// no car's signals.
+    pub fn reads_agent_signal(&self, agent: usize, id: SignalId) -> bool {
+        self.inner
+            .loads
+            .iter()
+            .any(|l| l.id == id && l.agent.is_some_and(|a| a as usize == agent))
     }
 
     /// Number of instructions run per step (after constant folding).
@@ -478,7 +489,7 @@ impl Program {
     }
 
     /// The term's explanation template filled with the values of `ev`'s last step, e.g.
-    /// "the car had followed the cyclist within 12 m for 11.8 s, more than the 10 s
+    /// "the car had been held up behind the road user ahead, within 12 m, for 11.8 s, more than the 10 s
     /// tolerated". `None` when the term has no `explain`, the indices are out of range, or
     /// `ev` comes from another program.
     pub fn explain_term(&self, stakeholder: usize, term: usize, ev: &Evaluation) -> Option<String> {

@@ -13,26 +13,34 @@
 //!
 //! ```
 //! use reasonable_base::text::Source;
-//! use reasonable_dsl::{compile, SignalFrame, Vocabulary};
+//! use reasonable_dsl::{AgentRef, SignalFrame, Vocabulary, compile};
+//!
 //! let vocab = Vocabulary::standard();
-//! let src = Source::new("driver.reasons", r#"
-//!     stakeholder driver "the driver" {
-//!         param d_th = 12 m
-//!         param t_th = 10 s
-//!         param k4 = 0.2 /s
-//!         let following = behind_vru and vru_distance < d_th
-//!         timer t_behind while following
-//!         reason efficiency "time efficiency" =
-//!             if following then decay(t_behind, above: t_th, rate: k4) else 1
-//!         score = product(efficiency)
-//!     }"#);
-//! let compiled = compile(std::slice::from_ref(&src), &vocab);
-//! let program = compiled.program.expect("compiles");
-//! let mut ev = program.evaluator();
-//! let mut frame = SignalFrame::new(&vocab);
-//! frame.set_by_name(&vocab, "vru_distance", 9.7).unwrap();
-//! frame.set_by_name(&vocab, "behind_vru", 1.0).unwrap();
-//! assert_eq!(ev.step(&frame, 0.1).score(0), 1.0);
+//! let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../stakeholders/cyclist.reasons"))?;
+//! let sources = vec![Source::new("cyclist.reasons", text)];
+//! let compilation = compile(&sources, &vocab);
+//! eprint!("{}", compilation.render(&sources));                 // every diagnostic
+//! let declared = compilation.program.expect("no errors");       // Some iff no error
+//!
+//! // One instance of a bound stakeholder per agent: `cyclist[c1]`.
+//! let agents = [AgentRef { id: "c1".into(), kind: "cyclist".into() }];
+//! let program = declared.with_agents(&agents);
+//! assert_eq!(program.stakeholders()[0].name, "cyclist[c1]");
+//!
+//! let mut ev = program.evaluator();                             // timers at 0
+//! let mut frame = SignalFrame::with_agents(&vocab, agents.len()); // every signal NaN
+//! let signal = |name| vocab.id(name).expect("a signal");
+//! frame.set_agent(0, signal("ref_distance"), 6.0);              // metres, SI
+//! frame.set_agent(0, signal("ref_gap"), 6.0);
+//! frame.set_agent(0, signal("same_direction"), 1.0);
+//! let e = ev.step(&frame, 0.1);
+//! let score = e.score(0);                                       // in [0, 1]
+//! assert!((score - (-0.2_f64 * 2.0).exp()).abs() < 1e-12);      // safety e^(-0.2 /m · 2 m)
+//! for input in e.input_values(0, 0) { /* name, kind, value (SI), type */ }
+//! let why = program.explain_term(0, 0, e);                      // Some("the car came within 6 m ...")
+//! assert!(why.expect("explained").contains("within 6 m of cyclist c1"));
+//! let _what_if = ev.clone();                                    // an independent copy
+//! # Ok::<(), std::io::Error>(())
 //! ```
 
 mod ast;

@@ -10,16 +10,25 @@ fn compiled(text: &str) -> Compilation {
     compile(std::slice::from_ref(&src), &Vocabulary::standard())
 }
 
-/// One stakeholder `s` with these declarations and `score = product(TERMS)`.
+/// One stakeholder `s`, bound to cyclists (so that it reads a cyclist's signals), with these
+/// declarations and `score = product(TERMS)`.
 fn block(decls: &str, terms: &str) -> String {
+    format!("stakeholder s \"S\" for each cyclist {{\n{decls}\nscore = product({terms})\n}}\n")
+}
+
+/// The same, not bound to agents.
+fn unbound_block(decls: &str, terms: &str) -> String {
     format!("stakeholder s \"S\" {{\n{decls}\nscore = product({terms})\n}}\n")
 }
 
+/// The program for one cyclist, `c1` (a bound stakeholder is its one instance).
 fn program(text: &str) -> Program {
     let c = compiled(text);
     let src = Source::new("t.reasons", text);
     let rendered = c.render(std::slice::from_ref(&src));
-    c.program.unwrap_or_else(|| panic!("compiles:\n{rendered}"))
+    c.program
+        .unwrap_or_else(|| panic!("compiles:\n{rendered}"))
+        .with_agents(&agent_refs(&[("c1", "cyclist")]))
 }
 
 fn errors(text: &str) -> Vec<Diagnostic> {
@@ -38,11 +47,16 @@ fn codes(text: &str) -> Vec<String> {
         .collect()
 }
 
+/// A frame with one agent (`c1`): agent signals are its, the others the ego's.
 fn frame(signals: &[(&str, f64)]) -> SignalFrame {
     let vocab = Vocabulary::standard();
-    let mut f = SignalFrame::new(&vocab);
+    let mut f = SignalFrame::with_agents(&vocab, 1);
     for &(name, v) in signals {
-        f.set_by_name(&vocab, name, v).expect("signal");
+        let id = vocab.id(name).expect("signal");
+        match vocab.spec(id).map(|s| s.scope) {
+            Some(crate::SignalScope::Agent) => f.set_agent(0, id, v),
+            _ => f.set(id, v),
+        }
     }
     f
 }
@@ -82,7 +96,7 @@ fn sqrt_halves_the_unit() {
 
 #[test]
 fn sqrt_of_an_odd_unit_is_an_error_with_a_hint() {
-    let e = errors(&block("reason r \"r\" = sqrt(vru_distance) / (1 m)", "r"));
+    let e = errors(&block("reason r \"r\" = sqrt(clearance) / (1 m)", "r"));
     assert_eq!(e.len(), 1, "{e:?}");
     assert_eq!(e[0].code, "E0307");
     assert!(
@@ -97,8 +111,8 @@ fn sqrt_of_an_odd_unit_is_an_error_with_a_hint() {
 fn ln_pow_tan_sigmoid_reference_values() {
     // Tolerances: one or two ulps of the libm results.
     let ln = value_of(
-        "reason r \"r\" = ln(vru_speed / (1 m/s))",
-        &[("vru_speed", 2.0)],
+        "reason r \"r\" = ln(agent_speed / (1 m/s))",
+        &[("agent_speed", 2.0)],
     );
     assert!((ln - std::f64::consts::LN_2).abs() < 1e-15, "{ln}");
     assert_eq!(value_of("reason r \"r\" = ln(1)", &[]), 0.0);
@@ -142,10 +156,10 @@ fn pow_keeps_a_missing_value_missing() {
 #[test]
 fn function_units_are_checked() {
     let cases = [
-        ("reason r \"r\" = ln(vru_distance)", "E0302"),
+        ("reason r \"r\" = ln(clearance)", "E0302"),
         ("reason r \"r\" = sigmoid(ego_speed)", "E0302"),
-        ("reason r \"r\" = tan(vru_distance)", "E0302"),
-        ("reason r \"r\" = pow(vru_distance, 0.5) / (1 m)", "E0308"),
+        ("reason r \"r\" = tan(clearance)", "E0302"),
+        ("reason r \"r\" = pow(clearance, 0.5) / (1 m)", "E0308"),
         ("reason r \"r\" = pow(2, ego_speed / (1 m/s))", "E0308"),
         ("reason r \"r\" = pow(2, 2 m)", "E0308"),
         ("reason r \"r\" = pow(2)", "E0203"),
@@ -160,13 +174,13 @@ fn function_units_are_checked() {
     }
     // The unit of the result: pow(d, 2) is an area, so comparing with metres fails.
     let e = errors(&block(
-        "reason r \"r\" = if pow(vru_distance, 2) < 4 m then 1 else 0",
+        "reason r \"r\" = if pow(clearance, 2) < 4 m then 1 else 0",
         "r",
     ));
     assert_eq!(e[0].code, "E0301");
     assert!(
         codes(&block(
-            "reason r \"r\" = if pow(vru_distance, 2) < 4 m^2 then 1 else 0",
+            "reason r \"r\" = if pow(clearance, 2) < 4 m^2 then 1 else 0",
             "r"
         ))
         .is_empty()
@@ -184,7 +198,7 @@ fn ranges_of_the_new_functions() {
         .is_empty()
     );
     // ln of [0, ∞) reaches -∞ at 0.
-    let c = compiled(&block("reason r \"r\" = ln(vru_distance / (1 m))", "r"));
+    let c = compiled(&block("reason r \"r\" = ln(clearance / (1 m))", "r"));
     assert_eq!(c.diagnostics.len(), 1);
     assert_eq!(c.diagnostics[0].code, "W0001");
     assert!(
@@ -243,13 +257,13 @@ fn previous_is_the_last_steps_value_and_itself_at_first() {
 #[test]
 fn previous_of_a_condition() {
     let p = program(&block(
-        "reason r \"r\" = if previous(behind_vru) and not behind_vru then 0 else 1",
+        "reason r \"r\" = if previous(following) and not following then 0 else 1",
         "r",
     ));
     let mut ev = p.evaluator();
     let frames: Vec<SignalFrame> = [1.0, 1.0, 0.0, 0.0]
         .iter()
-        .map(|&b| frame(&[("behind_vru", b)]))
+        .map(|&b| frame(&[("following", b)]))
         .collect();
     assert_eq!(steps(&mut ev, &frames, 0.1), vec![1.0, 1.0, 0.0, 1.0]);
 }
@@ -367,7 +381,7 @@ fn stateful_helpers_are_not_constants_and_keep_ranges_sound() {
     assert!(codes(&block("reason r \"r\" = 1 + rate(2) * 1 s", "r")).is_empty());
     assert_eq!(
         codes(&block(
-            "reason r \"r\" = exp(-rate(vru_distance) * 1 s/m)",
+            "reason r \"r\" = exp(-rate(clearance) * 1 s/m)",
             "r"
         )),
         vec!["W0001"]
@@ -378,7 +392,7 @@ fn stateful_helpers_are_not_constants_and_keep_ranges_sound() {
 
 fn scored(decls: &str, score: &str) -> (Program, Evaluator) {
     let p = program(&format!(
-        "stakeholder s \"S\" {{\n{decls}\nscore = {score}\n}}\n"
+        "stakeholder s \"S\" for each cyclist {{\n{decls}\nscore = {score}\n}}\n"
     ));
     let mut ev = p.evaluator();
     ev.step(&frame(&[]), 0.1);
@@ -460,7 +474,7 @@ fn the_score_line_uses_every_term_once_across_the_nesting() {
     let decls = "reason a \"a\" = 1\nreason b \"b\" = 1\nreason c \"c\" = 1\n";
     let score = |line: &str| {
         errors(&format!(
-            "stakeholder s \"S\" {{\n{decls}score = {line}\n}}\n"
+            "stakeholder s \"S\" for each cyclist {{\n{decls}score = {line}\n}}\n"
         ))
         .into_iter()
         .map(|d| d.code)
@@ -482,7 +496,7 @@ fn the_score_line_uses_every_term_once_across_the_nesting() {
 #[test]
 fn a_named_argument_written_with_equals_gets_the_colon() {
     let e = errors(&block(
-        "param k = 0.2 /m\nreason r \"r\" = decay(vru_distance, below=8 m, rate: k)",
+        "param k = 0.2 /m\nreason r \"r\" = decay(clearance, below=8 m, rate: k)",
         "r",
     ));
     assert_eq!(e[0].code, "E0004");
@@ -499,10 +513,7 @@ fn a_named_argument_written_with_equals_gets_the_colon() {
 
 #[test]
 fn a_divisor_that_can_be_zero_is_a_warning_unless_guarded() {
-    let c = compiled(&block(
-        "reason r \"r\" = clamp(1 m / vru_distance, 0, 1)",
-        "r",
-    ));
+    let c = compiled(&block("reason r \"r\" = clamp(1 m / clearance, 0, 1)", "r"));
     assert_eq!(
         c.diagnostics
             .iter()
@@ -510,21 +521,18 @@ fn a_divisor_that_can_be_zero_is_a_warning_unless_guarded() {
             .collect::<Vec<_>>(),
         vec!["W0003"]
     );
-    assert_eq!(
-        c.diagnostics[0].message,
-        "the divisor `vru_distance` can be 0"
-    );
+    assert_eq!(c.diagnostics[0].message, "the divisor `clearance` can be 0");
     // A strict guard keeps it off 0; `>=` does not.
     assert!(
         codes(&block(
-            "reason r \"r\" = if vru_distance > 0 m then clamp(1 m / vru_distance, 0, 1) else 0",
+            "reason r \"r\" = if clearance > 0 m then clamp(1 m / clearance, 0, 1) else 0",
             "r"
         ))
         .is_empty()
     );
     assert_eq!(
         codes(&block(
-            "reason r \"r\" = if vru_distance >= 0 m then clamp(1 m / vru_distance, 0, 1) else 0",
+            "reason r \"r\" = if clearance >= 0 m then clamp(1 m / clearance, 0, 1) else 0",
             "r"
         )),
         vec!["W0003"]
@@ -532,7 +540,7 @@ fn a_divisor_that_can_be_zero_is_a_warning_unless_guarded() {
     // In a timer's condition too, and a literal 0.
     assert_eq!(
         codes(&block(
-            "timer t_fast while ego_speed / vru_speed > 2\nreason r \"r\" = decay(t_fast, above: 1 s, rate: 1 /s)",
+            "timer t_fast while ego_speed / agent_speed > 2\nreason r \"r\" = decay(t_fast, above: 1 s, rate: 1 /s)",
             "r"
         )),
         vec!["W0003"]
@@ -550,7 +558,7 @@ fn another_stakeholders_name_says_whose_it_is() {
     let sources = [
         Source::new(
             "cyclist.reasons",
-            block("timer t_close while vru_distance < 8 m\nreason comfort \"c\" = decay(t_close, above: 5 s, rate: 0.2 /s)", "comfort")
+            block("timer t_close while clearance < 8 m\nreason comfort \"c\" = decay(t_close, above: 5 s, rate: 0.2 /s)", "comfort")
                 .replace("stakeholder s \"S\"", "stakeholder cyclist \"the cyclist\""),
         ),
         Source::new(
@@ -582,7 +590,7 @@ fn common_words_for_signals_suggest_the_signal() {
         ("ego_velocity", "ego_speed"),
         ("speed", "ego_speed"),
         ("velocity", "ego_speed"),
-        ("distance", "vru_distance"),
+        ("distance", "clearance"),
         ("heading", "ego_heading"),
         ("acceleration", "ego_accel"),
     ] {
@@ -597,4 +605,120 @@ fn common_words_for_signals_suggest_the_signal() {
             "{word}"
         );
     }
+}
+
+// ---- agents: bound stakeholders and aggregates -------------------------------------------------
+
+fn agent_refs(agents: &[(&str, &str)]) -> Vec<crate::AgentRef> {
+    agents
+        .iter()
+        .map(|(id, kind)| crate::AgentRef {
+            id: (*id).into(),
+            kind: (*kind).into(),
+        })
+        .collect()
+}
+
+/// A frame with each agent's signals, in the order of `agents`.
+fn agent_frame(per_agent: &[&[(&str, f64)]]) -> SignalFrame {
+    let vocab = Vocabulary::standard();
+    let mut f = SignalFrame::with_agents(&vocab, per_agent.len());
+    for (i, signals) in per_agent.iter().enumerate() {
+        for &(name, v) in *signals {
+            f.set_agent(i, vocab.id(name).expect("a signal"), v);
+        }
+    }
+    f
+}
+
+const ROAD: &[(&str, &str)] = &[("c1", "cyclist"), ("p1", "pedestrian"), ("c2", "cyclist")];
+
+#[test]
+fn a_bound_stakeholder_is_one_instance_per_agent_of_its_kind_with_its_own_timer() {
+    let text = "stakeholder rider \"the rider\" for each cyclist {\n\
+        timer t_near while clearance < 2 m\n\
+        reason r \"room\" = decay(t_near, above: 0.25 s, rate: 1 /s)\n\
+            explain \"{agent_kind} {agent} had the car near for {t_near}\"\n\
+        score = product(r)\n}\n";
+    let declared = program(text);
+    for (agents, names) in [
+        (&ROAD[..0], vec![]),
+        (&ROAD[..1], vec!["rider[c1]"]),
+        (ROAD, vec!["rider[c1]", "rider[c2]"]),
+    ] {
+        let p = declared.with_agents(&agent_refs(agents));
+        let got: Vec<_> = p.stakeholders().iter().map(|s| s.name.clone()).collect();
+        assert_eq!(got, names, "{agents:?}");
+    }
+    let p = declared.with_agents(&agent_refs(ROAD));
+    assert_eq!(p.stakeholders()[1].title, "the rider c2");
+    let mut ev = p.evaluator();
+    // c1 near for 5 steps of 0.1 s, c2 and the pedestrian far: only c1's timer runs.
+    let near = agent_frame(&[
+        &[("clearance", 1.0)],
+        &[("clearance", 1.0)],
+        &[("clearance", 9.0)],
+    ]);
+    for _ in 0..5 {
+        ev.step(&near, 0.1);
+    }
+    let e = ev.step(&near, 0.1);
+    // t_near = 0.6 s: e^(-1 /s · 0.35 s) for c1, 1 for c2.
+    assert!((e.raw_term(0, 0) - (-0.35f64).exp()).abs() < 1e-12);
+    assert_eq!(e.raw_term(1, 0), 1.0);
+    let why = p.explain_term(0, 0, e).expect("an explanation");
+    assert_eq!(why, "cyclist c1 had the car near for 0.6 s");
+}
+
+#[test]
+fn aggregates_over_no_one_and_two_agents_have_the_documented_values() {
+    let decls = "let n = count(cyclists: clearance < 2 m)\n\
+        let least = min(cyclists: clearance)\n\
+        let most = max(cyclists: clearance)\n\
+        let some = any(cyclists: clearance < 2 m)\n\
+        let every = all(cyclists: clearance < 2 m)\n";
+    // Each value read through a term of its own: numbers as they are, yes/no as 1/0.
+    let probes = [
+        ("n", "n"),
+        ("least", "least / (1 m)"),
+        ("most", "most / (1 m)"),
+        ("some", "if some then 1 else 0"),
+        ("every", "if every then 1 else 0"),
+    ];
+    let check = |agents: &[(&str, &str)], frame: SignalFrame, expected: [f64; 5]| {
+        for ((name, term), want) in probes.iter().zip(expected) {
+            let text = unbound_block(&format!("{decls}reason v \"v\" = {term}\n"), "v");
+            let p = program(&text).with_agents(&agent_refs(agents));
+            let got = p.evaluator().step(&frame, 0.1).raw_term(0, 0);
+            assert!(
+                got == want || (got - want).abs() < 1e-12,
+                "{name} over {agents:?}: {got}, expected {want}"
+            );
+        }
+    };
+    let inf = f64::INFINITY;
+    // No agent: count 0, min +inf, max -inf, any no, all yes.
+    check(&[], agent_frame(&[]), [0.0, inf, -inf, 0.0, 1.0]);
+    // The pedestrian alone is not a cyclist.
+    check(
+        &ROAD[1..2],
+        agent_frame(&[&[("clearance", 1.0)]]),
+        [0.0, inf, -inf, 0.0, 1.0],
+    );
+    // One cyclist, near.
+    check(
+        &ROAD[..1],
+        agent_frame(&[&[("clearance", 1.5)]]),
+        [1.0, 1.5, 1.5, 1.0, 1.0],
+    );
+    // Two cyclists (and the pedestrian between them, skipped): one near, one far.
+    check(
+        ROAD,
+        agent_frame(&[
+            &[("clearance", 1.5)],
+            &[("clearance", 0.1)],
+            &[("clearance", 7.0)],
+        ]),
+        [1.0, 1.5, 7.0, 1.0, 0.0],
+    );
 }

@@ -608,6 +608,7 @@ mod tests {
                 "lateral_clearance",
                 "gap",
                 "ref_distance",
+                "ref_gap",
                 "relative_speed",
                 "ttc",
                 "agent_speed",

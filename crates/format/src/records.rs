@@ -556,6 +556,9 @@ pub struct SummaryView {
     pub max_jerk_mps3: f64,
     /// Changes to a free lane of the ego's own direction.
     pub lane_changes: u64,
+    /// Paths planned again after the ego waited for a gap in oncoming traffic (the plan
+    /// before the wait was timed for agents that have since moved on).
+    pub plan_refreshes: u64,
     /// How close the ego came to each agent, in the scenario's order.
     pub agents: Vec<AgentSummaryView>,
     /// Steps whose tracker solve failed and used the fallback.
@@ -616,6 +619,7 @@ impl From<&Summary> for SummaryView {
             max_lateral_accel_mps2: s.max_lateral_accel_mps2,
             max_jerk_mps3: s.max_jerk_mps3,
             lane_changes: s.lane_changes,
+            plan_refreshes: s.plan_refreshes,
             agents: s
                 .agents
                 .iter()

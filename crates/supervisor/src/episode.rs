@@ -46,6 +46,7 @@ struct RunStats {
     off_road: bool,
     mpc_fallbacks: u64,
     lane_changes: u64,
+    plan_refreshes: u64,
     replans: Vec<ReplanBrief>,
 }
 
@@ -91,6 +92,9 @@ pub struct Episode {
     signal_writer: SignalWriter,
     /// When the ego last looked for a free lane, s.
     last_lane_change_try_s: Option<f64>,
+    /// Since when the ego has been standing for a predicted conflict on a path planned around
+    /// the agents, s.
+    waiting_since_s: Option<f64>,
     stats: RunStats,
     ended: bool,
 }
@@ -100,6 +104,12 @@ const EXTENSION_SPACING_M: f64 = 0.25;
 
 /// How often a held-up ego looks for a free lane, s.
 const LANE_CHANGE_RETRY_S: f64 = 1.0;
+
+/// A wait for an oncoming gap at least this long makes a timed path stale, s.
+const PLAN_REFRESH_AFTER_WAIT_S: f64 = 0.5;
+
+/// Below this speed the ego is standing, m/s.
+const WAITING_SPEED_MPS: f64 = 0.3;
 
 impl Episode {
     /// Sets up the world, the planner, the tracker, and plans the initial path (with the
@@ -183,6 +193,7 @@ impl Episode {
             supervisor,
             signal_writer: SignalWriter::new(agent_count),
             last_lane_change_try_s: None,
+            waiting_since_s: None,
             stats: RunStats {
                 max_oncoming_intrusion_m: 0.0,
                 time_in_oncoming_lane_s: 0.0,
@@ -192,6 +203,7 @@ impl Episode {
                 off_road: false,
                 mpc_fallbacks: 0,
                 lane_changes: 0,
+                plan_refreshes: 0,
                 replans: Vec::new(),
             },
             ended: false,
@@ -290,6 +302,7 @@ impl Episode {
         );
         drop(views);
         self.change_lane_if_held_up(&info, t_s);
+        self.refresh_plan_after_waiting(&info, t_s);
         let outcome = self
             .mpc
             .step(&self.world.ego, self.world.applied, &self.reference_points);
@@ -397,6 +410,45 @@ impl Episode {
             return;
         }
         self.last_lane_change_try_s = Some(t_s);
+        if let Some(path) = self.plan_around_agents() {
+            self.path = path;
+            self.path_index += 1;
+            self.path_planned_around_agents = true;
+            self.reference.reset();
+            self.stats.lane_changes += 1;
+        }
+    }
+
+    /// A path planned around the agents' predicted motion is timed: after the ego stood
+    /// waiting (for a gap in oncoming traffic, an agent in the way), the agents are not where
+    /// the plan expected them (a pass planned before the wait would end beside the cyclist,
+    /// not ahead of it). When the wait ends, the path is planned again from here, with
+    /// today's weights; if no path is found the old one is kept.
+    fn refresh_plan_after_waiting(&mut self, info: &ReferenceInfo, t_s: f64) {
+        // Stopped for a predicted conflict (an oncoming gap too small, an agent in the way)
+        // on a timed path: waiting.
+        let stopped = self.world.ego.speed_mps.abs() < WAITING_SPEED_MPS;
+        if info.conflict_predicted && stopped && self.path_planned_around_agents {
+            self.waiting_since_s.get_or_insert(t_s);
+            return;
+        }
+        let Some(since) = self.waiting_since_s.take() else {
+            return;
+        };
+        if t_s - since < PLAN_REFRESH_AFTER_WAIT_S {
+            return;
+        }
+        if let Some(path) = self.plan_around_agents() {
+            self.path = path;
+            self.path_index += 1;
+            self.reference.reset();
+            self.stats.plan_refreshes += 1;
+        }
+    }
+
+    /// A path from here to the goal around every agent's predicted motion, with today's
+    /// weights (the oncoming lanes as they are now); `None` if the search finds none.
+    fn plan_around_agents(&mut self) -> Option<Path> {
         let obstacles = predicted_obstacles(&self.world);
         let map = self.scenario.planning_map();
         let request = PlanRequest {
@@ -408,17 +460,13 @@ impl Episode {
             weights: self.weights,
             timing: timing_model(&self.scenario),
         };
-        if let Ok(PlanOutcome {
-            status: PlanStatus::Found,
-            path: Some(path),
-            ..
-        }) = self.planner.plan(&request)
-        {
-            self.path = extend_to_goal(path, &self.scenario);
-            self.path_index += 1;
-            self.path_planned_around_agents = true;
-            self.reference.reset();
-            self.stats.lane_changes += 1;
+        match self.planner.plan(&request) {
+            Ok(PlanOutcome {
+                status: PlanStatus::Found,
+                path: Some(path),
+                ..
+            }) => Some(extend_to_goal(path, &self.scenario)),
+            _ => None,
         }
     }
 
@@ -629,6 +677,7 @@ impl Episode {
             max_lateral_accel_mps2: self.stats.max_lateral_accel_mps2,
             max_jerk_mps3: self.stats.max_jerk_mps3,
             lane_changes: self.stats.lane_changes,
+            plan_refreshes: self.stats.plan_refreshes,
             agents: self
                 .world
                 .agents

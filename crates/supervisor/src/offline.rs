@@ -286,12 +286,12 @@ mod tests {
         assert!((r.t_s - 11.7).abs() < 1e-9, "{}", r.t_s);
         assert!(r.explanation.score < 0.7 && r.explanation.score > 0.69);
         assert!(
-            r.explanation.sentence.contains("within 12 m for 11.8 s"),
+            r.explanation.sentence.contains("within 12 m, for 11.8 s"),
             "{}",
             r.explanation.sentence
         );
         // The cyclist is never closer than 8 m: its score stays 1.
-        assert_eq!(out.min_score.get("cyclist"), Some(1.0));
+        assert_eq!(out.min_score.get("cyclist[c1]"), Some(1.0));
     }
 
     #[test]

@@ -317,6 +317,10 @@ pub struct Summary {
     pub max_jerk_mps3: f64,
     /// Changes to a free lane of the ego's own direction.
     pub lane_changes: u64,
+    /// Paths planned again from where the ego stood after it had waited for a gap in oncoming
+    /// traffic (the plan before the wait was timed for agents that have since moved on).
+    #[serde(default)]
+    pub plan_refreshes: u64,
     /// How close the ego came to each agent, in the scenario's order.
     pub agents: Vec<AgentSummary>,
     /// Steps whose MPC solve failed and used the fallback.

@@ -306,7 +306,14 @@ mod tests {
         w.ego.x_m = 0.9;
         let s = Signals::of(&w, &GoalSettings::default());
         assert!((s.ego.lateral_offset + 0.1).abs() < 1e-9 && s.ego.in_oncoming_lane);
-        assert_eq!(s.ego.lane_index, -1.0);
+        // The lane is the reference point's (the rear axle, still on its own side).
+        assert_eq!(s.ego.lane_index, 1.0);
+        w.ego.x_m = -0.5;
+        assert_eq!(
+            Signals::of(&w, &GoalSettings::default()).ego.lane_index,
+            -1.0
+        );
+        w.ego.x_m = 0.9;
         w.ego.y_m = w.agent_states[0].pose.y_m + 0.5;
         let s = Signals::of(&w, &GoalSettings::default());
         assert!(!s.agents[0].following && s.agents[0].alongside);

@@ -178,13 +178,18 @@ impl Supervisor {
 mod tests {
     use super::*;
     use crate::defaults;
-    use reasonable_dsl::{Vocabulary, compile};
+    use reasonable_dsl::{AgentRef, Vocabulary, compile};
 
+    /// The paper's stakeholders for the paper's one cyclist, `c1`.
     fn paper(mode: Mode) -> (Supervisor, Vocabulary) {
         let vocabulary = Vocabulary::standard();
         let program = compile(&defaults::stakeholder_sources(), &vocabulary)
             .program
-            .expect("the paper's stakeholders compile");
+            .expect("the paper's stakeholders compile")
+            .with_agents(&[AgentRef {
+                id: "c1".into(),
+                kind: "cyclist".into(),
+            }]);
         (
             Supervisor::new(program, ReplanPolicy::default(), mode),
             vocabulary,
@@ -193,17 +198,17 @@ mod tests {
 
     /// Following the cyclist at 9.7 m: the driver's t_behind grows by dt each step.
     fn following(vocabulary: &Vocabulary) -> SignalFrame {
-        let mut frame = SignalFrame::new(vocabulary);
+        let mut frame = SignalFrame::with_agents(vocabulary, 1);
+        let id = |name| vocabulary.id(name).expect("a signal");
         for (name, value) in [
-            ("vru_distance", 9.7),
-            ("vru_gap", 9.7),
-            ("behind_vru", 1.0),
-            ("lateral_offset", 1.0),
+            ("ref_distance", 9.7),
+            ("ref_gap", 9.7),
+            ("same_direction", 1.0),
+            ("following", 1.0),
         ] {
-            frame
-                .set_by_name(vocabulary, name, value)
-                .expect("a signal");
+            frame.set_agent(0, id(name), value);
         }
+        frame.set(id("lateral_offset"), 1.0);
         frame
     }
 

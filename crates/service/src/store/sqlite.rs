@@ -587,8 +587,9 @@ fn upgrade_v2(record: &mut ciborium::Value) {
 /// `min_ref_distance_m`, its body clearances unknown (`None`); the ego measures version 4
 /// added are unknown (NaN), and there were no lane changes. A step's signals about its one
 /// VRU become its agent's under today's names (`vru_distance` is `ref_distance`, `vru_gap`
-/// `ref_gap`, `vru_speed` `agent_speed`); the others of that time (`behind_vru`,
-/// `vru_lateral_distance`) have no counterpart and are dropped.
+/// `ref_gap`, `vru_speed` `agent_speed`; its heading gives `same_direction`, `oncoming`,
+/// `crossing`); the others of that time (`behind_vru`, `vru_lateral_distance`) have no
+/// counterpart and are dropped.
 fn upgrade_v3(record: &mut ciborium::Value) {
     use ciborium::Value;
     let Value::Map(fields) = record else {
@@ -658,6 +659,26 @@ fn upgrade_v3_step(fields: &mut [(ciborium::Value, ciborium::Value)]) {
             && let Value::Array(agents) = v
             && let Some(Value::Map(agent)) = agents.first_mut()
         {
+            // Today's stakeholders ask which way an agent heads; where these records hold the
+            // VRU's heading (version 3) and the road ran along +y, the relation follows from
+            // it as it does today (within 45 degrees of the traffic's direction); where they
+            // do not (version 2), it stays unknown.
+            let heading = agent.iter().find_map(|(k, v)| match (k.as_text(), v) {
+                (Some("heading_rad"), Value::Float(h)) => Some(*h),
+                _ => None,
+            });
+            if let Some(h) = heading.filter(|h| h.is_finite()) {
+                let along = h.sin();
+                let flag = |b: bool| Value::Float(if b { 1.0 } else { 0.0 });
+                let limit = std::f64::consts::FRAC_1_SQRT_2;
+                for (name, value) in [
+                    ("same_direction", along > limit),
+                    ("oncoming", along < -limit),
+                    ("crossing", along.abs() <= limit),
+                ] {
+                    moved.push((Value::Text(name.to_owned()), flag(value)));
+                }
+            }
             agent.retain(|(k, _)| k.as_text() != Some("signals"));
             agent.push((Value::Text("signals".to_owned()), Value::Map(moved)));
             return;

@@ -12,10 +12,11 @@ use reasonable_format::json_line;
 use reasonable_format::records::{ReplanView, StepView, SummaryView};
 use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
+use reasonable_supervisor::decision::Objective;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::{Episode, StepOutcome};
 use reasonable_supervisor::records::{
-    AgentSummary, EndReason, ReplanRecord, StepRecord, StepTiming, Summary,
+    AgentSummary, DecisionRecord, EndReason, ReplanRecord, StepRecord, StepTiming, Summary,
 };
 use reasonable_supervisor::scenario::Scenario;
 
@@ -226,6 +227,49 @@ fn json_lines<T: serde::Serialize>(items: impl Iterator<Item = T>) -> Result<Vec
     Ok(out)
 }
 
+/// The decision's candidate table: one line each, the chosen one starred, with each
+/// stakeholder's least predicted score and each agent's least predicted body clearance.
+fn print_candidates(d: &DecisionRecord) {
+    println!(
+        "    candidates over {:.0} s ({}; least predicted score, least body clearance):",
+        d.horizon_s,
+        match d.objective {
+            Objective::Maximin => "maximin",
+            Objective::Lexicographic => "lexicographic",
+            Objective::Weighted => "weighted",
+        }
+    );
+    let width = d.candidates.iter().map(|c| c.name.len()).max().unwrap_or(0);
+    for c in &d.candidates {
+        let mark = if c.chosen { "*" } else { " " };
+        if !c.planned {
+            println!("    {mark} {:width$}  no path found", c.name);
+            continue;
+        }
+        let scores: Vec<String> = c
+            .predicted
+            .iter()
+            .map(|p| format!("{} {:.2}", p.stakeholder, p.least))
+            .collect();
+        let clearances: Vec<String> = c
+            .least_clearance_m
+            .iter()
+            .map(|(id, m)| format!("{id} {m:.2} m"))
+            .collect();
+        let broken = if c.floors_broken.is_empty() {
+            String::new()
+        } else {
+            format!("; breaks {}", c.floors_broken.join(", "))
+        };
+        println!(
+            "    {mark} {:width$}  {}; {}{broken}",
+            c.name,
+            scores.join(", "),
+            clearances.join(", ")
+        );
+    }
+}
+
 fn print_summary(summary: &Summary, replans: &[ReplanRecord], dir: &Path) {
     let outcome = match (summary.reached_goal, summary.time_to_goal_s) {
         (true, Some(t)) => format!("reached the goal at {t:.1} s"),
@@ -255,6 +299,9 @@ fn print_summary(summary: &Summary, replans: &[ReplanRecord], dir: &Path) {
     }
     for r in replans {
         println!("  replan {}: {}", r.index, r.reason.sentence);
+        if let Some(d) = &r.decision {
+            print_candidates(d);
+        }
     }
     let lowest: Vec<String> = summary
         .min_score

@@ -174,7 +174,7 @@ fn eval_explains_why_a_score_fell() {
     );
     assert!(
         stderr.contains(
-            "time efficiency = 0.670: the car had been held up behind the road user ahead, within 12 m, for 12 s, more than the 10 s tolerated"
+            "time efficiency = 0.670: the car had been held up behind the road user ahead for 12 s, more than the 10 s tolerated"
         ),
         "{stderr}"
     );

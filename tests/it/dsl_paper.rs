@@ -254,7 +254,7 @@ fn explanations_render_values_with_units() {
         .expect("driver has a template");
     assert_eq!(
         text,
-        "the car had been held up behind the road user ahead, within 12 m, for 11.8 s, more than the 10 s tolerated"
+        "the car had been held up behind the road user ahead for 11.8 s, more than the 10 s tolerated"
     );
     let p = w.idx("policymaker");
     w.set("lateral_offset", -1.25);
@@ -286,6 +286,8 @@ fn term_inputs_list_what_the_term_reads() {
             "behind_cyclist",
             "d_th",
             "behind_vehicle",
+            "hanging_back",
+            "d_back",
             "t_behind",
             "t_th",
             "k4"
@@ -306,10 +308,12 @@ fn term_inputs_list_what_the_term_reads() {
     assert_eq!(
         used,
         vec![
+            "ego_speed",
             "lateral_offset",
             "gap",
             "ref_distance",
             "ref_gap",
+            "agent_speed",
             "ahead",
             "oncoming",
             "crossing",
@@ -399,7 +403,8 @@ fn constants_are_folded_into_a_short_program() {
     let (p, _) = program();
     // policymaker: max, neg, decay; cyclist: not, gt, lt, 2 ands, accumulate, 2 decays,
     // 2 selects (its safety's `if oncoming`); driver (`any` over its one cyclist; over no car
-    // and no obstacle, folded to "no"): 2 nots, gt, lt, 3 ands, the `or` with that "no",
-    // accumulate, decay, select. Parameters and literals are slots, not instructions.
-    assert_eq!(p.instruction_count(), 3 + 10 + 11);
+    // and no obstacle, folded to "no"): behind the cyclist 2 nots, gt, lt, 3 ands; hanging
+    // back ge, lt, add, le, 3 ands; 2 ors (one with that "no"), accumulate, decay, select.
+    // Parameters and literals are slots, not instructions.
+    assert_eq!(p.instruction_count(), 3 + 10 + 19);
 }

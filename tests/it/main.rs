@@ -21,6 +21,7 @@ mod cli_run;
 mod closed_loop;
 mod dashboard_browser;
 mod dashboard_page;
+mod decisions;
 mod docs_examples;
 mod dsl_cli;
 mod dsl_docs;

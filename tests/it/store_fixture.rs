@@ -68,10 +68,12 @@ async fn a_database_of_the_first_schema_reads_as_it_did() {
             "{run}"
         );
     }
-    assert_eq!(
-        get_json(&http, &url("runs/1/replans")).await,
-        expected["replans_1"]
-    );
+    // Replans of that time made no decision among candidates (the paper's policy).
+    let mut then = expected["replans_1"].clone();
+    for replan in then.as_array_mut().unwrap() {
+        replan["decision"] = Value::Null;
+    }
+    assert_eq!(get_json(&http, &url("runs/1/replans")).await, then);
     let mut then = expected["explain_1_t5"].clone();
     let cyclist = &mut then["stakeholders"][1];
     assert_eq!(cyclist["name"], "cyclist");

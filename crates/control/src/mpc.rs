@@ -789,6 +789,20 @@ impl Mpc {
         }
     }
 
+    /// Continues from `other`'s last solution, as `other` would at its next step: a rollout
+    /// from a copy of the state then tracks as the run does. A tracker of another horizon
+    /// starts cold instead.
+    pub fn continue_from(&mut self, other: &Mpc) {
+        if self.layout.n != other.layout.n {
+            self.reset();
+            return;
+        }
+        self.warm = other.warm;
+        self.has_prediction = other.has_prediction;
+        self.pred_states.clone_from(&other.pred_states);
+        self.pred_inputs.clone_from(&other.pred_inputs);
+    }
+
     /// Forgets the previous solution (e.g. after a replan): the next step linearises about
     /// the held applied input.
     pub fn reset(&mut self) {

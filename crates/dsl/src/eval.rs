@@ -489,7 +489,7 @@ impl Program {
     }
 
     /// The term's explanation template filled with the values of `ev`'s last step, e.g.
-    /// "the car had been held up behind the road user ahead, within 12 m, for 11.8 s, more than the 10 s
+    /// "the car had been held up behind the road user ahead for 11.8 s, more than the 10 s
     /// tolerated". `None` when the term has no `explain`, the indices are out of range, or
     /// `ev` comes from another program.
     pub fn explain_term(&self, stakeholder: usize, term: usize, ev: &Evaluation) -> Option<String> {

@@ -10,8 +10,9 @@ use reasonable_control::MpcStatus;
 use reasonable_plan::PlanStatus;
 use reasonable_sim::agent::AgentKind;
 use reasonable_supervisor::Mode;
+use reasonable_supervisor::decision::Objective;
 use reasonable_supervisor::records::{
-    EndReason, Explanation, NamedValues, ReplanRecord, ReplanStatus, SolverStatus,
+    DecisionRecord, EndReason, Explanation, NamedValues, ReplanRecord, ReplanStatus, SolverStatus,
     StakeholderScore, StepRecord, Summary,
 };
 use reasonable_supervisor::trigger::{Decision, HeldBack};
@@ -212,7 +213,8 @@ pub struct ReferenceView {
 /// `replan`, or `held:<why>` (a score is below its threshold but no replan is made:
 /// `held:disarmed`, already replanned for this misalignment; `held:too_soon`, inside the
 /// minimum interval; `held:max_replans`, the budget is used up; `held:supervision_off`, a
-/// baseline run; `held:run_ended`, the run ended at this step).
+/// baseline run; `held:run_ended`, the run ended at this step; `held:as_predicted`, under the
+/// `reasons` decision policy the response under way predicted this).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
 pub enum DecisionView {
     #[serde(rename = "aligned")]
@@ -229,6 +231,8 @@ pub enum DecisionView {
     HeldSupervisionOff,
     #[serde(rename = "held:run_ended")]
     HeldRunEnded,
+    #[serde(rename = "held:as_predicted")]
+    HeldAsPredicted,
 }
 
 impl DecisionView {
@@ -242,6 +246,7 @@ impl DecisionView {
             DecisionView::HeldMaxReplans => "held:max_replans",
             DecisionView::HeldSupervisionOff => "held:supervision_off",
             DecisionView::HeldRunEnded => "held:run_ended",
+            DecisionView::HeldAsPredicted => "held:as_predicted",
         }
     }
 }
@@ -257,6 +262,7 @@ impl From<Decision> for DecisionView {
                 HeldBack::MaxReplans => DecisionView::HeldMaxReplans,
                 HeldBack::SupervisionOff => DecisionView::HeldSupervisionOff,
                 HeldBack::RunEnded => DecisionView::HeldRunEnded,
+                HeldBack::AsPredicted => DecisionView::HeldAsPredicted,
             },
         }
     }
@@ -355,12 +361,15 @@ pub enum ReplanStatusView {
     BudgetExhausted,
     StartBlocked,
     InvalidRequest,
+    /// The decision kept the current plan; nothing was planned for it.
+    Kept,
 }
 
 impl From<ReplanStatus> for ReplanStatusView {
     fn from(s: ReplanStatus) -> ReplanStatusView {
         match s {
             ReplanStatus::InvalidRequest => ReplanStatusView::InvalidRequest,
+            ReplanStatus::Kept => ReplanStatusView::Kept,
             ReplanStatus::Search(PlanStatus::Found) => ReplanStatusView::Found,
             ReplanStatus::Search(PlanStatus::NoPath) => ReplanStatusView::NoPath,
             ReplanStatus::Search(PlanStatus::BudgetExhausted) => ReplanStatusView::BudgetExhausted,
@@ -467,6 +476,117 @@ pub struct ReplanView {
     /// The path followed before and after, sampled about every metre, `[x_m, y_m]`.
     pub old_path: Vec<[f64; 2]>,
     pub new_path: Vec<[f64; 2]>,
+    /// Under the `reasons` decision policy: every candidate with its predicted reasons, and
+    /// why the chosen one won (`null` under the paper's policy).
+    pub decision: Option<ChoiceView>,
+}
+
+/// How the supervisor chose its response.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ChoiceView {
+    pub objective: ObjectiveView,
+    /// How far ahead each candidate was predicted, s.
+    pub horizon_s: f64,
+    pub candidates: Vec<CandidateView>,
+    /// The chosen candidate's name.
+    pub chosen: String,
+    /// The choice in one sentence, with why the others were not chosen.
+    pub sentence: String,
+}
+
+/// The decision rule's objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectiveView {
+    Maximin,
+    Lexicographic,
+    Weighted,
+}
+
+/// One candidate response and what its rollout predicts.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct CandidateView {
+    /// `keep`, `follow_back`, `pass_paper`, `pass_1.5m`, `pass_1.5m_20kmh`, `lane_change`.
+    pub name: String,
+    pub description: String,
+    /// The planner found its path.
+    pub planned: bool,
+    /// Per stakeholder: the least predicted score over the horizon, when, and the threshold.
+    pub predicted: Vec<PredictedScoreView>,
+    /// Per agent id: the least predicted body clearance, m (`null` without a rollout).
+    #[schema(value_type = std::collections::HashMap<String, Option<f64>>)]
+    pub least_clearance_m: NamedValues,
+    pub collision: bool,
+    pub off_road: bool,
+    /// How far along the road the ego gets over the horizon, m (`null` without a rollout).
+    pub progress_m: Option<f64>,
+    /// The deepest predicted intrusion into the oncoming lane, m.
+    pub max_oncoming_intrusion_m: Option<f64>,
+    /// The floors it breaks: `collision`, `off_road`, `no_plan`, or a stakeholder.
+    pub floors_broken: Vec<String>,
+    /// The rule's value (maximin: the least margin to threshold; higher is better; `null`
+    /// without a rollout).
+    pub objective: Option<f64>,
+    pub chosen: bool,
+    /// For a candidate not chosen: why.
+    pub why_not: Option<String>,
+    /// Its path, sampled about every metre, `[x_m, y_m]`.
+    pub path: Vec<[f64; 2]>,
+}
+
+/// A stakeholder's least predicted score along a candidate's rollout.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct PredictedScoreView {
+    pub stakeholder: String,
+    pub least: f64,
+    /// When, s (run time).
+    pub at_s: f64,
+    pub threshold: f64,
+}
+
+impl From<&DecisionRecord> for ChoiceView {
+    fn from(d: &DecisionRecord) -> ChoiceView {
+        let finite = |v: f64| v.is_finite().then_some(v);
+        ChoiceView {
+            objective: match d.objective {
+                Objective::Maximin => ObjectiveView::Maximin,
+                Objective::Lexicographic => ObjectiveView::Lexicographic,
+                Objective::Weighted => ObjectiveView::Weighted,
+            },
+            horizon_s: d.horizon_s,
+            candidates: d
+                .candidates
+                .iter()
+                .map(|c| CandidateView {
+                    name: c.name.clone(),
+                    description: c.description.clone(),
+                    planned: c.planned,
+                    predicted: c
+                        .predicted
+                        .iter()
+                        .map(|p| PredictedScoreView {
+                            stakeholder: p.stakeholder.clone(),
+                            least: p.least,
+                            at_s: p.at_s,
+                            threshold: p.threshold,
+                        })
+                        .collect(),
+                    least_clearance_m: c.least_clearance_m.clone(),
+                    collision: c.collision,
+                    off_road: c.off_road,
+                    progress_m: finite(c.progress_m),
+                    max_oncoming_intrusion_m: finite(c.max_oncoming_intrusion_m),
+                    floors_broken: c.floors_broken.clone(),
+                    objective: finite(c.objective),
+                    chosen: c.chosen,
+                    why_not: c.why_not.clone(),
+                    path: c.path.clone(),
+                })
+                .collect(),
+            chosen: d.chosen.clone(),
+            sentence: d.sentence.clone(),
+        }
+    }
 }
 
 impl From<&ReplanRecord> for ReplanView {
@@ -488,6 +608,7 @@ impl From<&ReplanRecord> for ReplanView {
             },
             old_path: r.old_path.clone(),
             new_path: r.new_path.clone(),
+            decision: r.decision.as_ref().map(ChoiceView::from),
         }
     }
 }

@@ -2,6 +2,7 @@
 //! stepped one control period at a time. Synchronous and deterministic: the same scenario,
 //! stakeholders and mode give the same records, bit for bit.
 
+use crate::decision::DecisionPolicy;
 use crate::records::{
     AgentRecord, AgentSummary, EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord,
     ReplanBrief, ReplanRecord, ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming,
@@ -22,6 +23,8 @@ use reasonable_plan::{
 use reasonable_sim::agent::{Motion, Travel};
 use reasonable_sim::vehicle::{BicycleModel, Input};
 use reasonable_sim::world::World;
+
+mod decide;
 
 /// What one call of [`Episode::step`] produced.
 #[derive(Debug, Clone)]
@@ -95,8 +98,25 @@ pub struct Episode {
     /// Since when the ego has been standing for a predicted conflict on a path planned around
     /// the agents, s.
     waiting_since_s: Option<f64>,
+    /// The tracker the `reasons` decision policy rolls candidates out with (a second one, so
+    /// that predicting never disturbs the run's own).
+    rollout_mpc: Mpc,
+    /// What the response under way predicted, under the `reasons` policy.
+    watch: Option<decide::Watch>,
     stats: RunStats,
     ended: bool,
+}
+
+/// One search of the planner, as the records tell it.
+#[derive(Debug, Clone)]
+struct PlanAttempt {
+    status: ReplanStatus,
+    detail: Option<String>,
+    expanded: u64,
+    cost: Option<NamedValues>,
+    /// Wall time of the search, s (for the timings, never the records).
+    plan_s: f64,
+    path: Option<Path>,
 }
 
 /// Path points appended when a plan is extended to the goal pose, m apart.
@@ -129,6 +149,7 @@ impl Episode {
         let model = BicycleModel::new(scenario.ego.vehicle.clone(), scenario.ego.limits.clone())?;
         let mut planner = Planner::new(scenario.planner.clone(), model.geometry())?;
         let mpc = Mpc::new(&scenario.mpc, &model, dt_s)?;
+        let rollout_mpc = Mpc::new(&scenario.mpc, &model, dt_s)?;
         let reference = ReferenceBuilder::new(
             scenario.speed_profile.clone(),
             scenario.following.clone(),
@@ -194,6 +215,8 @@ impl Episode {
             signal_writer: SignalWriter::new(agent_count),
             last_lane_change_try_s: None,
             waiting_since_s: None,
+            rollout_mpc,
+            watch: None,
             stats: RunStats {
                 max_oncoming_intrusion_m: 0.0,
                 time_in_oncoming_lane_s: 0.0,
@@ -246,6 +269,7 @@ impl Episode {
         let signals = Signals::of(&self.world, &self.scenario.goal);
         self.observe(&signals);
         let end = self.end_condition();
+        self.recheck_response(t_s);
         let frame = self.signal_writer.write(&signals);
         let verdict = match (self.supervisor.as_mut(), end) {
             (Some(supervisor), Some(_)) => supervisor.final_step(frame, t_s, dt_s),
@@ -272,7 +296,10 @@ impl Episode {
 
         let (replan, plan_s) = match verdict {
             Verdict::Replan(why) => {
-                let (record, plan_s) = self.replan(&signals, *why);
+                let (record, plan_s) = match self.scenario.supervision.decision.policy {
+                    DecisionPolicy::Paper => self.replan(&signals, *why),
+                    DecisionPolicy::Reasons => self.decide(&signals, *why),
+                };
                 (Some(record), Some(plan_s))
             }
             _ => (None, None),
@@ -450,24 +477,9 @@ impl Episode {
     /// weights (the oncoming lanes as they are now); `None` if the search finds none.
     fn plan_around_agents(&mut self) -> Option<Path> {
         let obstacles = predicted_obstacles(&self.world);
-        let map = self.scenario.planning_map();
-        let request = PlanRequest {
-            start: self.world.ego.pose(),
-            start_speed_mps: self.world.ego.speed_mps.max(0.0),
-            goal: self.scenario.goal_region(),
-            map: &map,
-            obstacles: &obstacles,
-            weights: self.weights,
-            timing: timing_model(&self.scenario),
-        };
-        match self.planner.plan(&request) {
-            Ok(PlanOutcome {
-                status: PlanStatus::Found,
-                path: Some(path),
-                ..
-            }) => Some(extend_to_goal(path, &self.scenario)),
-            _ => None,
-        }
+        self.plan_from_here(self.weights, &obstacles)
+            .path
+            .map(|p| extend_to_goal(p, &self.scenario))
     }
 
     /// Replans from the current state with the replan weights and, if set, the VRU's predicted
@@ -481,45 +493,16 @@ impl Episode {
         } else {
             standing_obstacles(&self.world)
         };
-        let map = self.scenario.planning_map();
-        let request = PlanRequest {
-            start: self.world.ego.pose(),
-            start_speed_mps: self.world.ego.speed_mps.max(0.0),
-            goal: self.scenario.goal_region(),
-            map: &map,
-            obstacles: &obstacles,
-            weights: weights_after,
-            timing: timing_model(&self.scenario),
-        };
         let old_path = sample_path(&self.path);
-        let (status, detail, expanded, cost, plan_s, new_path) = match self.planner.plan(&request) {
-            Ok(outcome) => (
-                ReplanStatus::Search(outcome.status),
-                None,
-                outcome.stats.expanded as u64,
-                outcome.cost.map(|c| {
-                    NamedValues(vec![
-                        ("length_m".to_owned(), c.length_m),
-                        ("smoothness_rad".to_owned(), c.smoothness_rad),
-                        ("clearance".to_owned(), c.clearance),
-                        ("traffic_rule_m2".to_owned(), c.traffic_rule_m2),
-                        ("total".to_owned(), c.total),
-                    ])
-                }),
-                outcome.stats.elapsed_s,
-                outcome.path.filter(|_| outcome.status == PlanStatus::Found),
-            ),
-            // A request the planner refuses (e.g. a start speed it cannot time): recorded with
-            // the planner's reason, and the old path kept.
-            Err(e) => (
-                ReplanStatus::InvalidRequest,
-                Some(e.to_string()),
-                0,
-                None,
-                0.0,
-                None,
-            ),
-        };
+        let attempt = self.plan_from_here(weights_after, &obstacles);
+        let PlanAttempt {
+            status,
+            detail,
+            expanded,
+            cost,
+            plan_s,
+            path: new_path,
+        } = attempt;
         let adopted = new_path.is_some();
         if !adopted && let Some(supervisor) = &mut self.supervisor {
             supervisor.replan_failed();
@@ -566,7 +549,14 @@ impl Episode {
             planner,
             old_path,
             new_path,
+            decision: None,
         };
+        self.brief(&record);
+        (record, plan_s)
+    }
+
+    /// The replan, briefly, for the summary.
+    fn brief(&mut self, record: &ReplanRecord) {
         self.stats.replans.push(ReplanBrief {
             t_s: record.t_s,
             stakeholder: record.reason.stakeholder.clone(),
@@ -574,7 +564,64 @@ impl Episode {
             score: record.reason.score,
             threshold: record.reason.threshold,
         });
-        (record, plan_s)
+    }
+
+    /// A search from the current state to the goal with `weights` around `obstacles`; the
+    /// path is not extended to the goal pose yet.
+    fn plan_from_here(&mut self, weights: CostWeights, obstacles: &[Obstacle]) -> PlanAttempt {
+        let map = self.scenario.planning_map();
+        let request = PlanRequest {
+            start: self.world.ego.pose(),
+            start_speed_mps: self.world.ego.speed_mps.max(0.0),
+            goal: self.scenario.goal_region(),
+            map: &map,
+            obstacles,
+            weights,
+            timing: timing_model(&self.scenario),
+        };
+        match self.planner.plan(&request) {
+            Ok(outcome) => PlanAttempt {
+                status: ReplanStatus::Search(outcome.status),
+                detail: None,
+                expanded: outcome.stats.expanded as u64,
+                cost: outcome.cost.map(|c| {
+                    NamedValues(vec![
+                        ("length_m".to_owned(), c.length_m),
+                        ("smoothness_rad".to_owned(), c.smoothness_rad),
+                        ("clearance".to_owned(), c.clearance),
+                        ("traffic_rule_m2".to_owned(), c.traffic_rule_m2),
+                        ("total".to_owned(), c.total),
+                    ])
+                }),
+                plan_s: outcome.stats.elapsed_s,
+                path: outcome.path.filter(|_| outcome.status == PlanStatus::Found),
+            },
+            // A request the planner refuses (e.g. a start speed it cannot time): recorded with
+            // the planner's reason, and the old path kept.
+            Err(e) => PlanAttempt {
+                status: ReplanStatus::InvalidRequest,
+                detail: Some(e.to_string()),
+                expanded: 0,
+                cost: None,
+                plan_s: 0.0,
+                path: None,
+            },
+        }
+    }
+
+    /// Under the `reasons` policy, while a response is under way: a score below what the
+    /// response predicted for it, or the prediction's horizon passed, makes a new decision
+    /// possible (the trigger still keeps its minimum interval and budget).
+    fn recheck_response(&mut self, t_s: f64) {
+        let (Some(watch), Some(supervisor)) = (&self.watch, &mut self.supervisor) else {
+            return;
+        };
+        let scores = supervisor.evaluation();
+        let n = supervisor.program().stakeholders().len();
+        if watch.departed((0..n).map(|i| scores.score(i)), t_s) {
+            supervisor.rearm();
+            self.watch = None;
+        }
     }
 
     fn record(

@@ -249,6 +249,10 @@ fn sentence(
                 HeldBack::MaxReplans => "the run's replan budget is used up",
                 HeldBack::SupervisionOff => "this is a baseline run: supervision never replans",
                 HeldBack::RunEnded => "the run ended at this step",
+                HeldBack::AsPredicted => {
+                    "the response under way predicted this, and every score is at or above \
+                     what its rollout said (see the last replan's decision)"
+                }
             };
             format!(
                 "No replan at {t_s:.1} s although {} {} below threshold: {why}.",

@@ -6,6 +6,7 @@
 //! with the simulator, the planner and the tracker; [`offline`] scores trajectories from
 //! elsewhere and [`explain`] answers "why (not)?" at a recorded step, both through it.
 
+pub mod decision;
 pub mod defaults;
 pub mod episode;
 pub mod explain;

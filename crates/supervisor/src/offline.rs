@@ -286,7 +286,9 @@ mod tests {
         assert!((r.t_s - 11.7).abs() < 1e-9, "{}", r.t_s);
         assert!(r.explanation.score < 0.7 && r.explanation.score > 0.69);
         assert!(
-            r.explanation.sentence.contains("within 12 m, for 11.8 s"),
+            r.explanation
+                .sentence
+                .contains("held up behind the road user ahead for 11.8 s"),
             "{}",
             r.explanation.sentence
         );

@@ -41,6 +41,10 @@ impl Reasons {
     }
 
     /// The evaluator, to resume it from recorded timers.
+    pub(crate) fn evaluator(&self) -> &Evaluator {
+        &self.evaluator
+    }
+
     pub(crate) fn evaluator_mut(&mut self) -> &mut Evaluator {
         &mut self.evaluator
     }

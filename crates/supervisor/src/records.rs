@@ -188,6 +188,8 @@ pub struct BelowThreshold {
 pub enum ReplanStatus {
     /// The planner refused the request (see [`PlannerChange::detail`]).
     InvalidRequest,
+    /// The decision kept the current plan (nothing was planned for it).
+    Kept,
     /// The search's own outcome (`found`, `no_path`, `budget_exhausted`, `start_blocked`).
     #[serde(untagged)]
     Search(PlanStatus),
@@ -199,6 +201,7 @@ impl ReplanStatus {
     pub fn as_str(self) -> &'static str {
         match self {
             ReplanStatus::InvalidRequest => "invalid_request",
+            ReplanStatus::Kept => "kept",
             ReplanStatus::Search(PlanStatus::Found) => "found",
             ReplanStatus::Search(PlanStatus::NoPath) => "no_path",
             ReplanStatus::Search(PlanStatus::BudgetExhausted) => "budget_exhausted",
@@ -263,6 +266,64 @@ pub struct ReplanRecord {
     /// The path followed before and the one after, sampled about every metre, `[x_m, y_m]`.
     pub old_path: Vec<[f64; 2]>,
     pub new_path: Vec<[f64; 2]>,
+    /// Under the `reasons` decision policy: the candidates, their predicted reasons and the
+    /// choice (`None` under the paper's policy, and in records written before it existed).
+    #[serde(default)]
+    pub decision: Option<DecisionRecord>,
+}
+
+/// How the supervisor chose its response: every candidate with what its rollout predicts,
+/// the rule, and why the chosen one won.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecisionRecord {
+    pub objective: crate::decision::Objective,
+    /// How far ahead each candidate was predicted, s.
+    pub horizon_s: f64,
+    pub candidates: Vec<CandidateRecord>,
+    /// The chosen candidate's name.
+    pub chosen: String,
+    /// The choice in one sentence, with why the others were not chosen.
+    pub sentence: String,
+}
+
+/// One candidate response and what its rollout predicts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateRecord {
+    /// `keep`, `follow_back`, `pass_paper`, `pass_1.5m`, `pass_1.5m_20kmh`, `lane_change`.
+    pub name: String,
+    /// What it does, in words.
+    pub description: String,
+    /// The planner found its path (a candidate without one is never chosen).
+    pub planned: bool,
+    /// Per stakeholder: the least predicted score over the horizon, when, and the threshold.
+    pub predicted: Vec<PredictedScore>,
+    /// Per agent id: the least predicted body clearance, m.
+    pub least_clearance_m: NamedValues,
+    pub collision: bool,
+    pub off_road: bool,
+    /// How far along the road the ego gets over the horizon, m.
+    pub progress_m: f64,
+    /// The deepest predicted intrusion into the oncoming lane, m.
+    pub max_oncoming_intrusion_m: f64,
+    /// The floors it breaks: `collision`, `off_road`, `no_plan`, or a stakeholder.
+    pub floors_broken: Vec<String>,
+    /// The rule's value for it (maximin: the least margin to threshold; higher is better).
+    pub objective: f64,
+    pub chosen: bool,
+    /// For a candidate not chosen: why, in words.
+    pub why_not: Option<String>,
+    /// Its path, sampled about every metre, `[x_m, y_m]` (empty without a plan).
+    pub path: Vec<[f64; 2]>,
+}
+
+/// A stakeholder's least predicted score along a candidate's rollout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredictedScore {
+    pub stakeholder: String,
+    pub least: f64,
+    /// When the least is reached, s (run time).
+    pub at_s: f64,
+    pub threshold: f64,
 }
 
 /// How a run ended.

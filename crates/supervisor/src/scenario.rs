@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::decision::DecisionSettings;
 use crate::trigger::ReplanPolicy;
 use reasonable_base::geom::Aabb;
 use reasonable_base::settings::{SettingError, Validator};
@@ -90,6 +91,9 @@ pub struct SupervisionSettings {
     pub agents_as_obstacles_on_replan: bool,
     /// Anti-thrashing policy.
     pub policy: ReplanPolicy,
+    /// How the response is chosen: the paper's single replan, or candidates judged by
+    /// every stakeholder's predicted reasons.
+    pub decision: DecisionSettings,
 }
 
 impl Default for SupervisionSettings {
@@ -103,6 +107,7 @@ impl Default for SupervisionSettings {
             ],
             agents_as_obstacles_on_replan: true,
             policy: ReplanPolicy::default(),
+            decision: DecisionSettings::default(),
         }
     }
 }
@@ -288,6 +293,7 @@ impl Scenario {
         section("following", self.following.validate());
         section("mpc", self.mpc.validate());
         section("supervision.policy", self.supervision.policy.validate());
+        section("supervision.decision", self.supervision.decision.validate());
         match (&self.agents, &self.vru) {
             (Some(_), Some(_)) => v.push(
                 SettingError::new("vru", "`[vru]` and `[[agents]]` are both given")

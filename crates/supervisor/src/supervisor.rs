@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use reasonable_dsl::{Evaluation, Program, SignalFrame};
+use reasonable_dsl::{Evaluation, Evaluator, Program, SignalFrame};
 
 use crate::reasons::Reasons;
 use crate::records::{Explanation, NamedValues, StakeholderScore};
@@ -73,6 +73,9 @@ pub struct Supervisor {
     reasons: Reasons,
     trigger: Trigger,
     mode: Mode,
+    /// A response chosen by its predicted reasons is under way: a disarmed trigger is
+    /// holding because the prediction still holds.
+    response_under_way: bool,
 }
 
 impl Supervisor {
@@ -82,6 +85,7 @@ impl Supervisor {
             reasons: Reasons::new(program),
             trigger: Trigger::new(policy),
             mode,
+            response_under_way: false,
         }
     }
 
@@ -107,7 +111,13 @@ impl Supervisor {
             Mode::Baseline => Decision::Aligned,
         };
         match decision {
-            Decision::Aligned => Verdict::Aligned,
+            Decision::Aligned => {
+                self.response_under_way = false;
+                Verdict::Aligned
+            }
+            Decision::Held {
+                because: HeldBack::Disarmed,
+            } if self.response_under_way => Verdict::Held(HeldBack::AsPredicted),
             Decision::Held { because } => Verdict::Held(because),
             // The trigger fires only when some stakeholder is misaligned, and `blame` finds
             // the one furthest below (a NaN score first), so there is always one to blame.
@@ -122,6 +132,23 @@ impl Supervisor {
     /// policy's minimum interval while the misalignment lasts.
     pub fn replan_failed(&mut self) {
         self.trigger.replan_failed();
+    }
+
+    /// A response chosen by its predicted reasons was adopted (or the current plan kept):
+    /// until the run departs from its prediction, holding is for that reason.
+    pub fn response_under_way(&mut self) {
+        self.response_under_way = true;
+    }
+
+    /// The run departed from the response's prediction: a new decision may fire.
+    pub fn rearm(&mut self) {
+        self.response_under_way = false;
+        self.trigger.rearm();
+    }
+
+    /// The stakeholders' evaluator, timers and all (a rollout continues from a clone).
+    pub fn evaluator(&self) -> &Evaluator {
+        self.reasons.evaluator()
     }
 
     /// The step at which the run ends (goal, collision or time limit): evaluated like any

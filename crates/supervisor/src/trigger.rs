@@ -55,6 +55,9 @@ pub enum HeldBack {
     SupervisionOff,
     /// The run ended at this step (goal, collision or time limit): nothing is replanned.
     RunEnded,
+    /// Under the `reasons` decision policy: the response under way predicted this (every
+    /// score at or above what its rollout said, within its horizon), so no new decision.
+    AsPredicted,
 }
 
 /// The trigger's decision for one step.
@@ -125,6 +128,12 @@ impl Trigger {
     /// The last replan found no path (the old one was kept): try again after the minimum
     /// interval while the misalignment lasts.
     pub(crate) fn replan_failed(&mut self) {
+        self.armed = true;
+    }
+
+    /// The run departed from what the last decision predicted: a new decision may fire
+    /// (after the minimum interval, within the budget).
+    pub(crate) fn rearm(&mut self) {
         self.armed = true;
     }
 }

@@ -380,8 +380,8 @@ pub(crate) struct ProgramSource {
 #[derive(Debug, Clone)]
 pub struct Program {
     inner: Arc<Compiled>,
-    source: Arc<ProgramSource>,
-    agents: Arc<[AgentRef]>,
+    pub(crate) source: Arc<ProgramSource>,
+    pub(crate) agents: Arc<[AgentRef]>,
 }
 
 impl Program {
@@ -409,6 +409,21 @@ impl Program {
             inner: Arc::new(inner),
             source: Arc::new(source),
             agents: Arc::from(Vec::new()),
+        }
+    }
+
+    /// A program of `source`'s stakeholders, built for `agents`.
+    pub(crate) fn from_source(source: ProgramSource, agents: &[AgentRef]) -> Program {
+        let inner = crate::compile::build(
+            &source.stakeholders,
+            &source.source_names,
+            &source.vocab,
+            crate::compile::Instances::For(agents),
+        );
+        Program {
+            inner: Arc::new(inner),
+            source: Arc::new(source),
+            agents: Arc::from(agents.to_vec()),
         }
     }
 

@@ -51,6 +51,7 @@ mod eval;
 mod interval;
 mod ir;
 mod ops;
+mod overrides;
 mod parser;
 mod source;
 mod units;
@@ -67,6 +68,7 @@ pub use eval::{
     ParamInfo, Program, StakeholderInfo, TermInfo, UsedSignal,
 };
 pub use ir::{Combination, CombinationPart, CombinationRule, Combined};
+pub use overrides::{OverrideError, OverridePart, ParamOverride};
 pub use source::{
     MAX_NESTING, MAX_SOURCE_BYTES, RejectedSource, SourceFiles, check_source_size,
     source_from_bytes,

@@ -3,7 +3,7 @@
 //! (`replans.jsonl`, the `replan` event, `GET /v1/runs/{id}/replans`) and the [`SummaryView`]
 //! (`summary.json`, the run's `summary`).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use reasonable_control::MpcStatus;
@@ -563,6 +563,20 @@ pub struct SummaryView {
     pub agents: Vec<AgentSummaryView>,
     /// Steps whose tracker solve failed and used the fallback.
     pub mpc_fallbacks: u64,
+    /// The `KEY=VALUE` settings the run was made with besides its files (`run --set`, a
+    /// sweep's point, `overrides` of `POST /v1/runs`), in the order given; left out when none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub overrides: Vec<OverrideView>,
+}
+
+/// One setting given outside the files: a scenario key or a stakeholder's `param` or
+/// `threshold`, and its value as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct OverrideView {
+    #[schema(example = "driver.t_th")]
+    pub key: String,
+    #[schema(example = "8 s")]
+    pub value: String,
 }
 
 /// How close the ego came to one agent over the run: what a safety engineer checks first.
@@ -635,6 +649,7 @@ impl From<&Summary> for SummaryView {
                 })
                 .collect(),
             mpc_fallbacks: s.mpc_fallbacks,
+            overrides: Vec::new(),
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod episode;
 pub mod explain;
 pub mod measure;
 pub mod offline;
+pub mod overrides;
 mod reasons;
 pub mod records;
 pub mod scenario;

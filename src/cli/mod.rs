@@ -1,4 +1,4 @@
-//! The command-line interface: `check`, `eval`, `run`, `serve`. Each subcommand lives in its
+//! The command-line interface: `check`, `eval`, `run`, `serve`, `sweep`, `plot`. Each subcommand lives in its
 //! own file with its own `Args` struct and a `run(args) -> ExitCode` function.
 
 use std::process::ExitCode;
@@ -7,8 +7,10 @@ use clap::{Parser, Subcommand};
 
 pub(crate) mod check;
 pub(crate) mod eval;
+pub(crate) mod plot;
 pub(crate) mod run;
 pub(crate) mod serve;
+pub(crate) mod sweep;
 
 /// Human reasons-based supervision of an automated vehicle.
 #[derive(Debug, Parser)]
@@ -31,6 +33,13 @@ pub(crate) enum Command {
     Run(run::Args),
     /// Serve the HTTP API and the dashboard.
     Serve(serve::Args),
+    /// Draw a run's figures as SVG: the road from above, the scores against time with the
+    /// thresholds and replans, the speed, the lateral deviation (docs/figures.md).
+    Plot(plot::Args),
+    /// Run a scenario many times over a design of overrides (grid, random, Latin hypercube,
+    /// repetitions, baseline/supervised pairs) on every core; one row per run as CSV and
+    /// Parquet (docs/sweeps.md). `sweep merge` joins the shards of `--shard K/N`.
+    Sweep(sweep::Args),
 }
 
 /// Parses the command line and runs the chosen subcommand.
@@ -41,5 +50,7 @@ pub(crate) fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Run(args) => run::run(args),
         Command::Serve(args) => serve::run(args),
+        Command::Sweep(args) => sweep::run(args),
+        Command::Plot(args) => plot::run(args),
     }
 }

@@ -6,14 +6,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use crate::cli::check::{compile_and_report, load_sources};
-use reasonable_base::text::{Source, render_all};
-use reasonable_dsl::{SourceFiles, Vocabulary};
+use reasonable_base::text::{Diagnostic, Source, render_all};
+use reasonable_dsl::{Program, SourceFiles, Vocabulary};
 use reasonable_format::json_line;
-use reasonable_format::records::{ReplanView, StepView, SummaryView};
+use reasonable_format::records::{OverrideView, ReplanView, StepView, SummaryView};
 use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::{Episode, StepOutcome};
+use reasonable_supervisor::overrides::{Override, apply_to_program};
 use reasonable_supervisor::records::{
     AgentSummary, EndReason, ReplanRecord, StepRecord, StepTiming, Summary,
 };
@@ -34,6 +35,11 @@ pub(crate) struct Args {
     /// Default: `out/<scenario>-<supervised|baseline>`.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Set a scenario key or a stakeholder's `param` or `threshold` for this run, checked
+    /// like the files: `--set driver.t_th=8s --set agents.c1.speed_kmh=12` (docs/sweeps.md).
+    /// Repeatable; recorded in summary.json.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -63,16 +69,25 @@ pub(crate) fn run(args: Args) -> ExitCode {
 }
 
 fn run_inner(args: &Args) -> Result<Summary, String> {
-    let (scenario, scenario_dir) = load_scenario(args.scenario.as_deref())?;
+    let (overrides, malformed) = parse_overrides(&args.set);
+    let inputs = Inputs::load(args.scenario.as_deref(), &args.stakeholders)?;
+    let (scenario, program) = inputs.prepare(&overrides, malformed, true).map_err(|e| {
+        if !args.set.is_empty() {
+            // Every `--set`, as the diagnostics name them.
+            let list: Vec<String> = args
+                .set
+                .iter()
+                .enumerate()
+                .map(|(i, s)| format!("#{} {s}", i + 1))
+                .collect();
+            return format!("{e} (--set {})", list.join(", "));
+        }
+        e
+    })?;
     let mode = if args.baseline || !scenario.supervision.enabled {
         Mode::Baseline
     } else {
         Mode::Supervised
-    };
-    let loaded = stakeholder_files(args, &scenario, scenario_dir.as_deref())?;
-    let (compilation, ok) = compile_and_report(&loaded, &Vocabulary::standard());
-    let Some(program) = compilation.program.filter(|_| ok) else {
-        return Err("the stakeholder files have errors (see above)".to_owned());
     };
     let name = scenario.scenario.name.clone();
     let out_dir = args
@@ -111,53 +126,173 @@ fn run_inner(args: &Args) -> Result<Summary, String> {
         bar.finish_and_clear();
     }
     let summary = summary.ok_or("the run ended without a summary")?;
-    write_outputs(&out_dir, &steps, &replans, &summary, &timings)?;
+    write_outputs(&out_dir, &steps, &replans, &summary, &overrides, &timings)?;
     if !args.quiet {
         print_summary(&summary, &replans, &out_dir);
     }
     Ok(summary)
 }
 
-/// The scenario and the directory its relative paths are resolved against (`None` for the
-/// embedded one).
-fn load_scenario(path: Option<&Path>) -> Result<(Scenario, Option<PathBuf>), String> {
-    let Some(path) = path else {
-        let scenario = defaults::scenario().map_err(|d| {
-            let sources = [Source::new(
-                defaults::SCENARIO_NAME,
-                defaults::SCENARIO_TOML,
-            )];
-            eprint!("{}", render_all(&d, &sources));
-            String::new()
+/// `--set` arguments as overrides, each its own source for diagnostics (`--set #2`), and a
+/// diagnostic for each that is not KEY=VALUE.
+pub(crate) fn parse_overrides(sets: &[String]) -> (Vec<Override>, Malformed) {
+    let mut overrides = Vec::new();
+    let mut malformed = Malformed::default();
+    for (i, text) in sets.iter().enumerate() {
+        let origin = format!("--set #{}", i + 1);
+        match Override::parse(&origin, text) {
+            Ok(o) => overrides.push(o),
+            Err(d) => {
+                malformed.0.push(*d);
+                malformed.1.push(Source::new(origin, text.clone()));
+            }
+        }
+    }
+    (overrides, malformed)
+}
+
+/// The diagnostics of overrides that are not KEY=VALUE, and their sources.
+#[derive(Debug, Default)]
+pub(crate) struct Malformed(Vec<Diagnostic>, Vec<Source>);
+
+fn count_errors(n: usize, what: &str) -> String {
+    format!("{what} has {n} error{}", if n == 1 { "" } else { "s" })
+}
+
+/// A run's files, read once: the scenario's text and the stakeholder program, for as many
+/// runs (with different overrides) as wanted.
+#[derive(Debug)]
+pub(crate) struct Inputs {
+    /// The scenario's name in diagnostics and its text.
+    pub scenario_name: String,
+    pub scenario_text: String,
+    /// The scenario as written (no override).
+    pub scenario: Scenario,
+    pub program: Program,
+}
+
+impl Inputs {
+    /// Reads and checks the scenario (the embedded paper experiment without one) and its
+    /// stakeholder files (`stakeholders` instead, if given); prints the diagnostics.
+    pub(crate) fn load(path: Option<&Path>, stakeholders: &[PathBuf]) -> Result<Inputs, String> {
+        let (scenario_name, scenario_text) = match path {
+            Some(p) => {
+                let name = p.display().to_string();
+                let text =
+                    fs::read_to_string(p).map_err(|e| format!("cannot read `{name}`: {e}"))?;
+                (name, text)
+            }
+            None => (
+                defaults::SCENARIO_NAME.to_owned(),
+                defaults::SCENARIO_TOML.to_owned(),
+            ),
+        };
+        let scenario = Scenario::parse(&scenario_name, &scenario_text).map_err(|d| {
+            eprint!(
+                "{}",
+                render_all(
+                    &d,
+                    &[Source::new(scenario_name.clone(), scenario_text.clone())]
+                )
+            );
+            format!(
+                "`{scenario_name}` {}",
+                count_errors(d.len(), "").trim_start_matches(' ')
+            )
         })?;
-        return Ok((scenario, None));
-    };
-    let name = path.display().to_string();
-    let text = fs::read_to_string(path).map_err(|e| format!("cannot read `{name}`: {e}"))?;
-    let scenario = Scenario::parse(&name, &text).map_err(|d| {
-        eprint!(
-            "{}",
-            render_all(&d, &[Source::new(name.clone(), text.clone())])
-        );
-        format!(
-            "`{name}` has {} error{}",
-            d.len(),
-            if d.len() == 1 { "" } else { "s" }
-        )
-    })?;
-    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    Ok((scenario, Some(dir)))
+        let dir = path.map(|p| p.parent().map(Path::to_path_buf).unwrap_or_default());
+        let loaded = stakeholder_files(stakeholders, &scenario, dir.as_deref())?;
+        let (compilation, ok) = compile_and_report(&loaded, &Vocabulary::standard());
+        let Some(program) = compilation.program.filter(|_| ok) else {
+            return Err("the stakeholder files have errors (see above)".to_owned());
+        };
+        Ok(Inputs {
+            scenario_name,
+            scenario_text,
+            scenario,
+            program,
+        })
+    }
+
+    /// The scenario and the program with the overrides applied, or every problem with them
+    /// (printed if `report`).
+    pub(crate) fn prepare(
+        &self,
+        overrides: &[Override],
+        earlier: Malformed,
+        report: bool,
+    ) -> Result<(Scenario, Program), String> {
+        if overrides.is_empty() && earlier.0.is_empty() {
+            return Ok((self.scenario.clone(), self.program.clone()));
+        }
+        let mut sources: Vec<Source> = overrides
+            .iter()
+            .map(|o| Source::new(o.origin.clone(), o.text.clone()))
+            .collect();
+        sources.extend(earlier.1);
+        let mut errors = earlier.0;
+        let scenario = match Scenario::parse_with_overrides(
+            &self.scenario_name,
+            &self.scenario_text,
+            overrides,
+        ) {
+            Ok(s) => Some(s),
+            Err(d) => {
+                errors.extend(d);
+                None
+            }
+        };
+        let program = match apply_to_program(&self.program, overrides) {
+            Ok(p) => Some(p),
+            Err(d) => {
+                errors.extend(d);
+                None
+            }
+        };
+        match (scenario, program) {
+            (Some(s), Some(p)) if errors.is_empty() => Ok((s, p)),
+            _ => {
+                if report {
+                    errors.sort_by_key(|d| origin_number(&d.file));
+                    eprint!("{}", render_all(&errors, &sources));
+                }
+                let first: Vec<String> = errors
+                    .iter()
+                    .take(3)
+                    .map(|d| format!("{}: {}", d.file, d.message))
+                    .collect();
+                let mut message = format!(
+                    "{} error{} in the overrides",
+                    errors.len(),
+                    if errors.len() == 1 { "" } else { "s" }
+                );
+                if !report {
+                    message.push_str(&format!(": {}", first.join("; ")));
+                }
+                Err(message)
+            }
+        }
+    }
+}
+
+/// `--set #3` → 3, to list the diagnostics in the order of the command line.
+fn origin_number(origin: &str) -> usize {
+    origin
+        .rsplit('#')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(usize::MAX)
 }
 
 /// `--stakeholders` if given; else the scenario's files (relative to it); for the embedded
 /// scenario, the embedded files.
 fn stakeholder_files(
-    args: &Args,
+    stakeholders: &[PathBuf],
     scenario: &Scenario,
     scenario_dir: Option<&Path>,
 ) -> Result<SourceFiles, String> {
-    let loaded = if !args.stakeholders.is_empty() {
-        load_sources(&args.stakeholders)
+    let loaded = if !stakeholders.is_empty() {
+        load_sources(stakeholders)
     } else if let Some(dir) = scenario_dir {
         let paths: Vec<PathBuf> = scenario
             .supervision
@@ -181,11 +316,25 @@ fn stakeholder_files(
     Ok(loaded)
 }
 
+/// The public summary, with the overrides the run was made with.
+pub(crate) fn summary_view(summary: &Summary, overrides: &[Override]) -> SummaryView {
+    let mut view = SummaryView::from(summary);
+    view.overrides = overrides
+        .iter()
+        .map(|o| OverrideView {
+            key: o.key.clone(),
+            value: o.value.clone(),
+        })
+        .collect();
+    view
+}
+
 fn write_outputs(
     dir: &Path,
     steps: &[StepRecord],
     replans: &[ReplanRecord],
     summary: &Summary,
+    overrides: &[Override],
     timings: &[StepTiming],
 ) -> Result<(), String> {
     fs::create_dir_all(dir).map_err(|e| format!("cannot create `{}`: {e}", dir.display()))?;
@@ -206,7 +355,7 @@ fn write_outputs(
         &json_lines(replans.iter().map(ReplanView::from))?,
     )?;
     let mut summary_json =
-        serde_json::to_vec_pretty(&SummaryView::from(summary)).map_err(|e| e.to_string())?;
+        serde_json::to_vec_pretty(&summary_view(summary, overrides)).map_err(|e| e.to_string())?;
     summary_json.push(b'\n');
     write("summary.json", &summary_json)?;
     // Wall-clock times differ from run to run: apart, so the files above are reproducible.

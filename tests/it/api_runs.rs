@@ -162,6 +162,28 @@ async fn the_paper_run_by_multipart_streams_to_its_end_and_explains_its_replan()
     let csv = csv.text().await.unwrap();
     assert!(csv.starts_with("step,t_s,x_m,y_m"), "{}", &csv[..80]);
     assert_eq!(csv.lines().count(), steps.len() + 1);
+    // `?format=` for a link (which cannot send `Accept`): the same bytes, whatever `Accept`.
+    let linked = http
+        .get(server.url(&format!("{location}/steps?format=csv")))
+        .header("accept", "application/json")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(linked.headers()["content-type"], "text/csv; charset=utf-8");
+    assert_eq!(linked.text().await.unwrap(), csv);
+    let json_link = http
+        .get(server.url(&format!("{location}/steps?format=json&from_s=1&to_s=2")))
+        .header("accept", "text/csv")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(json_link.json::<Value>().await.unwrap(), page);
+    let bad = http
+        .get(server.url(&format!("{location}/steps?format=xml")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bad.status(), 400, "an unknown format is a bad query");
 
     // A finished run replays from the start, identically.
     let replay = events(

@@ -17,7 +17,7 @@ use serde::Serialize;
 use super::AppState;
 use super::error::{self, ApiError};
 use super::extract::ApiPath;
-use crate::store::RunId;
+use crate::store::{RunId, RunSources};
 use reasonable_supervisor::scenario::Scenario;
 
 /// One embedded file of the page.
@@ -186,6 +186,12 @@ pub(super) struct SceneGoal {
 pub(super) struct Scene {
     pub run: u64,
     pub scenario: String,
+    /// The scenario file was empty (or only comments): every key has its default, the
+    /// paper's experiment; its file name (`scenario.toml`) was not chosen by anyone.
+    pub scenario_builtin: bool,
+    /// The names of the stakeholder files the run was started with (the embedded ones' names
+    /// when none was sent).
+    pub stakeholder_files: Vec<String>,
     pub road: SceneRoad,
     pub ego: SceneBody,
     /// Every agent, in the scenario's order (the steps' `agents` follow it).
@@ -194,10 +200,20 @@ pub(super) struct Scene {
 }
 
 impl Scene {
-    pub(super) fn new(run: RunId, s: &Scenario) -> Scene {
+    pub(super) fn new(run: RunId, s: &Scenario, sources: &RunSources) -> Scene {
         Scene {
             run,
             scenario: s.scenario.name.clone(),
+            scenario_builtin: sources
+                .scenario_text
+                .lines()
+                .map(str::trim)
+                .all(|l| l.is_empty() || l.starts_with('#')),
+            stakeholder_files: sources
+                .stakeholders
+                .iter()
+                .map(|f| f.name.clone())
+                .collect(),
             road: SceneRoad {
                 centre_line_x_m: s.road.centre_line_x_m,
                 lane_width_m: s.road.lane_width_m,
@@ -245,8 +261,11 @@ async fn scene(
         .ok_or_else(|| ApiError::run_not_found(id))?;
     // The scenario was validated when the run was created; failing now means the stored
     // copy no longer parses (e.g. written by another version).
-    let scenario = app
-        .compute(move || Scenario::parse(&sources.scenario_file, &sources.scenario_text))
+    let scene = app
+        .compute(move || {
+            Scenario::parse(&sources.scenario_file, &sources.scenario_text)
+                .map(|scenario| Scene::new(id, &scenario, &sources))
+        })
         .await?
         .map_err(|d| {
             ApiError::internal(format!(
@@ -254,12 +273,13 @@ async fn scene(
                 d.first().map(|d| d.message.as_str()).unwrap_or("no detail")
             ))
         })?;
-    Ok(Json(Scene::new(id, &scenario)))
+    Ok(Json(scene))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use reasonable_supervisor::defaults;
 
     #[test]
     fn assets_load_nothing_from_elsewhere_and_every_import_is_served() {
@@ -285,8 +305,30 @@ mod tests {
     #[test]
     fn the_paper_scene_matches_the_scenario_defaults() {
         let scenario = Scenario::parse("scenario.toml", "").expect("the empty scenario parses");
-        let scene = Scene::new(7, &scenario);
+        let sources = RunSources {
+            scenario_file: "scenario.toml".to_owned(),
+            scenario_text: "# the paper's experiment\n\n".to_owned(),
+            stakeholders: defaults::stakeholder_sources(),
+        };
+        let scene = Scene::new(7, &scenario, &sources);
         assert_eq!(scene.run, 7);
+        assert!(
+            scene.scenario_builtin,
+            "only a comment: every key defaulted"
+        );
+        assert_eq!(
+            scene.stakeholder_files,
+            [
+                "stakeholders/policymaker.reasons",
+                "stakeholders/cyclist.reasons",
+                "stakeholders/driver.reasons"
+            ]
+        );
+        let edited = RunSources {
+            scenario_text: "[time]\nlimit_s = 5\n".to_owned(),
+            ..sources
+        };
+        assert!(!Scene::new(7, &scenario, &edited).scenario_builtin);
         // The paper's road: one 4 m lane each way, 3 m pavements, y from -22 m to 22 m.
         assert_eq!(scene.road.lane_width_m, 4.0);
         assert_eq!(scene.road.lanes_each_way, 1);

@@ -10,7 +10,7 @@ use axum::extract::{FromRequest, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use utoipa::IntoParams;
+use utoipa::{IntoParams, ToSchema};
 
 use super::AppState;
 use super::error::{ApiError, NOT_FOUND, Problem, RUN_ENDED};
@@ -363,7 +363,7 @@ pub(super) async fn cancel_run(
     Ok(Json(RunView::from(&app.run_row(id).await?)))
 }
 
-/// The time range of `GET /v1/runs/{id}/steps`.
+/// The time range and representation of `GET /v1/runs/{id}/steps`.
 #[derive(Debug, Clone, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub(super) struct StepsParams {
@@ -371,12 +371,34 @@ pub(super) struct StepsParams {
     pub from_s: Option<f64>,
     /// Only steps at or before this simulated time, s.
     pub to_s: Option<f64>,
+    /// `json` or `csv`, whatever `Accept` says: for a link, which cannot send a header.
+    #[param(inline)]
+    pub format: Option<StepsFormat>,
+}
+
+/// A representation of the steps named in the query.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub(super) enum StepsFormat {
+    Json,
+    Csv,
+}
+
+impl StepsParams {
+    /// `format` when given, else what `Accept` prefers (JSON first).
+    fn representation(&self, headers: &HeaderMap) -> Result<Representation, ApiError> {
+        match self.format {
+            Some(StepsFormat::Json) => Ok(Representation::Json),
+            Some(StepsFormat::Csv) => Ok(Representation::Csv),
+            None => negotiate(headers, &[Representation::Json, Representation::Csv]),
+        }
+    }
 }
 
 /// A run's step records.
 ///
-/// JSON, or with `Accept: text/csv` the CSV that `reasonable run` writes (`steps.csv`: one
-/// row per step, one column per scalar).
+/// JSON, or with `Accept: text/csv` (or `?format=csv`, for a link) the CSV that
+/// `reasonable run` writes (`steps.csv`: one row per step, one column per scalar).
 #[utoipa::path(
     get,
     path = "/v1/runs/{id}/steps",
@@ -389,7 +411,7 @@ pub(super) struct StepsParams {
         )),
         (status = 400, description = "A bad time range", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
-        (status = 406, description = "Neither JSON nor CSV is acceptable", body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Neither JSON nor CSV is acceptable (and no `format`)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub(super) async fn run_steps(
@@ -398,7 +420,7 @@ pub(super) async fn run_steps(
     ApiQuery(range): ApiQuery<StepsParams>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    let representation = negotiate(&headers, &[Representation::Json, Representation::Csv])?;
+    let representation = range.representation(&headers)?;
     let (from_s, to_s) = (
         range.from_s.unwrap_or(f64::NEG_INFINITY),
         range.to_s.unwrap_or(f64::INFINITY),

@@ -81,3 +81,15 @@ function paceValue(pace) {
   const n = Number(pace);
   return pace !== "" && pace !== "max" && Number.isFinite(n) ? n : pace;
 }
+
+/** Compiles stakeholder files (Files) without running anything: the check report. */
+export function checkFiles(files) {
+  const body = new FormData();
+  for (const f of files) body.append("stakeholders", f, f.name);
+  return api("/v1/stakeholders/check", { method: "POST", body });
+}
+
+/** Stops a running run between two steps: the run, cancelled. */
+export function cancelRun(id) {
+  return api(`/v1/runs/${encodeURIComponent(id)}`, { method: "DELETE" });
+}

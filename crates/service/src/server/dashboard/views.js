@@ -34,6 +34,17 @@ function pairs(obj, digits = 2, unit = "") {
   return entries.length ? entries.map(([k, v]) => `${k} ${num(v, digits)}${unit}`).join(", ") : "—";
 }
 
+/** A value a term read: yes/no for a bool, else the number. */
+export function inputValue(i) {
+  if (i.unit === "bool") return i.value === 1 ? "yes" : i.value === 0 ? "no" : num(i.value, 3);
+  return num(i.value, 3);
+}
+
+/** Its unit, as a reader wants it: none for a yes/no value or a plain number. */
+function inputUnit(i) {
+  return i.unit === "bool" || i.unit === "1" ? "—" : i.unit;
+}
+
 /** One replan, as an article: the sentence, who and why, the values read, the planner. */
 export function replanItem(rp, onShow) {
   const inputs = h(
@@ -41,7 +52,7 @@ export function replanItem(rp, onShow) {
     { class: "inputs" },
     h("caption", {}, "Values the term read"),
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "name"), h("th", { scope: "col" }, "value"), h("th", { scope: "col" }, "unit"))),
-    h("tbody", {}, rp.inputs.map((i) => h("tr", {}, h("td", {}, h("code", {}, i.name)), h("td", { class: "n" }, num(i.value, 3)), h("td", {}, i.unit)))),
+    h("tbody", {}, rp.inputs.map((i) => h("tr", {}, h("td", {}, h("code", {}, i.name)), h("td", { class: "n" }, inputValue(i)), h("td", {}, inputUnit(i))))),
   );
   const p = rp.planner;
   const planner = [
@@ -132,32 +143,119 @@ export function problem(p, onDismiss) {
   );
 }
 
-/** One entry of the runs list. */
-export function runItem(run, { onOpen, onCompare, openId, compareId }) {
-  const t = run.t_s === null ? "" : ` · ${num(run.t_s, 1)} s`;
+/** "14:03:22" (local time) of an RFC 3339 instant; the date too when not today. */
+export function when(rfc3339) {
+  const d = new Date(rfc3339);
+  if (Number.isNaN(d.getTime())) return rfc3339;
+  const time = d.toLocaleTimeString([], { hour: "2-digit", minute: "2-digit", second: "2-digit", hour12: false });
+  const today = new Date().toDateString() === d.toDateString();
+  return today ? time : `${d.toLocaleDateString()} ${time}`;
+}
+
+/**
+ * One entry of the runs list: its id, when it was created, its scenario and file, the
+ * controller and pace, and how far it got (`live`: the page's own tally of a run it is
+ * streaming, fresher than the list's).
+ */
+export function runItem(run, { onOpen, onCompare, openId, compareId, live }) {
+  const steps = live ? live.steps : run.steps;
+  const replans = live ? live.replans : run.replans;
+  const t_s = live ? live.t_s : run.t_s;
+  const status = live ? live.status : run.status;
+  const t = t_s === null || t_s === undefined ? "" : ` at ${num(t_s, 1)} s`;
+  const files = run.stakeholder_files === "embedded" ? "the paper's stakeholders" : "own stakeholder files";
   return h(
     "li",
-    { "data-run": run.id, class: run.id === openId ? "open" : run.id === compareId ? "compared" : null },
+    { "data-run": run.id, "data-status": status, "data-steps": steps, class: run.id === openId ? "open" : run.id === compareId ? "compared" : null },
     h("button", { type: "button", class: "small", onclick: () => onOpen(run.id), "aria-current": run.id === openId ? "true" : null }, `Open run ${run.id}`),
     " ",
     h("button", { type: "button", class: "small", onclick: () => onCompare(run.id), "aria-label": `Compare run ${run.id} with the open run`, disabled: run.id === openId || openId === null }, "Compare"),
-    h("div", { class: "run-line" }, `${run.mode} · ${run.status}${t} · ${run.replans} replan${run.replans === 1 ? "" : "s"}`),
+    h("div", { class: "run-line" }, h("time", { datetime: run.created_at }, when(run.created_at)), ` · ${run.scenario} (${run.scenario_file}) · ${files}`),
+    h(
+      "div",
+      { class: "run-line" },
+      `${run.mode}, pace ${run.pace} · `,
+      h("span", { class: status === "running" ? "running" : null }, status),
+      `${t} · ${replans} replan${replans === 1 ? "" : "s"}`,
+    ),
   );
 }
 
-/** A summary in one line per fact. */
-export function summaryList(s) {
+/**
+ * A summary in one line per fact. `status` is the run's (a run stopped from outside says
+ * so in the status's words: cancelled, or interrupted when the server stopped).
+ */
+export function summaryList(s, status) {
   if (!s) return null;
-  const end = s.reached_goal ? `reached the goal at ${num(s.time_to_goal_s, 1)} s` : `ended: ${s.end.replace(/_/g, " ")} at ${num(s.simulated_s, 1)} s`;
+  let end;
+  if (s.reached_goal) end = `reached the goal at ${num(s.time_to_goal_s, 1)} s`;
+  else if (s.end === "cancelled") {
+    const how = status === "interrupted" ? "interrupted (the server stopped)" : "cancelled";
+    end = `${how} after ${num(s.simulated_s, 1)} s of simulated time`;
+  } else end = `ended: ${s.end.replace(/_/g, " ")} at ${num(s.simulated_s, 1)} s`;
   return h(
     "ul",
     { class: "summary" },
     h("li", {}, `${end}${s.collision ? ", COLLISION" : ", no collision"}${s.off_road ? ", off road" : ""}`),
-    h("li", {}, `${s.replans.length} replan${s.replans.length === 1 ? "" : "s"}; lowest scores: ${pairs(s.min_score)}`),
+    h("li", {}, `${s.replans.length} replan${s.replans.length === 1 ? "" : "s"}; lowest scores: ${pairs(s.min_score, 3)}`),
     h("li", {}, `deepest into the oncoming lane ${num(s.max_oncoming_intrusion_m, 2)} m, for ${num(s.time_in_oncoming_lane_s, 1)} s`),
     (s.agents || []).map((a) =>
-      h("li", {}, `${a.kind} ${a.id}: closest ${num(a.min_clearance_m, 2)} m between the bodies${Number.isFinite(a.ego_speed_at_min_clearance_mps) ? ` at ${num(a.ego_speed_at_min_clearance_mps * 3.6, 0)} km/h` : ""}`),
+      h("li", {}, `${a.kind} ${a.id}: closest ${num(a.min_clearance_m, 2)} m between the bodies${Number.isFinite(a.min_clearance_t_s) ? ` at ${num(a.min_clearance_t_s, 1)} s` : ""}${Number.isFinite(a.ego_speed_at_min_clearance_mps) ? `, the car at ${num(a.ego_speed_at_min_clearance_mps * 3.6, 0)} km/h` : ""}`),
     ),
     s.mpc_fallbacks ? h("li", {}, `${s.mpc_fallbacks} tracker fallbacks`) : null,
+  );
+}
+
+/** The report of POST /v1/stakeholders/check: every diagnostic, else what was found. */
+export function checkReport(r) {
+  if (!r.ok) return null; // Shown as a problem, with its diagnostics.
+  const warnings = r.warnings ? ` (${r.warnings} warning${r.warnings === 1 ? "" : "s"})` : "";
+  return h(
+    "div",
+    { class: "check-ok", "data-ok": "true" },
+    h("p", {}, h("strong", {}, "No error"), `${warnings}: ${r.stakeholders.length} stakeholder${r.stakeholders.length === 1 ? "" : "s"}.`),
+    h(
+      "ul",
+      {},
+      r.stakeholders.map((s) =>
+        h("li", { "data-stakeholder": s.name }, h("code", {}, s.name), ` ${s.title}${s.for_each ? ` (one per ${s.for_each})` : ""}: threshold ${num(s.threshold, 2)}, ${s.rule} of ${s.terms.map((t) => t.name).join(", ")} — ${s.file}`),
+      ),
+    ),
+  );
+}
+
+/** What the supervisor did at a step, in words. */
+export function decisionText(d) {
+  switch (d) {
+    case "aligned":
+      return "aligned: every score at or above its threshold";
+    case "replan":
+      return "replanned at this step";
+    case "held:disarmed":
+      return "held back, disarmed: it has replanned for this misalignment already and re-arms once every score recovers";
+    case "held:too_soon":
+      return "held back, too soon: inside the minimum interval since the last replan";
+    case "held:max_replans":
+      return "held back, budget used: the run may not replan again";
+    case "held:supervision_off":
+      return "not acted on: a baseline run records scores only";
+    case "held:run_ended":
+      return "the run ended at this step";
+    default:
+      return d;
+  }
+}
+
+/** The short answer beside the chart: the sentence, the decision, who is nearest. */
+export function answerCard(e) {
+  const below = e.stakeholders.filter((s) => s.below);
+  return h(
+    "div",
+    { class: "answer-card", "data-t": num(e.t_s, 1) },
+    h("p", { class: "sentence" }, e.sentence),
+    h("p", {}, `Decision at ${num(e.t_s, 1)} s: ${decisionText(e.decision)}.`),
+    below.length ? h("p", { class: "below" }, `Below the threshold: ${below.map((s) => `${s.name} ${num(s.score, 3)} < ${num(s.threshold, 2)}`).join(", ")}.`) : null,
+    e.why_not ? h("p", {}, `Nearest its threshold: ${e.why_not.nearest} (margin ${num(e.why_not.margin, 3)}).`) : null,
+    h("p", {}, h("a", { href: "#why-h" }, "Every stakeholder's state, below")),
   );
 }

@@ -72,6 +72,8 @@ async fn the_page_and_every_file_it_loads_are_served_with_their_types() {
         ("/dashboard/chart.js", "text/javascript; charset=utf-8"),
         ("/dashboard/road.js", "text/javascript; charset=utf-8"),
         ("/dashboard/views.js", "text/javascript; charset=utf-8"),
+        ("/dashboard/playback.js", "text/javascript; charset=utf-8"),
+        ("/dashboard/export.js", "text/javascript; charset=utf-8"),
         ("/dashboard/style.css", "text/css; charset=utf-8"),
         ("/dashboard/icon.svg", "image/svg+xml"),
     ];

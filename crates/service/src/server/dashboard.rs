@@ -69,6 +69,16 @@ pub(super) const ASSETS: &[Asset] = &[
         body: include_str!("dashboard/views.js"),
     },
     Asset {
+        name: "playback.js",
+        content_type: JS,
+        body: include_str!("dashboard/playback.js"),
+    },
+    Asset {
+        name: "export.js",
+        content_type: JS,
+        body: include_str!("dashboard/export.js"),
+    },
+    Asset {
         name: "style.css",
         content_type: CSS,
         body: include_str!("dashboard/style.css"),

@@ -245,6 +245,13 @@ export class Chart {
     this.draw();
   }
 
+  /** Draws nothing (the chart is not shown). */
+  clear() {
+    this.data = null;
+    this.root.replaceChildren();
+    this.tooltip.hidden = true;
+  }
+
   /** Redraws at the box's current width (after a resize). */
   resize() {
     if (!this.data) return;

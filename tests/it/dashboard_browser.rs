@@ -433,6 +433,8 @@ struct Browser {
         tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>,
     >,
     next_id: u64,
+    /// Every URL the page requested since `Network.enable` (read as calls go by).
+    requests: Vec<String>,
     _chromium: tokio::process::Child,
     _profile: tempfile::TempDir,
 }
@@ -500,6 +502,7 @@ impl Browser {
         Browser {
             ws,
             next_id: 0,
+            requests: Vec::new(),
             _chromium: chromium,
             _profile: profile,
         }
@@ -527,6 +530,10 @@ impl Browser {
                 continue;
             };
             let answer: Value = serde_json::from_str(&text).unwrap();
+            if answer["method"] == "Network.requestWillBeSent" {
+                let url = answer["params"]["request"]["url"].as_str().unwrap_or("");
+                self.requests.push(url.to_owned());
+            }
             if answer["id"] == id {
                 assert!(answer.get("error").is_none(), "{method}: {answer}");
                 return answer["result"].clone();
@@ -586,6 +593,33 @@ impl Browser {
             )
             .await;
         }
+    }
+
+    /// The viewport point at the fraction (`fx`, `fy`) of the element's box, scrolled into
+    /// view first.
+    async fn point(&mut self, selector: &str, fx: f64, fy: f64) -> (f64, f64) {
+        let at = self
+            .eval(&format!(
+                "(() => {{ const e = document.querySelector({s}); e.scrollIntoView({{block: 'center'}});
+                   const r = e.getBoundingClientRect(); return [r.left + r.width * {fx}, r.top + r.height * {fy}]; }})()",
+                s = json!(selector)
+            ))
+            .await;
+        (at[0].as_f64().unwrap(), at[1].as_f64().unwrap())
+    }
+
+    /// A mouse event at a viewport point (`buttons`: 1 while the left button is down).
+    async fn mouse(&mut self, kind: &str, (x, y): (f64, f64), buttons: u32) {
+        let button = if buttons == 1 || kind != "mouseMoved" {
+            "left"
+        } else {
+            "none"
+        };
+        self.call(
+            "Input.dispatchMouseEvent",
+            json!({"type": kind, "x": x, "y": y, "button": button, "buttons": buttons, "clickCount": 1}),
+        )
+        .await;
     }
 
     /// A key press (`key` as in KeyboardEvent.key, with its Windows key code).
@@ -834,4 +868,624 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
         "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
         began.elapsed()
     );
+}
+
+// ---------------------------------------------------------------- issue 13's controls
+
+/// In the page: every visible line and label against what it is drawn on, by WCAG's
+/// contrast ratio, from computed styles. Lines (chart series, road layers, legend swatches)
+/// need 3:1, text 4.5:1. Returns the failures and how many of each were measured (so that
+/// a page that draws nothing cannot pass).
+const CONTRAST_JS: &str = r##"(() => {
+  const parse = (c) => {
+    const m = /rgba?\(([^)]+)\)/.exec(c || "");
+    if (!m) return null;
+    const p = m[1].split(/[\s,\/]+/).filter(Boolean).map(Number);
+    return { r: p[0], g: p[1], b: p[2], a: p.length > 3 ? p[3] : 1 };
+  };
+  const lum = (c) => {
+    const f = (v) => ((v /= 255) <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4);
+    return 0.2126 * f(c.r) + 0.7152 * f(c.g) + 0.0722 * f(c.b);
+  };
+  const ratio = (a, b) => {
+    const [x, y] = [lum(a), lum(b)];
+    return (Math.max(x, y) + 0.05) / (Math.min(x, y) + 0.05);
+  };
+  const over = (fg, bg) => ({ r: fg.r * fg.a + bg.r * (1 - fg.a), g: fg.g * fg.a + bg.g * (1 - fg.a), b: fg.b * fg.a + bg.b * (1 - fg.a), a: 1 });
+  const WHITE = { r: 255, g: 255, b: 255, a: 1 };
+  // An HTML element's backdrop: its own and its ancestors' backgrounds, composed.
+  const backdrop = (el) => {
+    const layers = [];
+    for (let e = el; e && e.nodeType === 1; e = e.parentElement) {
+      const c = parse(getComputedStyle(e).backgroundColor);
+      if (c && c.a > 0) { layers.push(c); if (c.a >= 1) break; }
+    }
+    return layers.reverse().reduce((bg, c) => over(c, bg), WHITE);
+  };
+  const visible = (el) => {
+    const r = el.getBoundingClientRect();
+    return el.getClientRects().length > 0 && r.width > 1 && r.height > 1 && getComputedStyle(el).visibility === "visible";
+  };
+  // What an SVG drawing's marks sit on: the chart's background, or any of the road's grounds.
+  const grounds = (svg) => {
+    const g = [...svg.querySelectorAll(".chart-bg, .road-bg, [data-ground], .span")].map((e) => parse(getComputedStyle(e).fill)).filter(Boolean);
+    return g.length ? g : [backdrop(svg.parentElement)];
+  };
+  const failures = [];
+  let lines = 0, texts = 0;
+  const check = (el, colour, bgs, need, what) => {
+    const fg = parse(colour);
+    if (!fg || fg.a === 0) return false;
+    const worst = Math.min(...bgs.map((bg) => ratio(over(fg, bg), bg)));
+    if (worst < need) failures.push(`${what} ${el.tagName.toLowerCase()}.${el.getAttribute("class") || ""}${el.dataset.layer ? "[" + el.dataset.layer + "]" : ""}${el.dataset.series ? "[" + el.dataset.series + "]" : ""} "${(el.textContent || "").trim().slice(0, 30)}": ${worst.toFixed(2)} < ${need}`);
+    return true;
+  };
+  for (const svg of document.querySelectorAll("svg.chart, svg.road")) {
+    if (!visible(svg)) continue;
+    const bgs = grounds(svg);
+    for (const el of svg.querySelectorAll("path.line, .marker, .cursor, .trace, .trace-done, .planned, .trail, .agent, .ego, .time-mark, .replan-mark, .goal, .centre-line, .scale-bar, .candidate")) {
+      if (!visible(el)) continue;
+      const cs = getComputedStyle(el);
+      // A mark stands out by its outline or by its fill, whichever is stronger.
+      const paints = [cs.stroke, cs.fill].filter((p) => p && p !== "none");
+      const best = paints.map((p) => { const c = parse(p); return c ? Math.min(...bgs.map((bg) => ratio(over(c, bg), bg))) : 0; });
+      const i = best.indexOf(Math.max(...best));
+      if (i >= 0 && check(el, paints[i], bgs, 3, "line")) lines++;
+    }
+    for (const el of svg.querySelectorAll("text")) {
+      if (!visible(el) || !el.textContent.trim()) continue;
+      const cs = getComputedStyle(el);
+      // A white halo drawn under the letters (paint-order: stroke) puts them on white.
+      const halo = cs.paintOrder.startsWith("stroke") && parse(cs.stroke) && lum(parse(cs.stroke)) > 0.95 && parseFloat(cs.strokeWidth) >= 2;
+      if (check(el, cs.fill, halo ? [WHITE] : bgs, 4.5, "svg text")) texts++;
+    }
+  }
+  for (const el of document.querySelectorAll("svg.swatch line")) {
+    if (visible(el.ownerSVGElement) && check(el, getComputedStyle(el).stroke, [backdrop(el.ownerSVGElement.parentElement)], 3, "swatch")) lines++;
+  }
+  for (const el of document.body.querySelectorAll("*")) {
+    if (el.closest("svg") || !visible(el) || el.closest(":disabled, .visually-hidden")) continue;
+    if (![...el.childNodes].some((n) => n.nodeType === 3 && n.textContent.trim())) continue;
+    if (check(el, getComputedStyle(el).color, [backdrop(el)], 4.5, "text")) texts++;
+  }
+  return { failures, lines, texts };
+})()"##;
+
+/// In the page: visible text smaller than 11 px as drawn (an SVG's text scales with its
+/// box), how wide the page is, and where the run and the runs column start.
+const LAYOUT_JS: &str = r##"(() => {
+  const small = [];
+  let texts = 0;
+  for (const el of document.body.querySelectorAll("*")) {
+    if (!(el.getClientRects().length > 0) || el.closest(".visually-hidden")) continue;
+    if (![...el.childNodes].some((n) => n.nodeType === 3 && n.textContent.trim())) continue;
+    let px = parseFloat(getComputedStyle(el).fontSize);
+    const svg = el.closest("svg");
+    if (svg) {
+      const vb = svg.viewBox.baseVal;
+      if (vb && vb.width > 0) px *= svg.getBoundingClientRect().width / vb.width;
+    }
+    texts++;
+    if (px < 11 - 0.05) small.push(`${el.tagName.toLowerCase()}.${el.getAttribute("class") || ""} "${el.textContent.trim().slice(0, 30)}": ${px.toFixed(1)} px`);
+  }
+  const top = (sel) => document.querySelector(sel).getBoundingClientRect().top + scrollY;
+  return { small, texts, scrollWidth: document.documentElement.scrollWidth, runTitle: top("#run-title"), scoreChart: top("#score-chart"), runs: top("aside.side") };
+})()"##;
+
+/// In the page: a PNG (base64) decoded by the browser's image decoder, its size, how many
+/// pixels are not white and how many are near `rgb` (the colour of a line it must show).
+const PNG_JS: &str = r##"(async (b64, rgb) => {
+  const img = new Image();
+  img.src = "data:image/png;base64," + b64;
+  await img.decode();
+  const c = document.createElement("canvas");
+  c.width = img.naturalWidth;
+  c.height = img.naturalHeight;
+  const g = c.getContext("2d");
+  g.drawImage(img, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  let ink = 0, near = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i] < 235 || d[i + 1] < 235 || d[i + 2] < 235) ink++;
+    if (Math.abs(d[i] - rgb[0]) + Math.abs(d[i + 1] - rgb[1]) + Math.abs(d[i + 2] - rgb[2]) < 40) near++;
+  }
+  return { width: c.width, height: c.height, ink, near };
+})"##;
+
+/// Waits for a downloaded file `name` in `dir` (Chromium writes `<name>.crdownload` first).
+async fn downloaded(dir: &std::path::Path, name: &str) -> Vec<u8> {
+    let path = dir.join(name);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Ok(bytes) = std::fs::read(&path)
+            && !bytes.is_empty()
+        {
+            return bytes;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no download {name}; in the folder: {:?}",
+            std::fs::read_dir(dir)
+                .unwrap()
+                .map(|e| e.unwrap().file_name())
+                .collect::<Vec<_>>()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+fn hex_rgb(hex: &str) -> [u8; 3] {
+    let v = u32::from_str_radix(hex.trim_start_matches('#'), 16).expect("a #rrggbb colour");
+    [(v >> 16) as u8, (v >> 8) as u8, v as u8]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
+    let began = Instant::now();
+    if chromium().is_none() {
+        return;
+    }
+    let server = TestServer::start().await;
+    let http = client();
+    let start = |mode: &'static str, pace: Value| {
+        let http = http.clone();
+        let url = server.url("/v1/runs");
+        async move {
+            let r = http
+                .post(url)
+                .json(&json!({"scenario": "", "mode": mode, "pace": pace}))
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 201);
+            r.json::<Value>().await.unwrap()["id"].as_u64().unwrap()
+        }
+    };
+    let id = start("supervised", json!("max")).await;
+    let base_id = start("baseline", json!("max")).await;
+    for run in [id, base_id] {
+        wait_ended(&http, &server.url(&format!("/v1/runs/{run}"))).await;
+    }
+    let mut page = Browser::launch().await;
+    let idle = "document.getElementById('main').dataset.state === 'idle'";
+
+    // 1. The page loads in under 0.5 s and asks nothing of any other host. The first load
+    //    also starts Chromium's renderer (and the machine may be busy): the median of three
+    //    loads after it is the page's own time.
+    page.call("Network.enable", json!({})).await;
+    let mut loads = Vec::new();
+    for _ in 0..4 {
+        page.eval("window.oldPage = true").await;
+        page.open(&server.url(&format!("/?run={id}"))).await;
+        page.wait_for(&format!("!window.oldPage && {idle}")).await;
+        let timing = page
+            .eval(
+                "(() => { const n = performance.getEntriesByType('navigation')[0];
+                   return [n.domContentLoadedEventEnd, n.loadEventEnd, performance.now()]; })()",
+            )
+            .await;
+        let [dom, load, drawn] = [0, 1, 2].map(|i| timing[i].as_f64().unwrap());
+        eprintln!(
+            "dashboard: DOMContentLoaded {dom:.0} ms, load {load:.0} ms, the run drawn by {drawn:.0} ms"
+        );
+        assert!(load > 0.0, "{timing}");
+        loads.push(load);
+    }
+    let mut warm = loads[1..].to_vec();
+    warm.sort_by(f64::total_cmp);
+    assert!(
+        warm[1] < 500.0,
+        "the page loads in {:.0} ms (median; all: {loads:?})",
+        warm[1]
+    );
+    page.eval("1").await; // Reads the network events that came in meanwhile.
+    let origin = server.url("/");
+    assert!(
+        page.requests.len() >= 8,
+        "the page, its modules and the API: {:?}",
+        page.requests
+    );
+    let elsewhere: Vec<&String> = page
+        .requests
+        .iter()
+        .filter(|u| !u.starts_with(&origin) && !u.starts_with("data:") && !u.starts_with("blob:"))
+        .collect();
+    assert!(
+        elsewhere.is_empty(),
+        "requests to other hosts: {elsewhere:?}"
+    );
+
+    // 2. The legend isolates a stakeholder, and shows every one again.
+    let scored_now = "[...document.querySelectorAll('#score-chart path[data-run=main][data-series^=\"score:\"]')].map(p => p.dataset.series).sort().join()";
+    assert_eq!(
+        page.eval(scored_now).await,
+        "score:cyclist[c1],score:driver,score:policymaker"
+    );
+    page.click("#score-legend li[data-stakeholder=driver] button.only", 0.5)
+        .await;
+    page.wait_for(&format!("{scored_now} === 'score:driver'"))
+        .await;
+    assert_eq!(
+        page.eval("[...document.querySelectorAll('#score-chart path[data-run=main]')].map(p => p.dataset.series).sort().join()")
+            .await,
+        "score:driver,threshold:driver",
+        "the driver alone, with its threshold"
+    );
+    page.click("#score-legend li[data-stakeholder=driver] button.only", 0.5)
+        .await;
+    page.wait_for(&format!("{scored_now}.split(',').length === 3"))
+        .await;
+    page.click(
+        "#score-legend li[data-stakeholder=policymaker] button.toggle",
+        0.5,
+    )
+    .await;
+    page.wait_for(&format!(
+        "{scored_now} === 'score:cyclist[c1],score:driver'"
+    ))
+    .await;
+    page.click(
+        "#score-legend li[data-stakeholder=policymaker] button.toggle",
+        0.5,
+    )
+    .await;
+    page.wait_for(&format!("{scored_now}.split(',').length === 3"))
+        .await;
+
+    // 3. Hovering shows every score at the pointer: the values the steps API gives there.
+    let at = page.point("#score-chart svg", 0.62, 0.5).await;
+    page.mouse("mouseMoved", at, 0).await;
+    page.wait_for("!document.querySelector('#score-chart .readout').hidden")
+        .await;
+    let readout = page
+        .eval(
+            "(() => { const r = document.querySelector('#score-chart .readout');
+               return [r.dataset.t, ...[...r.querySelectorAll('.readout-row[data-run=main]')].map(x => [x.dataset.series, x.querySelector('.readout-value').textContent])]; })()",
+        )
+        .await;
+    let hover_t: f64 = readout[0].as_str().unwrap().parse().unwrap();
+    let rows = &readout.as_array().unwrap()[1..];
+    assert_eq!(rows.len(), 3, "one row per stakeholder: {readout}");
+    let api_steps = get_json(
+        &http,
+        server.url(&format!(
+            "/v1/runs/{id}/steps?format=json&from_s={}&to_s={}",
+            hover_t - 0.04,
+            hover_t + 0.04
+        )),
+    )
+    .await;
+    let step = &api_steps["steps"][0];
+    assert!((step["t_s"].as_f64().unwrap() - hover_t).abs() < 0.05);
+    for row in rows {
+        let name = row[0].as_str().unwrap().trim_start_matches("score:");
+        let want = step["stakeholders"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["name"] == name)
+            .unwrap()["score"]
+            .as_f64()
+            .unwrap();
+        assert_eq!(row[1], format!("{want:.3}"), "{name} at {hover_t} s");
+    }
+    page.mouse("mouseMoved", (2.0, 2.0), 0).await;
+
+    // 4. Where the supervisor held back is shaded, and its why-not is a click away.
+    let held = page
+        .eval("[...document.querySelectorAll('#score-chart rect[data-span]')].map(r => r.dataset.span)")
+        .await;
+    assert!(
+        held.as_array().is_some_and(
+            |a| !a.is_empty() && a.iter().all(|k| k.as_str().unwrap().starts_with("held:"))
+        ),
+        "{held}"
+    );
+    page.click("#held li button", 0.5).await;
+    page.wait_for("document.querySelector('#answer-body .answer-card')")
+        .await;
+    let answer = page.text("#answer-body").await;
+    assert!(answer.contains("held back"), "{answer}");
+
+    // 5. Playback at 5x moves the road; pausing stops it.
+    let ego = "(() => { const e = document.querySelector('[data-layer=ego-main]'); return [Number(e.dataset.t), e.getAttribute('points'), performance.now()]; })()";
+    page.eval("(() => { const s = document.getElementById('speed'); s.value = '5'; s.dispatchEvent(new Event('change')); })()")
+        .await;
+    // From 2 s (a finished run opens at its end).
+    page.eval("(() => { const s = document.getElementById('scrub'); s.value = '2'; s.dispatchEvent(new Event('input')); })()")
+        .await;
+    page.click("#play", 0.5).await;
+    let a = page.eval(ego).await;
+    tokio::time::sleep(Duration::from_millis(1000)).await;
+    let b = page.eval(ego).await;
+    page.click("#play", 0.5).await; // Pause.
+    let rate = (b[0].as_f64().unwrap() - a[0].as_f64().unwrap())
+        / ((b[2].as_f64().unwrap() - a[2].as_f64().unwrap()) / 1000.0);
+    assert!(
+        (3.5..=6.5).contains(&rate),
+        "5x plays {rate:.2} s per second ({a} .. {b})"
+    );
+    assert_ne!(a[1], b[1], "the car moved on the road");
+    let paused = page.eval(ego).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(page.eval(ego).await[0], paused[0], "paused");
+    assert_eq!(page.text("#play").await, "Play");
+
+    // 6. Dragging the handle to three quarters shows that time.
+    let t_end: f64 = page
+        .eval("Number(document.getElementById('scrub').max)")
+        .await
+        .as_f64()
+        .unwrap();
+    let scrub = "Number(document.getElementById('scrub').value)";
+    let from = page.eval(scrub).await.as_f64().unwrap() / t_end;
+    // The thumb's centre runs from half a thumb in to half a thumb from the end (16 px).
+    let (x0, y) = page.point("#scrub", 0.0, 0.5).await;
+    let width = page
+        .eval("document.getElementById('scrub').getBoundingClientRect().width")
+        .await
+        .as_f64()
+        .unwrap();
+    let x_at = |f: f64| x0 + 8.0 + f * (width - 16.0);
+    page.mouse("mousePressed", (x_at(from), y), 1).await;
+    for i in 1..=5 {
+        let f = from + (0.75 - from) * i as f64 / 5.0;
+        page.mouse("mouseMoved", (x_at(f), y), 1).await;
+    }
+    page.mouse("mouseReleased", (x_at(0.75), y), 1).await;
+    let dragged = page.eval(scrub).await.as_f64().unwrap();
+    assert!(
+        (dragged / t_end - 0.75).abs() < 0.05,
+        "dragged to {dragged} s of {t_end} s"
+    );
+    page.wait_for(&format!(
+        "document.querySelector('[data-layer=ego-main]').dataset.t === '{dragged:.1}' && \
+         new URLSearchParams(location.search).get('t') === '{dragged:.1}'"
+    ))
+    .await;
+
+    // 7. PNG and SVG of the score chart, decoded and checked.
+    let downloads = tempfile::tempdir().unwrap();
+    page.call(
+        "Page.setDownloadBehavior",
+        json!({"behavior": "allow", "downloadPath": downloads.path().display().to_string()}),
+    )
+    .await;
+    let name = format!("run-{id}-scores-t{dragged:.1}");
+    page.click("#score-exports button[data-export=svg]", 0.5)
+        .await;
+    let svg_text = String::from_utf8(downloaded(downloads.path(), &format!("{name}.svg")).await)
+        .expect("the SVG is UTF-8");
+    assert!(svg_text.starts_with("<?xml"), "{}", &svg_text[..80]);
+    let parsed = page
+        .eval(&format!(
+            "(() => {{ const d = new DOMParser().parseFromString({}, 'image/svg+xml');
+               const r = d.documentElement;
+               return [r.namespaceURI, r.getAttribute('width'), r.getAttribute('height'), d.getElementsByTagName('parsererror').length,
+                       [...d.querySelectorAll('path[data-series^=\"score:\"]')].map(p => [p.dataset.series, p.getAttribute('style').includes('stroke:'), p.getAttribute('d').length > 100])]; }})()",
+            json!(svg_text)
+        ))
+        .await;
+    assert_eq!(parsed[0], "http://www.w3.org/2000/svg", "{parsed}");
+    assert_eq!(parsed[3], 0, "the SVG parses: {parsed}");
+    assert_eq!(
+        parsed[4].as_array().unwrap().len(),
+        3,
+        "three score lines: {parsed}"
+    );
+    assert!(
+        parsed[4]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|p| p[1] == true && p[2] == true),
+        "each line drawn, its style inlined: {parsed}"
+    );
+    let (svg_w, svg_h): (u32, u32) = (
+        parsed[1].as_str().unwrap().parse().unwrap(),
+        parsed[2].as_str().unwrap().parse().unwrap(),
+    );
+    page.click("#score-exports button[data-export=png]", 0.5)
+        .await;
+    let png = downloaded(downloads.path(), &format!("{name}.png")).await;
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "a PNG signature");
+    assert_eq!(&png[12..16], b"IHDR");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    assert_eq!(
+        (be(&png[16..20]), be(&png[20..24])),
+        (svg_w * 2, svg_h * 2),
+        "twice the chart's size"
+    );
+    let driver = page
+        .eval("document.querySelector('path[data-series=\"score:driver\"][data-run=main]').getAttribute('stroke')")
+        .await;
+    let decoded = page
+        .eval(&format!(
+            "({PNG_JS})({}, {})",
+            json!(base64_encode(&png)),
+            json!(hex_rgb(driver.as_str().unwrap()))
+        ))
+        .await;
+    assert_eq!(decoded["width"], svg_w * 2, "{decoded}");
+    let pixels = (svg_w * svg_h * 4) as f64;
+    let ink = decoded["ink"].as_f64().unwrap();
+    assert!(
+        ink > pixels * 0.01 && ink < pixels * 0.5,
+        "drawn, on white: {decoded}"
+    );
+    assert!(
+        decoded["near"].as_f64().unwrap() > 200.0,
+        "the driver's line is in the image: {decoded}"
+    );
+
+    // 8. Compared with the baseline, at a chosen time: the address restores all three.
+    page.click(
+        &format!("#runs-list li[data-run='{base_id}'] button + button"),
+        0.5,
+    )
+    .await;
+    page.wait_for(&format!(
+        "document.querySelectorAll('path[data-run=compare]').length > 3 && {idle}"
+    ))
+    .await;
+    page.eval("(() => { const f = document.getElementById('explain-t'); f.value = '12.3'; })()")
+        .await;
+    page.click("#explain-form button[type=submit]", 0.5).await;
+    page.wait_for("document.querySelector('#explain .explanation')?.dataset.t === '12.3'")
+        .await;
+    let shared = page.eval("location.href").await;
+    let shared = shared.as_str().unwrap().to_owned();
+    assert!(
+        shared.ends_with(&format!("/?run={id}&compare={base_id}&t=12.3")),
+        "{shared}"
+    );
+    page.screenshot("playback-compare").await;
+
+    // 9. Contrast, with the comparison, the shading and the cursor drawn.
+    let contrast = page.eval(CONTRAST_JS).await;
+    assert!(
+        contrast["lines"].as_u64().unwrap() >= 20 && contrast["texts"].as_u64().unwrap() >= 50,
+        "{contrast}"
+    );
+    assert_eq!(contrast["failures"], json!([]), "{contrast}");
+
+    // A fresh page at the shared address (the marker tells the old document from the new).
+    page.eval("window.oldPage = true").await;
+    page.open(&shared).await;
+    page.wait_for(&format!(
+        "!window.oldPage && {idle} && document.getElementById('main').dataset.run === '{id}' && \
+         document.querySelectorAll('path[data-run=compare][data-series^=\"score:\"]').length === 3 && \
+         document.getElementById('scrub').value === '12.3' && \
+         document.querySelector('[data-layer=ego-main]').dataset.t === '12.3' && \
+         document.querySelector('#explain .explanation')?.dataset.t === '12.3'"
+    ))
+    .await;
+
+    // 10. At 800 px: the run first, no text under 11 px, nothing wider than the window.
+    page.call(
+        "Emulation.setDeviceMetricsOverride",
+        json!({"width": 800, "height": 900, "deviceScaleFactor": 1, "mobile": false}),
+    )
+    .await;
+    page.wait_for("document.querySelector('#score-chart svg').getBoundingClientRect().width < 760")
+        .await;
+    page.screenshot("800px").await;
+    let layout = page.eval(LAYOUT_JS).await;
+    assert!(layout["texts"].as_u64().unwrap() >= 50, "{layout}");
+    assert_eq!(layout["small"], json!([]), "{layout}");
+    assert!(layout["scrollWidth"].as_f64().unwrap() <= 800.0, "{layout}");
+    assert!(
+        layout["runTitle"].as_f64().unwrap() < 150.0
+            && layout["scoreChart"].as_f64().unwrap() < layout["runs"].as_f64().unwrap(),
+        "the run view first: {layout}"
+    );
+    page.call("Emulation.clearDeviceMetricsOverride", json!({}))
+        .await;
+
+    // 11. Every agent of a busier world drawn on the road with its kind and id, and its trail.
+    let crowd = "[scenario]\nname = \"crowd\"\n[time]\nlimit_s = 3.0\n\
+        [[agents]]\nid = \"c1\"\nkind = \"cyclist\"\nx_m = 2.0\ny_m = -12.3\nheading_deg = 90.0\nspeed_kmh = 5.0\n\
+        [[agents]]\nid = \"car1\"\nkind = \"car\"\nx_m = -2.0\ny_m = 60.0\nheading_deg = -90.0\nspeed_kmh = 30.0\n\
+        [[agents]]\nid = \"p1\"\nkind = \"pedestrian\"\nx_m = 5.0\ny_m = 10.0\nheading_deg = 180.0\nspeed_kmh = 4.0\n\
+        [[agents]]\nid = \"box\"\nkind = \"obstacle\"\nx_m = -2.0\ny_m = 30.0\nheading_deg = 90.0\nmotion = \"static\"\n";
+    let r = http
+        .post(server.url("/v1/runs"))
+        .json(&json!({"scenario": crowd, "mode": "supervised", "pace": "max"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    let crowd_id = r.json::<Value>().await.unwrap()["id"].as_u64().unwrap();
+    page.open(&server.url(&format!("/?run={crowd_id}"))).await;
+    page.wait_for(idle).await;
+    let drawn = page
+        .eval(
+            "[...document.querySelectorAll('svg.road [data-agent-label]')].map(t => [t.dataset.agentLabel, t.textContent,
+               !!document.querySelector(`svg.road polygon[data-agent='${t.dataset.agentLabel}']`),
+               !!document.querySelector(`svg.road [data-layer='trail-${t.dataset.agentLabel}']`)])",
+        )
+        .await;
+    assert_eq!(
+        drawn,
+        json!([
+            ["c1", "cyclist c1", true, true],
+            ["car1", "car car1", true, true],
+            ["p1", "pedestrian p1", true, true],
+            ["box", "obstacle box", true, false]
+        ]),
+        "a static obstacle leaves no trail"
+    );
+    page.screenshot("crowd").await;
+
+    // 12. A live run: a click holds a time, "Follow live" follows again, "Stop" stops it.
+    let live = start("supervised", json!(2)).await;
+    page.open(&server.url(&format!("/?run={live}"))).await;
+    let live_steps = "(document.querySelector('path[data-series=\"score:driver\"][data-run=main]')?.getAttribute('d').split('L').length ?? 0)";
+    page.wait_for(&format!("{live_steps} > 10")).await;
+    page.click("#score-chart svg", 0.1).await;
+    page.wait_for("document.getElementById('follow').getAttribute('aria-pressed') === 'false'")
+        .await;
+    let held_t = page.eval(ego).await[0].clone();
+    let before = page.eval(live_steps).await.as_u64().unwrap();
+    page.wait_for(&format!("{live_steps} > {before} + 3")).await;
+    assert_eq!(
+        page.eval(ego).await[0],
+        held_t,
+        "the time stays where it was clicked"
+    );
+    page.click("#follow", 0.5).await;
+    page.wait_for(&format!(
+        "document.getElementById('follow').getAttribute('aria-pressed') === 'true' && \
+         Number(document.querySelector('[data-layer=ego-main]').dataset.t) > {held_t} + 0.5 && \
+         document.querySelector('[data-layer=ego-main]').dataset.t === Number(document.getElementById('scrub').max).toFixed(1)"
+    ))
+    .await;
+    page.click("#stop-button", 0.5).await;
+    page.wait_for(&format!(
+        "{idle} && document.getElementById('run-status').dataset.status === 'cancelled'"
+    ))
+    .await;
+    let stopped = get_json(&http, server.url(&format!("/v1/runs/{live}"))).await;
+    assert_eq!(stopped["status"], "cancelled");
+
+    drop(page);
+    server.stop().await;
+    eprintln!("dashboard: the playback test took {:?}", began.elapsed());
+    assert!(
+        began.elapsed() < TEST_BUDGET,
+        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
+        began.elapsed()
+    );
+}
+
+/// Standard base64 with padding (to hand bytes to the page).
+fn base64_encode(bytes: &[u8]) -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let n = chunk.len();
+        let v = (chunk[0] as u32) << 16
+            | (chunk.get(1).copied().unwrap_or(0) as u32) << 8
+            | chunk.get(2).copied().unwrap_or(0) as u32;
+        for i in 0..4 {
+            if i <= n {
+                out.push(ALPHABET[(v >> (18 - 6 * i) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn base64_encoding_inverts_decoding() {
+    for plain in ["", "f", "fo", "foo", "foob", "fooba", "foobar"] {
+        assert_eq!(
+            base64_decode(&base64_encode(plain.as_bytes())),
+            plain.as_bytes()
+        );
+    }
+    assert_eq!(base64_encode(b"foobar"), "Zm9vYmFy");
+    assert_eq!(base64_encode(b"fo"), "Zm8=");
 }

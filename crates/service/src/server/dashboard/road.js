@@ -229,7 +229,9 @@ export class RoadView {
     const shown = main ? upTo(main) : [];
     (scene.agents || []).forEach((meta, j) => {
       const pts = shown.map((s) => (s.agents && s.agents[j] ? [s.agents[j].y_m, s.agents[j].x_m] : [null, null])).filter(([a]) => a !== null);
-      if (pts.length < 2) return;
+      // A body that has not moved (a parked car, an obstacle) leaves no trail.
+      const moved = pts.some(([py, px]) => Math.hypot(py - pts[0][0], px - pts[0][1]) > 0.05);
+      if (pts.length < 2 || !moved) return;
       trails.append(line(pts, `trail ${meta.kind}`, `trail-${meta.id}`, `${meta.kind} ${meta.id}: where it went`));
     });
     root.append(trails);

@@ -787,6 +787,12 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
         ],
     )
     .await;
+    // "Check the files" compiles them without running anything.
+    page.click("#check-button", 0.5).await;
+    page.wait_for(
+        "document.querySelectorAll('#check-report .check-ok li[data-stakeholder]').length === 3",
+    )
+    .await;
     page.click("#start-button", 0.5).await;
     page.wait_for(&format!(
         "document.getElementById('main').dataset.run !== {first} && \
@@ -1340,6 +1346,50 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
         "{shared}"
     );
     page.screenshot("playback-compare").await;
+
+    // Zoom: the window halves around the time shown, and comes back whole.
+    let window = "document.querySelector('#score-chart svg').dataset.window.split(' ').map(Number)";
+    page.click("#zoom-in", 0.5).await;
+    let zoomed = page.eval(window).await;
+    let span = zoomed[1].as_f64().unwrap() - zoomed[0].as_f64().unwrap();
+    let whole = page
+        .eval("Number(document.querySelector('#score-chart svg').getAttribute('aria-valuemax'))")
+        .await
+        .as_f64()
+        .unwrap();
+    assert!((span - whole / 2.0).abs() < 0.1, "{zoomed} of {whole} s");
+    page.click("#zoom-all", 0.5).await;
+    page.wait_for("document.querySelector('#score-chart svg').dataset.window.startsWith('0.00 ')")
+        .await;
+
+    // One panel per stakeholder, as in the paper, each with its threshold labelled.
+    page.click("input[name=score-layout][value=panels]", 0.5)
+        .await;
+    page.wait_for("document.querySelectorAll('#score-panels .panel').length === 3")
+        .await;
+    let panels = page
+        .eval("[...document.querySelectorAll('#score-panels .panel')].map(p => [p.dataset.stakeholder, p.querySelectorAll('path[data-series^=\"score:\"]').length, p.querySelector('.level-label').textContent])")
+        .await;
+    assert_eq!(
+        panels,
+        json!([
+            ["policymaker", 2, "policymaker's threshold 0.70"],
+            ["cyclist[c1]", 2, "cyclist[c1]'s threshold 0.70"],
+            ["driver", 2, "driver's threshold 0.70"]
+        ]),
+        "the open and the compared run in each"
+    );
+    assert!(
+        page.eval("location.search")
+            .await
+            .as_str()
+            .unwrap()
+            .contains("layout=panels")
+    );
+    page.click("input[name=score-layout][value=overlay]", 0.5)
+        .await;
+    page.wait_for("document.querySelectorAll('#score-panels .panel').length === 0 && document.querySelector('#score-chart path')")
+        .await;
 
     // 9. Contrast, with the comparison, the shading and the cursor drawn.
     let contrast = page.eval(CONTRAST_JS).await;

@@ -756,6 +756,19 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
     );
     let why = page.text("#explain").await;
     assert!(why.contains(&format!("at {clicked:.1} s")), "{why}");
+    // The short answer is beside the chart, in view, without taking the focus.
+    page.wait_for(&format!(
+        "document.querySelector('#answer-body .answer-card')?.dataset.t === '{clicked:.1}'"
+    ))
+    .await;
+    let card = page
+        .eval("(() => { const r = document.querySelector('#answer-body .answer-card').getBoundingClientRect(); return [r.top, r.bottom, innerHeight, document.activeElement.tagName]; })()")
+        .await;
+    assert!(
+        card[0].as_f64().unwrap() >= 0.0 && card[1].as_f64().unwrap() <= card[2].as_f64().unwrap(),
+        "the answer is in view: {card}"
+    );
+    assert_ne!(card[3], "BUTTON", "{card}");
 
     // The keyboard: the chart is a slider; three steps right, then Enter explains there.
     page.eval("document.querySelector('#score-chart svg').focus()")
@@ -1249,6 +1262,18 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
          new URLSearchParams(location.search).get('t') === '{dragged:.1}'"
     ))
     .await;
+    // The page's step keys (outside a field): full stop forward, comma back.
+    page.eval("document.activeElement.blur()").await;
+    for _ in 0..2 {
+        page.press(".", 190).await;
+    }
+    page.press(",", 188).await;
+    let stepped = page.eval(scrub).await.as_f64().unwrap();
+    assert!(
+        (stepped - dragged - 0.1).abs() < 1e-6,
+        "{dragged} s, then {stepped} s"
+    );
+    let dragged = stepped;
 
     // 7. PNG and SVG of the score chart, decoded and checked.
     let downloads = tempfile::tempdir().unwrap();
@@ -1468,7 +1493,12 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     page.screenshot("crowd").await;
 
     // 12. A live run: a click holds a time, "Follow live" follows again, "Stop" stops it.
+    // Started elsewhere (here, the API): the runs list shows it without a Refresh.
     let live = start("supervised", json!(2)).await;
+    page.wait_for(&format!(
+        "document.querySelector(\"#runs-list li[data-run='{live}']\")"
+    ))
+    .await;
     page.open(&server.url(&format!("/?run={live}"))).await;
     let live_steps = "(document.querySelector('path[data-series=\"score:driver\"][data-run=main]')?.getAttribute('d').split('L').length ?? 0)";
     page.wait_for(&format!("{live_steps} > 10")).await;
@@ -1478,6 +1508,14 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     let held_t = page.eval(ego).await[0].clone();
     let before = page.eval(live_steps).await.as_u64().unwrap();
     page.wait_for(&format!("{live_steps} > {before} + 3")).await;
+    // The runs list counts the streaming run's steps as they come (not the list's snapshot).
+    let entry = page
+        .eval(&format!("(() => {{ const li = document.querySelector(\"#runs-list li[data-run='{live}']\"); return [li.dataset.status, Number(li.dataset.steps)]; }})()"))
+        .await;
+    assert!(
+        entry[0] == "running" && entry[1].as_u64().unwrap() > before,
+        "{entry}"
+    );
     assert_eq!(
         page.eval(ego).await[0],
         held_t,

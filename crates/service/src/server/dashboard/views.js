@@ -164,13 +164,16 @@ export function runItem(run, { onOpen, onCompare, openId, compareId, live }) {
   const status = live ? live.status : run.status;
   const t = t_s === null || t_s === undefined ? "" : ` at ${num(t_s, 1)} s`;
   const files = run.stakeholder_files === "embedded" ? "the paper's stakeholders" : "own stakeholder files";
+  // `scenario.toml` is the server's name for a scenario sent as JSON text (the built-in one
+  // included): nobody chose it, so it is not shown.
+  const file = run.scenario_file === "scenario.toml" ? "" : ` (${run.scenario_file})`;
   return h(
     "li",
     { "data-run": run.id, "data-status": status, "data-steps": steps, class: run.id === openId ? "open" : run.id === compareId ? "compared" : null },
     h("button", { type: "button", class: "small", onclick: () => onOpen(run.id), "aria-current": run.id === openId ? "true" : null }, `Open run ${run.id}`),
     " ",
     h("button", { type: "button", class: "small", onclick: () => onCompare(run.id), "aria-label": `Compare run ${run.id} with the open run`, disabled: run.id === openId || openId === null }, "Compare"),
-    h("div", { class: "run-line" }, h("time", { datetime: run.created_at }, when(run.created_at)), ` · ${run.scenario} (${run.scenario_file}) · ${files}`),
+    h("div", { class: "run-line" }, h("time", { datetime: run.created_at }, when(run.created_at)), ` · ${run.scenario}${file} · ${files}`),
     h(
       "div",
       { class: "run-line" },

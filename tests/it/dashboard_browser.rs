@@ -1386,6 +1386,33 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     page.click("#zoom-all", 0.5).await;
     page.wait_for("document.querySelector('#score-chart svg').dataset.window.startsWith('0.00 ')")
         .await;
+    // A drag across a chart zooms every chart to the dragged span.
+    let (a, b) = (
+        page.point("#speed-chart svg", 0.3, 0.5).await,
+        page.point("#speed-chart svg", 0.6, 0.5).await,
+    );
+    page.mouse("mousePressed", a, 1).await;
+    for i in 1..=4 {
+        let x = a.0 + (b.0 - a.0) * i as f64 / 4.0;
+        page.mouse("mouseMoved", (x, a.1), 1).await;
+    }
+    page.mouse("mouseReleased", b, 1).await;
+    let dragged_window = page.eval(window).await;
+    let span = dragged_window[1].as_f64().unwrap() - dragged_window[0].as_f64().unwrap();
+    assert!(
+        span > 0.2 * whole && span < 0.4 * whole,
+        "{dragged_window} of {whole} s"
+    );
+    assert_eq!(
+        page.eval("document.querySelector('#speed-chart svg').dataset.window")
+            .await,
+        page.eval("document.querySelector('#score-chart svg').dataset.window")
+            .await,
+        "one window for every chart"
+    );
+    page.click("#zoom-all", 0.5).await;
+    page.wait_for("document.querySelector('#score-chart svg').dataset.window.startsWith('0.00 ')")
+        .await;
 
     // One panel per stakeholder, as in the paper, each with its threshold labelled.
     page.click("input[name=score-layout][value=panels]", 0.5)

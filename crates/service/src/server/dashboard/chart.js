@@ -359,13 +359,21 @@ export class Chart {
     root.append(notes);
 
     const marks = svg("g", { class: "markers" });
-    for (const m of markers) {
+    // Markers closer than a label's width share the first one's label ("replan 1 (+2)"), so
+    // that labels never overlap.
+    const groups = [];
+    for (const m of [...markers].sort((a, b) => a.t_s - b.t_s)) {
       if (!(m.t_s >= t0 && m.t_s <= t1)) continue;
       const mx = x(m.t_s);
       marks.append(svg("line", { x1: mx, x2: mx, y1: MARGIN.top, y2: height - MARGIN.bottom, class: `marker ${m.run || ""}` }));
+      const last = groups[groups.length - 1];
+      if (last && mx - last.x < 80) last.more += 1;
+      else groups.push({ x: mx, m, more: 0 });
+    }
+    for (const { x: mx, m, more } of groups) {
       // Labels near the right edge go to the left of their line, so none is cut off.
       const right = mx > width - MARGIN.right - 80;
-      marks.append(svg("text", { x: right ? mx - 3 : mx + 3, y: MARGIN.top - 5, class: `marker-label ${m.run || ""}`, "text-anchor": right ? "end" : "start" }, m.label));
+      marks.append(svg("text", { x: right ? mx - 3 : mx + 3, y: MARGIN.top - 5, class: `marker-label ${m.run || ""}`, "text-anchor": right ? "end" : "start" }, more ? `${m.label} (+${more})` : m.label));
     }
     root.append(marks);
 

@@ -208,7 +208,8 @@ export class RoadView {
         }
       }
       paths.append(marks);
-      // Where each replan was made.
+      // Where each replan was made; replans made close together share one label.
+      let lastLabel = null;
       for (const rp of run.replans) {
         const s = stepAt(run.steps, rp.t_s);
         if (!s) continue;
@@ -218,7 +219,14 @@ export class RoadView {
         const m = svg("path", { d: `M${mx},${my - d}L${mx + d},${my}L${mx},${my + d}L${mx - d},${my}Z`, class: `replan-mark ${run.key}`, "data-layer": `replan-mark-${run.key}-${rp.index}` });
         m.append(svg("title", {}, `${run.label}: replan ${rp.index} at ${rp.t_s.toFixed(1)} s (${rp.stakeholder})`));
         paths.append(m);
-        paths.append(svg("text", { x: mx + 8, y: my - 8, class: `replan-label ${run.key}` }, `replan ${rp.index}`));
+        if (lastLabel && Math.hypot(mx - lastLabel.x, my - lastLabel.y) < 70) {
+          lastLabel.indices.push(rp.index);
+          lastLabel.node.textContent = `replans ${lastLabel.indices.join(", ")}`;
+        } else {
+          const node = svg("text", { x: mx + 8, y: my - 8, class: `replan-label ${run.key}` }, `replan ${rp.index}`);
+          lastLabel = { x: mx, y: my, indices: [rp.index], node };
+          paths.append(node);
+        }
       }
     });
     root.append(paths);

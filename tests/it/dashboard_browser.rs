@@ -1485,7 +1485,7 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
         .await;
 
     // 11. Every agent of a busier world drawn on the road with its kind and id, and its trail.
-    let crowd = "[scenario]\nname = \"crowd\"\n[time]\nlimit_s = 3.0\n\
+    let crowd = "[scenario]\nname = \"crowd\"\n[time]\nlimit_s = 3.0\n[road]\nlength_m = 300.0\n\
         [[agents]]\nid = \"c1\"\nkind = \"cyclist\"\nx_m = 2.0\ny_m = -12.3\nheading_deg = 90.0\nspeed_kmh = 5.0\n\
         [[agents]]\nid = \"car1\"\nkind = \"car\"\nx_m = -2.0\ny_m = 60.0\nheading_deg = -90.0\nspeed_kmh = 30.0\n\
         [[agents]]\nid = \"p1\"\nkind = \"pedestrian\"\nx_m = 5.0\ny_m = 10.0\nheading_deg = 180.0\nspeed_kmh = 4.0\n\
@@ -1517,6 +1517,22 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
         ]),
         "a static obstacle leaves no trail"
     );
+    // A 300 m road is not squeezed into a strip: the view keeps the road readable and
+    // shows the stretch around the car.
+    let road = page
+        .eval("(() => { const r = document.querySelector('svg.road'); return [r.dataset.window, r.getBoundingClientRect().height]; })()")
+        .await;
+    let window: Vec<f64> = road[0]
+        .as_str()
+        .unwrap()
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        window.len() == 2 && window[1] - window[0] < 200.0 && window[0] < -5.0,
+        "{road}"
+    );
+    assert!(road[1].as_f64().unwrap() >= 150.0, "{road}");
     page.screenshot("crowd").await;
 
     // 12. A live run: a click holds a time, "Follow live" follows again, "Stop" stops it.

@@ -651,7 +651,9 @@ function renderRoadCaption() {
   const run = state.main;
   const s = run && run.steps.length ? run.steps[run.steps.length - 1] : null;
   const at = state.cursorT === null ? (s ? `the latest step, ${num(s.t_s, 1)} s` : "—") : `${num(state.cursorT, 1)} s (chosen)`;
-  $("road-caption").textContent = `Poses at ${at}. Thick: the path followed up to then, thin: the rest; dashed: the replanned path; dotted: the initial plan; the scale bar is in metres.`;
+  const w = roadView.window;
+  const stretch = w ? ` The road is long: shown from y = ${num(w[0], 0)} m to ${num(w[1], 0)} m, following the car.` : "";
+  $("road-caption").textContent = `Poses at ${at}. Thick: the path followed up to then, thin: the rest; dashed: the replanned path; dotted: the initial plan; the scale bar is in metres.${stretch}`;
 }
 
 function renderReplans() {

@@ -15,6 +15,8 @@
 import { svg, pathData } from "./chart.js";
 
 const PAD = 8;
+/** The least height of the road drawn, px (see `render`). */
+const MIN_ROAD_PX = 150;
 /** Room below the road for the metre scale, px. */
 const SCALE_ROOM = 26;
 
@@ -101,7 +103,21 @@ export class RoadView {
     }
     y0 -= 1;
     y1 += 1;
-    const k = (WIDTH - 2 * PAD) / (y1 - y0);
+    let k = (WIDTH - 2 * PAD) / (y1 - y0);
+    // A long road at the window's width would be a thin strip: keep the road at least
+    // MIN_ROAD_PX tall and show a stretch of it that follows the open run's car.
+    this.window = null;
+    if ((x1 - x0) * k < MIN_ROAD_PX) {
+      k = MIN_ROAD_PX / (x1 - x0);
+      const span = (WIDTH - 2 * PAD) / k;
+      const main = runs[0];
+      const s = main ? stepAt(main.steps, cursorT) : null;
+      const centre = s ? s.ego.y_m : y0 + span / 2;
+      const from = Math.min(Math.max(centre - span * 0.35, y0), y1 - span);
+      [y0, y1] = [from, from + span];
+      this.window = [y0, y1];
+    }
+    this.root.dataset.window = this.window ? `${y0.toFixed(1)} ${y1.toFixed(1)}` : "";
     const roadH = (x1 - x0) * k;
     const height = Math.round(roadH + 2 * PAD + SCALE_ROOM);
     root.setAttribute("viewBox", `0 0 ${WIDTH} ${height}`);

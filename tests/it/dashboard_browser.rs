@@ -1469,8 +1469,14 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
         json!({"width": 800, "height": 900, "deviceScaleFactor": 1, "mobile": false}),
     )
     .await;
-    page.wait_for("document.querySelector('#score-chart svg').getBoundingClientRect().width < 760")
-        .await;
+    // Until every drawing is redrawn at its new box width (CSS alone would only scale it
+    // down, text included): what the page does on a resize.
+    page.wait_for(
+        "document.querySelector('#score-chart svg').getBoundingClientRect().width < 760 && \
+         [...document.querySelectorAll('svg.chart, svg.road')].every(s => !(s.viewBox.baseVal.width > 0) || \
+            Math.abs(s.getBoundingClientRect().width - s.viewBox.baseVal.width) < 1)",
+    )
+    .await;
     page.screenshot("800px").await;
     let layout = page.eval(LAYOUT_JS).await;
     assert!(layout["texts"].as_u64().unwrap() >= 50, "{layout}");

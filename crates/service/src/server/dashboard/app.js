@@ -864,11 +864,14 @@ $("speed-exports").append(exportButtons(speedChart.root, "the speed", "speed"));
 $("distance-exports").append(exportButtons(distanceChart.root, "the clearance", "clearance"));
 $("road-exports").append(exportButtons(roadView.root, "the road", "road"));
 
-// Charts are drawn at their box's pixel width: redraw when it changes.
-new ResizeObserver(() => {
+// Charts are drawn at their box's pixel width: redraw when it changes (the window's resize
+// too, in case the observer's callback came before the new layout).
+function resizeAll() {
   for (const c of allCharts()) c.resize();
   roadView.resize();
-}).observe($("main"));
+}
+new ResizeObserver(resizeAll).observe($("main"));
+window.addEventListener("resize", () => setTimeout(resizeAll, 0));
 
 $("runs-more").addEventListener("click", () => loadRuns(true));
 $("open-form").addEventListener("submit", (ev) => {

@@ -35,8 +35,12 @@
 //! # Linearisation
 //!
 //! About the rollout of the previous solution's inputs shifted by one step (the last input
-//! repeated) from the measured state, through the same forward-Euler model the QP uses; on the
-//! first step (or after [`Mpc::reset`] or a failed solve) the applied input is held instead.
+//! repeated) from the measured state, through the same forward-Euler model the QP uses. On the
+//! first step (or after [`Mpc::reset`] or a failed solve) there is no previous solution, and
+//! the point is the reference itself: the measured state, then the reference points, with the
+//! inputs that would drive along them. (Holding the applied input instead is a poor point over
+//! a long horizon: a braking car's rollout reverses, and at `v̄ ≈ 0` the model loses the
+//! steering, `∂θ/∂δ = Ts v̄ / (L cos² δ̄)`, and the heading's effect on position.)
 //! For the rear-axle reference (`l_r = 0`) the matrices are exactly the paper's; for `l_r > 0`
 //! they are the exact Jacobians of the same discretisation (see [`discrete_linearisation`]).
 //!
@@ -642,7 +646,12 @@ impl Mpc {
         } else {
             None
         };
-        linearisation_trajectory(&c, state, previous, warm_inputs, &mut self.buf);
+        match warm_inputs {
+            Some(inputs) => {
+                linearisation_trajectory(&c, state, previous, Some(inputs), &mut self.buf);
+            }
+            None => reference_linearisation(&c, state, previous, reference, &mut self.buf),
+        }
         fill_step_data(
             &self.layout,
             &c,
@@ -789,8 +798,8 @@ impl Mpc {
         }
     }
 
-    /// Forgets the previous solution (e.g. after a replan): the next step linearises about
-    /// the held applied input.
+    /// Forgets the previous solution (after a new path: it tracked the old one): the next step
+    /// linearises about the reference.
     pub fn reset(&mut self) {
         self.warm = false;
         self.has_prediction = false;
@@ -944,6 +953,48 @@ fn linearisation_trajectory(
     buf.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
     for k in 0..n {
         buf.lin_x[k + 1] = euler_step(c.wheelbase_m, c.l_r_m, &buf.lin_x[k], &buf.lin_u[k], c.dt_s);
+    }
+}
+
+/// The cold-start linearisation point: `buf.lin_x` is the measured state, then the reference
+/// points (headings unwrapped along the horizon, so the point never turns a full circle);
+/// `buf.lin_u` holds the applied steering for u_0 (it can only move `δ̇_max Ts` from it), and
+/// for later stages the reference's speed change and the steering of its curvature
+/// (`atan(L κ)`, exact for the rear-axle reference; straight where the points coincide).
+fn reference_linearisation(
+    c: &Constants,
+    state: &VehicleState,
+    held: Input,
+    reference: &[ReferencePoint],
+    buf: &mut Buffers,
+) {
+    buf.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
+    for (k, r) in reference.iter().enumerate() {
+        let th_prev_rad = buf.lin_x[k][ITH];
+        buf.lin_x[k + 1] = [
+            r.x_m,
+            r.y_m,
+            r.speed_mps,
+            th_prev_rad + angle_diff(r.heading_rad, th_prev_rad),
+        ];
+    }
+    for k in 0..buf.lin_u.len() {
+        let (from, to) = (buf.lin_x[k], buf.lin_x[k + 1]);
+        let accel_mps2 = (to[IV] - from[IV]) / c.dt_s;
+        let steer_rad = if k == 0 {
+            held.steer_rad
+        } else {
+            let step_m = (to[IX] - from[IX]).hypot(to[IY] - from[IY]);
+            if step_m > 1e-9 {
+                (c.wheelbase_m * (to[ITH] - from[ITH]) / step_m).atan()
+            } else {
+                0.0
+            }
+        };
+        buf.lin_u[k] = [
+            accel_mps2.clamp(c.accel_min, c.accel_max),
+            steer_rad.clamp(-c.steer_max, c.steer_max),
+        ];
     }
 }
 

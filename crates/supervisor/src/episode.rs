@@ -418,6 +418,8 @@ impl Episode {
             self.path_index += 1;
             self.path_planned_around_agents = true;
             self.reference.reset();
+            // The previous solution tracked the old path: no point to linearise about.
+            self.mpc.reset();
             self.stats.lane_changes += 1;
         }
     }
@@ -482,6 +484,10 @@ impl Episode {
             self.path_planned_around_agents = around_agents;
             self.weights = weights_after;
             self.reference.reset();
+            // The previous solution tracked the old path (here: a stop behind the cyclist,
+            // where the linear model cannot see the steering); over a long horizon its
+            // linearisation misleads the QP by metres (issue 10).
+            self.mpc.reset();
         }
         let finite = |w: f64| w.is_finite().then_some(w);
         let planner = PlannerChange {

@@ -224,6 +224,67 @@ fn supervised_replans_for_the_driver_overtakes_and_every_score_recovers() {
     }
 }
 
+/// The paper's scenario with the MPC horizon set to `steps` (the file has 13).
+fn with_horizon(steps: usize) -> String {
+    let line = "horizon_steps = 13\n";
+    assert!(
+        defaults::SCENARIO_TOML.contains(line),
+        "the scenario sets the horizon"
+    );
+    defaults::SCENARIO_TOML.replace(line, &format!("horizon_steps = {steps}\n"))
+}
+
+/// A longer horizon must not make the supervised run worse (issue 10: at N = 50 the MPC,
+/// linearised after the replan about its solution for the old path, drifted 3 m off the new
+/// one and hit the cyclist). Every horizon reaches the goal without collision or leaving the
+/// road, passes at least as wide as N = 26 (less 2 cm: the passes differ by millimetres), and
+/// stays within 10 cm of the path: the pass itself leaves only ~0.5 m of body clearance, and
+/// every horizon tracks to under 3 cm (the failure was 3 m).
+#[test]
+fn supervised_runs_at_longer_horizons_pass_as_safely() {
+    const CLEARANCE_TOLERANCE_M: f64 = 0.02;
+    const LATERAL_ERROR_BOUND_M: f64 = 0.1;
+    let least_clearance_m = |run: &Run| {
+        run.summary
+            .agents
+            .iter()
+            .find(|a| a.id == "c1")
+            .and_then(|a| a.min_clearance_m)
+            .expect("the cyclist's clearance measured")
+    };
+    let at_26 = least_clearance_m(&run_with(&with_horizon(26), Mode::Supervised));
+    for steps in [13, 26, 50] {
+        let run = run_with(&with_horizon(steps), Mode::Supervised);
+        let s = &run.summary;
+        assert_eq!(s.end, EndReason::Goal, "N = {steps}");
+        assert!(s.reached_goal && !s.collision && !s.off_road, "N = {steps}");
+        assert_eq!(s.mpc_fallbacks, 0, "N = {steps}");
+        let clearance_m = least_clearance_m(&run);
+        assert!(
+            clearance_m >= at_26 - CLEARANCE_TOLERANCE_M,
+            "N = {steps}: {clearance_m} m, N = 26: {at_26} m"
+        );
+        // The final record has no reference (NaN).
+        let worst = run
+            .steps
+            .iter()
+            .filter(|r| r.reference.lateral_error_m.is_finite())
+            .max_by(|a, b| {
+                a.reference
+                    .lateral_error_m
+                    .abs()
+                    .total_cmp(&b.reference.lateral_error_m.abs())
+            })
+            .expect("steps");
+        assert!(
+            worst.reference.lateral_error_m.abs() <= LATERAL_ERROR_BOUND_M,
+            "N = {steps}: {} m off the path at {} s",
+            worst.reference.lateral_error_m,
+            worst.t_s
+        );
+    }
+}
+
 #[test]
 fn runs_are_deterministic_to_the_byte() {
     let a = paper_run(Mode::Supervised);

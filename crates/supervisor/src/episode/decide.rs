@@ -143,6 +143,7 @@ impl Episode {
                 {
                     self.path = path;
                     self.path_index += 1;
+                    self.mpc.reset();
                 }
                 self.path_planned_around_agents = c.planned_around;
                 self.weights = c.weights;
@@ -318,7 +319,12 @@ impl Episode {
             reference.reset();
         }
         let mut points = self.reference_points.clone();
-        self.rollout_mpc.continue_from(&self.mpc);
+        // As adopting it would: a new path starts the tracker cold (it tracked the old one).
+        if c.new_path {
+            self.rollout_mpc.reset();
+        } else {
+            self.rollout_mpc.continue_from(&self.mpc);
+        }
         let mut evaluator = self.supervisor.as_ref().map(|s| s.evaluator().clone());
         let n_stakeholders = self
             .supervisor

@@ -32,7 +32,7 @@ pub(crate) enum Command {
     /// 3 a collision; 4 the time limit passed first (docs/outputs.md).
     Run(run::Args),
     /// Serve the HTTP API and the dashboard.
-    Serve(serve::Args),
+    Serve(Box<serve::Args>),
     /// Draw a run's figures as SVG: the road from above, the scores against time with the
     /// thresholds and replans, the speed, the lateral deviation (docs/figures.md).
     Plot(plot::Args),
@@ -49,7 +49,7 @@ pub(crate) fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Run(args) => run::run(args),
-        Command::Serve(args) => serve::run(args),
+        Command::Serve(args) => serve::run(*args),
         Command::Sweep(args) => sweep::run(args),
         Command::Plot(args) => plot::run(args),
     }

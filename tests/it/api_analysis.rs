@@ -185,9 +185,25 @@ async fn the_service_endpoints() {
     assert!(spec["paths"]["/v1/runs/{id}/events"]["get"].is_object());
     let docs = http.get(server.url("/docs")).send().await.unwrap();
     assert_eq!(docs.headers()["content-type"], "text/html; charset=utf-8");
-    let page = docs.text().await.unwrap();
+    // A CSP that allows no inline script; the page's script is a file of its own.
+    let csp = docs.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_owned();
     assert!(
-        page.contains("fetch(\"/openapi.json\")") && page.contains("problem-invalid-stakeholders")
+        csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"),
+        "{csp}"
+    );
+    let page = docs.text().await.unwrap();
+    assert!(page.contains("problem-invalid-stakeholders"));
+    let script = http.get(server.url("/docs/docs.js")).send().await.unwrap();
+    assert_eq!(script.status(), 200);
+    assert!(
+        script
+            .text()
+            .await
+            .unwrap()
+            .contains("fetch(\"/openapi.json\")")
     );
     // `GET /` is the dashboard (tests/dashboard_*.rs test it).
     let root = http.get(server.url("/")).send().await.unwrap();

@@ -60,5 +60,6 @@ fn every_operation_is_documented_with_its_errors() {
             }
         }
     }
-    assert_eq!(operations, 14);
+    // 15: `DELETE /v1/runs/{id}/data` (deleting a run's data) joined the 14.
+    assert_eq!(operations, 15);
 }

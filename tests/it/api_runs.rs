@@ -251,9 +251,13 @@ async fn a_client_resuming_with_last_event_id_gets_no_gap_and_no_duplicate() {
     // `?after=` does the same for clients that cannot set headers.
     let after = events(&http, &format!("{url}?after=100"), None, None).await;
     assert_eq!(after.first().unwrap().id, 101);
-    // Resuming after the end gives an empty, closed stream.
+    // Resuming at or past the end gives the `end` again, so that a browser's EventSource
+    // stops instead of reconnecting for ever.
     let n = joined.len() as u64;
-    assert!(events(&http, &url, Some(n), None).await.is_empty());
+    for resume in [n, n + 1000, u64::MAX] {
+        let again = events(&http, &url, Some(resume), None).await;
+        assert_eq!(again, [joined.last().unwrap().clone()], "after {resume}");
+    }
     server.stop().await;
 }
 

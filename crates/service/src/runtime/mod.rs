@@ -23,6 +23,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use tokio::sync::{Semaphore, broadcast, oneshot, watch};
 
+use crate::limits::{LimitExceeded, Limits};
 use crate::store::{Event, RunId, RunStatus, Store, StoreError};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
@@ -46,6 +47,15 @@ pub struct RuntimeSettings {
     /// Longest an event of an unpaced run waits before it is written and published, ms.
     /// Paced runs write every step. Default 50.
     pub batch_interval_ms: u64,
+    /// A run's outputs (`max_run_outputs`) and the size of its step events
+    /// (`max_step_event_bytes`); the other limits are the server's.
+    pub limits: Limits,
+    /// Ended runs kept: the newest this many (`--retain-runs`); `None` keeps them all.
+    /// Default 1000.
+    pub retain_runs: Option<u64>,
+    /// Ended runs kept for this many days after they ended (`--retain-days`); `None`
+    /// keeps them for ever. Default 30.
+    pub retain_days: Option<u64>,
 }
 
 impl Default for RuntimeSettings {
@@ -56,6 +66,9 @@ impl Default for RuntimeSettings {
             broadcast_capacity: 1024,
             batch_events: 64,
             batch_interval_ms: 50,
+            limits: Limits::default(),
+            retain_runs: Some(1000),
+            retain_days: Some(30),
         }
     }
 }
@@ -78,7 +91,29 @@ impl RuntimeSettings {
             0,
             10_000,
         );
-        v.finish()
+        if let Some(n) = self.retain_runs {
+            v.check_count(
+                "retain_runs",
+                usize::try_from(n).unwrap_or(usize::MAX),
+                1,
+                100_000_000,
+            );
+        }
+        if let Some(d) = self.retain_days {
+            v.check_count(
+                "retain_days",
+                usize::try_from(d).unwrap_or(usize::MAX),
+                1,
+                100_000,
+            );
+        }
+        let mut errors = v.finish().err().unwrap_or_default();
+        errors.extend(self.limits.validate().err().unwrap_or_default());
+        if errors.is_empty() {
+            Ok(())
+        } else {
+            Err(errors)
+        }
     }
 }
 
@@ -168,6 +203,8 @@ pub enum StartError {
     #[error("the run would take {steps} steps; the limit is {max}")]
     TooLong { steps: u64, max: u64 },
     #[error(transparent)]
+    Limit(#[from] LimitExceeded),
+    #[error(transparent)]
     Store(#[from] StoreError),
     #[error("cannot start the run: {0}")]
     Internal(String),
@@ -213,6 +250,32 @@ struct Inner {
 }
 
 impl Inner {
+    /// Deletes the ended runs beyond the retention (`retain_runs`, `retain_days`).
+    fn prune(&self) {
+        let s = &self.settings;
+        if s.retain_runs.is_none() && s.retain_days.is_none() {
+            return;
+        }
+        let before = s.retain_days.map(|d| {
+            now_ms().saturating_sub(
+                i64::try_from(d)
+                    .unwrap_or(i64::MAX / 2)
+                    .saturating_mul(86_400_000),
+            )
+        });
+        match self.store.prune(s.retain_runs, before) {
+            Ok(ids) if !ids.is_empty() => {
+                tracing::info!(
+                    runs = ids.len(),
+                    first = ids[0],
+                    "deleted runs beyond the retention"
+                );
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "could not delete runs beyond the retention"),
+        }
+    }
+
     fn live(&self) -> MutexGuard<'_, HashMap<RunId, LiveRun>> {
         // The map stays consistent under a panic (single inserts and removes).
         self.live
@@ -243,7 +306,16 @@ impl Runtime {
         settings: RuntimeSettings,
     ) -> Result<(Runtime, Vec<RunId>), RuntimeError> {
         settings.validate().map_err(RuntimeError::Settings)?;
-        let recovered = store.recover_interrupted(now_ms())?;
+        let recovered = match store.recover_interrupted(now_ms()) {
+            Ok(ids) => ids,
+            // A full disk (even after the reserve was given back) must not stop a start:
+            // the runs are closed at the next start; reads work meanwhile.
+            Err(e @ StoreError::Full(_)) => {
+                tracing::error!(error = %e, "cannot mark the runs cut off by the last shutdown: the disk is full");
+                Vec::new()
+            }
+            Err(e) => return Err(e.into()),
+        };
         if !recovered.is_empty() {
             tracing::warn!(runs = ?recovered, "marked runs cut off by the last shutdown as interrupted");
         }
@@ -272,6 +344,18 @@ impl Runtime {
         self.inner.live().len()
     }
 
+    /// Whether the run is executing in this process.
+    pub fn is_live(&self, id: RunId) -> bool {
+        self.inner.live().contains_key(&id)
+    }
+
+    /// Housekeeping (blocking: call it from a blocking thread): deletes the ended runs
+    /// beyond the retention and re-creates the disk reserve once there is room.
+    pub fn maintain(&self) {
+        self.inner.prune();
+        self.inner.store.restore_reserve();
+    }
+
     /// Starts a run on its own thread; returns once it is stored (its id is then valid
     /// everywhere) and its initial plan made.
     pub async fn start(&self, spec: RunSpec) -> Result<RunId, StartError> {
@@ -283,6 +367,10 @@ impl Runtime {
         if steps > max {
             return Err(StartError::TooLong { steps, max });
         }
+        self.inner
+            .settings
+            .limits
+            .check_outputs(steps, &spec.program, "the run's outputs")?;
         let Ok(permit) = self.inner.slots.clone().try_acquire_owned() else {
             return Err(StartError::AtCapacity {
                 running: self.inner.settings.max_runs,

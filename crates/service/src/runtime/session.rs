@@ -9,8 +9,44 @@ use std::time::{Duration, Instant};
 use tokio::sync::{OwnedSemaphorePermit, broadcast, oneshot, watch};
 
 use super::{Control, Inner, LiveRun, Pace, RunSpec, StartError, now_ms};
+use crate::limits::LimitExceeded;
 use crate::store::{Event, EventData, NewRun, Progress, RunEnd, RunId, RunStatus, StoreError};
-use reasonable_supervisor::episode::Episode;
+use reasonable_format::records::StepView;
+use reasonable_supervisor::episode::{Episode, StepOutcome};
+use reasonable_supervisor::records::StepRecord;
+
+/// Bytes of `value` as JSON, without keeping the text.
+fn json_len<T: serde::Serialize>(value: &T) -> usize {
+    struct Count(usize);
+    impl std::io::Write for Count {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.0 += buf.len();
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    let mut count = Count(0);
+    match serde_json::to_writer(&mut count, value) {
+        Ok(()) => count.0,
+        Err(_) => usize::MAX,
+    }
+}
+
+/// The step's event is within `max_step_event_bytes` (as the JSON clients receive).
+fn check_step_size(record: &StepRecord, max: usize) -> Result<(), LimitExceeded> {
+    let len = json_len(&StepView::from(record));
+    if len > max {
+        return Err(LimitExceeded::new(
+            "max_step_event_bytes",
+            max as u64,
+            len as u64,
+            format!("bytes of the step event at t = {} s", record.t_s),
+        ));
+    }
+    Ok(())
+}
 
 /// Removes the run from the live map and signals `done` when the thread ends, however it
 /// ends (a panic included), so that cancels and shutdowns never wait for a dead run.
@@ -67,6 +103,16 @@ pub(super) fn run(
         sources: stakeholder_sources,
         dt_s,
     };
+    // The first step shows how large each step event will be: refuse the run before it is
+    // stored rather than fail it later.
+    let max_step = inner.settings.limits.max_step_event_bytes;
+    let first = episode.step();
+    if let Some(first) = &first
+        && let Err(limit) = check_step_size(&first.record, max_step)
+    {
+        let _ = reply.send(Err(StartError::Limit(limit)));
+        return;
+    }
     let id = match inner.store.create_run(&new_run) {
         Ok(id) => id,
         Err(e) => {
@@ -114,7 +160,14 @@ pub(super) fn run(
         progress: zero,
         stored: zero,
     };
-    let end = step_until_end(&mut episode, &mut recorder, &control, pace, dt_s, &t_s_bits);
+    let stepping = Stepping {
+        control: &control,
+        pace,
+        dt_s,
+        t_s_bits: &t_s_bits,
+        max_step_event_bytes: max_step,
+    };
+    let end = step_until_end(&mut episode, first, &mut recorder, &stepping);
     match end {
         Ok(end) => tracing::info!(
             run = id,
@@ -125,20 +178,36 @@ pub(super) fn run(
         ),
         Err(e) => {
             tracing::error!(run = id, error = %e, "run failed: its records could not be stored");
-            recorder.fail(&e);
+            recorder.fail(&e, &control);
         }
     }
+    inner.prune();
 }
 
-/// Steps the episode to its end (or a stop), recording every event.
-fn step_until_end(
-    episode: &mut Episode,
-    recorder: &mut Recorder<'_>,
-    control: &Receiver<Control>,
+/// How a run steps.
+struct Stepping<'a> {
+    control: &'a Receiver<Control>,
     pace: Pace,
     dt_s: f64,
-    t_s_bits: &AtomicU64,
+    t_s_bits: &'a AtomicU64,
+    max_step_event_bytes: usize,
+}
+
+/// Steps the episode to its end (or a stop), recording every event; `first` is the step
+/// already taken.
+fn step_until_end(
+    episode: &mut Episode,
+    mut first: Option<StepOutcome>,
+    recorder: &mut Recorder<'_>,
+    how: &Stepping<'_>,
 ) -> Result<RunEnd, StoreError> {
+    let Stepping {
+        control,
+        pace,
+        dt_s,
+        t_s_bits,
+        max_step_event_bytes,
+    } = *how;
     let started = Instant::now();
     let mut stop = None;
     let mut steps_done: u64 = 0;
@@ -159,7 +228,7 @@ fn step_until_end(
             recorder.flush()?;
             return Ok(end);
         }
-        let Some(outcome) = episode.step() else {
+        let Some(outcome) = first.take().or_else(|| episode.step()) else {
             // Unreachable: the outcome that ends the episode returns below.
             let end = RunEnd {
                 status: RunStatus::Finished,
@@ -171,6 +240,19 @@ fn step_until_end(
             return Ok(end);
         };
         steps_done += 1;
+        if steps_done > 1
+            && let Err(limit) = check_step_size(&outcome.record, max_step_event_bytes)
+        {
+            // Recorded as the run's outcome: the step is not stored, the run ends.
+            let end = RunEnd {
+                status: RunStatus::Failed,
+                summary: Some(episode.cancel()),
+                detail: Some(format!("{limit}; the run was stopped")),
+            };
+            recorder.push(EventData::End(end.clone()));
+            recorder.flush()?;
+            return Ok(end);
+        }
         t_s_bits.store(outcome.record.t_s.to_bits(), Ordering::Relaxed);
         recorder.push(EventData::Step(outcome.record));
         if let Some(replan) = outcome.replan {
@@ -260,9 +342,13 @@ impl Recorder<'_> {
         Ok(())
     }
 
-    /// After a failed write: try to close the run as `failed`, and tell live subscribers
-    /// (with an `end` event numbered after the last one they could have seen).
-    fn fail(&mut self, error: &StoreError) {
+    /// After a failed write: close the run as `failed` (with the store's reserve), then tell
+    /// live subscribers, with an `end` event numbered after the last one they were sent. The
+    /// end is published only once it is stored, so that a live client and a replay see the
+    /// same log. While it cannot be stored the run stays live and the write is retried
+    /// every second until the server shuts down; then the next start marks it
+    /// `interrupted`.
+    fn fail(&mut self, error: &StoreError, control: &Receiver<Control>) {
         let first_unstored = self.stored.last_seq + 1;
         self.pending.clear();
         let end = Event {
@@ -273,14 +359,40 @@ impl Recorder<'_> {
                 detail: Some(format!("the run's records could not be stored: {error}")),
             }),
         };
-        let progress = Progress {
-            last_seq: first_unstored,
-            now_ms: now_ms(),
-            ..self.stored
-        };
-        if let Err(e) = self.inner.store.append(self.id, &[&end], progress) {
-            tracing::error!(run = self.id, error = %e, "could not mark the run failed");
+        let mut attempts: u64 = 0;
+        loop {
+            let progress = Progress {
+                last_seq: first_unstored,
+                now_ms: now_ms(),
+                ..self.stored
+            };
+            match self.inner.store.close_failed(self.id, &end, progress) {
+                Ok(()) => {
+                    let _ = self.events.send(Arc::new(end));
+                    return;
+                }
+                Err(StoreError::NotRunning(_)) => return,
+                Err(e) => {
+                    if attempts.is_multiple_of(60) {
+                        tracing::error!(run = self.id, error = %e, attempts, "cannot record the run's failure yet; retrying every second");
+                    }
+                    attempts += 1;
+                }
+            }
+            let stopping = !self.inner.accepting.load(Ordering::SeqCst);
+            if stopping {
+                tracing::error!(
+                    run = self.id,
+                    "the run's failure could not be recorded before the shutdown; the next start marks it interrupted"
+                );
+                return;
+            }
+            // A cancel is answered by the same retry; a shutdown ends it above.
+            if let Err(RecvTimeoutError::Disconnected) =
+                control.recv_timeout(Duration::from_secs(1))
+            {
+                std::thread::sleep(Duration::from_secs(1));
+            }
         }
-        let _ = self.events.send(Arc::new(end));
     }
 }

@@ -65,7 +65,7 @@ async fn a_subscriber_gets_the_whole_log_in_order_and_the_store_agrees() {
     let live = rt.subscribe(id);
     let mut seen: Vec<u64> = Vec::new();
     let mut ended = false;
-    for e in rt.store().events_after(id, 0, 100_000).unwrap() {
+    for e in rt.store().events_after(id, 0, 100_000, usize::MAX).unwrap() {
         ended |= e.is_end();
         seen.push(e.seq);
     }
@@ -116,7 +116,7 @@ async fn a_cancel_stops_a_paced_run_and_keeps_its_records() {
     assert_eq!(row.status, RunStatus::Cancelled);
     // About 0.35 s of a real-time run: a handful of steps, not the whole run.
     assert!((2..=8).contains(&row.steps), "{} steps", row.steps);
-    let log = rt.store().events_after(id, 0, 1000).unwrap();
+    let log = rt.store().events_after(id, 0, 1000, usize::MAX).unwrap();
     match &log.last().unwrap().data {
         EventData::End(end) => {
             assert_eq!(end.status, RunStatus::Cancelled);

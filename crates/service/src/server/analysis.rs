@@ -12,7 +12,9 @@ use utoipa::IntoParams;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery, BodyKind, body_kind, form_parts, json_body};
+use super::runs::json_sources;
 use super::wire::{CheckForm, CheckRequest, EvaluateRequest};
+use crate::limits::Limits;
 use crate::store::{RunId, RunRow, RunStatus};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
@@ -32,31 +34,35 @@ impl FromRequest<AppState> for CheckInput {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        let limits = state.limits();
         let mut files = SourceFiles::default();
         match body_kind(req.headers(), &[BodyKind::Json, BodyKind::Multipart])? {
             BodyKind::Json => {
                 let body: CheckRequest = json_body(req, state).await?;
-                files.sources = body
-                    .stakeholders
-                    .into_iter()
-                    .map(|f| Source::new(f.name, f.text))
-                    .collect();
+                files.sources = json_sources(body.stakeholders, limits)?;
             }
             BodyKind::Multipart => {
-                for (i, part) in form_parts(req, state).await?.into_iter().enumerate() {
+                let parts = form_parts(req, state).await?;
+                if parts.len() > limits.max_stakeholders {
+                    limits.check_sources(&vec![Source::new("", ""); parts.len()])?;
+                }
+                for (i, part) in parts.into_iter().enumerate() {
                     if part.name != "stakeholders" {
+                        let field: String = part.name.chars().take(64).collect();
                         return Err(ApiError::invalid("unknown form field").with_errors(vec![
-                            SettingError::new(part.name, "unknown form field")
+                            SettingError::new(field, "unknown form field")
                                 .with_allowed("stakeholders"),
                         ]));
                     }
-                    let name = part
-                        .file_name
-                        .unwrap_or_else(|| format!("stakeholders[{i}]"));
+                    let name = limits.file_name(
+                        part.file_name.as_deref().unwrap_or(""),
+                        &format!("stakeholders[{i}]"),
+                    )?;
                     files.add_bytes(&name, &part.bytes);
                 }
             }
         }
+        limits.check_sources(&files.sources)?;
         if files.is_empty() {
             return Err(
                 ApiError::invalid("no stakeholder file was sent").with_errors(vec![
@@ -69,9 +75,12 @@ impl FromRequest<AppState> for CheckInput {
 }
 
 impl CheckInput {
-    fn report(self) -> CheckReport {
+    fn report(self, limits: &Limits) -> Result<CheckReport, ApiError> {
         let compiled = compile(&self.0.sources, &Vocabulary::standard());
-        CheckReport::new(&self.0, &compiled)
+        if let Some(program) = &compiled.program {
+            limits.check_program(program)?;
+        }
+        Ok(CheckReport::new(&self.0, &compiled))
     }
 }
 
@@ -93,14 +102,15 @@ impl CheckInput {
         (status = 400, description = "The body is not JSON or not a multipart form", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Neither JSON nor multipart", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "No file, or an unknown field", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "No file, an unknown field, or a limit exceeded", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub(super) async fn check_stakeholders(
     State(app): State<AppState>,
     input: CheckInput,
 ) -> Result<Json<CheckReport>, ApiError> {
-    Ok(Json(app.compute(move || input.report()).await?))
+    let limits = app.limits().clone();
+    Ok(Json(app.compute(move || input.report(&limits)).await??))
 }
 
 /// The time of `GET /v1/runs/{id}/explain`.
@@ -110,6 +120,7 @@ pub(super) struct ExplainParams {
     /// Simulated time, s: the recorded step nearest to it is explained.
     pub t: f64,
     /// How far ahead to project "if nothing changed", s (default 30).
+    #[param(minimum = 0.1, maximum = 3600.0)]
     pub horizon_s: Option<f64>,
 }
 
@@ -205,7 +216,7 @@ impl FromRequest<AppState> for EvaluateInput {
 }
 
 impl EvaluateInput {
-    fn evaluate(self) -> Result<EvaluationView, ApiError> {
+    fn evaluate(self, limits: &Limits) -> Result<EvaluationView, ApiError> {
         let request = self.0;
         let mut notes = Vec::new();
         let scenario_source = match request.scenario {
@@ -227,12 +238,9 @@ impl EvaluateInput {
             );
             defaults::stakeholder_sources()
         } else {
-            request
-                .stakeholders
-                .into_iter()
-                .map(|f| Source::new(f.name, f.text))
-                .collect()
+            json_sources(request.stakeholders, limits)?
         };
+        limits.check_sources(&sources)?;
         let compiled = compile(&sources, &Vocabulary::standard());
         let Some(program) = compiled.program else {
             return Err(ApiError::invalid_stakeholders(
@@ -240,6 +248,9 @@ impl EvaluateInput {
                 &sources,
             ));
         };
+        limits.check_program(&program)?;
+        let points = request.trajectory.len() as u64;
+        limits.check_outputs(points, &program, "the evaluation's outputs (points)")?;
         let agents = scenario.agents();
         let ids: Vec<&str> = agents.iter().map(|a| a.id.as_str()).collect();
         let points: Vec<TrajectoryPoint> = request
@@ -278,12 +289,13 @@ impl EvaluateInput {
         (status = 400, description = "The body is not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "An invalid scenario, stakeholder file or trajectory (with diagnostics)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "An invalid scenario, stakeholder file or trajectory (with diagnostics), or a limit exceeded", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub(super) async fn evaluate(
     State(app): State<AppState>,
     input: EvaluateInput,
 ) -> Result<Json<EvaluationView>, ApiError> {
-    Ok(Json(app.compute(move || input.evaluate()).await??))
+    let limits = app.limits().clone();
+    Ok(Json(app.compute(move || input.evaluate(&limits)).await??))
 }

@@ -1,10 +1,11 @@
 //! `GET /healthz`, `GET /openapi.json` and `GET /docs` (an API reference page that works
 //! offline: one embedded HTML file whose script renders `/openapi.json`; no CDN).
 
-use axum::Json;
 use axum::extract::State;
-use axum::http::header;
-use axum::response::{Html, IntoResponse, Response};
+use axum::http::{HeaderValue, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
 
 use super::AppState;
 use super::error::PROBLEMS;
@@ -48,11 +49,55 @@ pub(super) async fn openapi_json() -> Response {
     tag = "service",
     responses((status = 200, description = "An HTML page", content_type = "text/html", body = String))
 )]
-pub(super) async fn docs_page() -> Html<String> {
-    Html(page())
+pub(super) async fn docs_page() -> Response {
+    let mut response =
+        ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], page()).into_response();
+    secure(&mut response, true);
+    response
+}
+
+/// The page's script and style sheet (separate files: the page allows no inline script).
+pub(super) fn routes() -> Router<AppState> {
+    Router::new()
+        .route(
+            "/docs/docs.js",
+            get(|| async { asset("text/javascript; charset=utf-8", SCRIPT) }),
+        )
+        .route(
+            "/docs/docs.css",
+            get(|| async { asset("text/css; charset=utf-8", STYLE) }),
+        )
+}
+
+fn asset(content_type: &'static str, body: &'static str) -> Response {
+    let mut response = ([(header::CONTENT_TYPE, content_type)], body).into_response();
+    secure(&mut response, false);
+    response
+}
+
+/// The page may load its parts from this server only, and run no inline script.
+const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; \
+     style-src 'self'; img-src 'self' data:; connect-src 'self'; base-uri 'none'; \
+     form-action 'none'; frame-ancestors 'none'";
+
+fn secure(response: &mut Response, html: bool) {
+    let headers = response.headers_mut();
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    if html {
+        headers.insert(
+            header::CONTENT_SECURITY_POLICY,
+            HeaderValue::from_static(CONTENT_SECURITY_POLICY),
+        );
+    }
 }
 
 const PAGE: &str = include_str!("docs.html");
+const SCRIPT: &str = include_str!("docs.js");
+const STYLE: &str = include_str!("docs.css");
 
 fn escape(text: &str) -> String {
     text.replace('&', "&amp;")
@@ -111,6 +156,11 @@ mod tests {
         for needle in ["http://", "https://", "//cdn", "@import"] {
             assert!(!page.contains(needle), "the page refers to `{needle}`");
         }
-        assert!(page.contains("fetch(\"/openapi.json\")"));
+        assert!(SCRIPT.contains("fetch(\"/openapi.json\")"));
+        // No inline script or style: the CSP allows neither.
+        assert!(page.contains("<script src=\"/docs/docs.js\"></script>"));
+        assert_eq!(page.matches("<script").count(), 1);
+        assert!(!page.contains("<style") && !page.contains(" style="));
+        assert!(!SCRIPT.contains("style:"));
     }
 }

@@ -8,6 +8,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use crate::limits::LimitExceeded;
 use crate::runtime::StartError;
 use crate::store::{RunId, StoreError};
 use reasonable_base::settings::SettingError;
@@ -82,8 +83,38 @@ problems! {
     SHUTTING_DOWN = ("shutting-down", SERVICE_UNAVAILABLE, "The server is shutting down",
         "The server is stopping and starts no new run; retry against its next instance.");
     INTERNAL = ("internal", INTERNAL_SERVER_ERROR, "Internal error",
-        "The server failed (e.g. its database refused a write); the detail says how. The \
-         request may be retried.");
+        "The server failed; the detail says how. The request may be retried.");
+    LIMIT_EXCEEDED = ("limit-exceeded", UNPROCESSABLE_ENTITY, "A limit is exceeded",
+        "The request is well formed but would cost more than the server allows: too many \
+         stakeholders, terms or instructions, a file name too long, a run with too many \
+         outputs (steps x stakeholders) or too large a step. `limit` names the limit (its \
+         flag is `--` and the name with dashes) and its value.");
+    UNAUTHORIZED = ("unauthorized", UNAUTHORIZED, "A token is required",
+        "The server has bearer tokens (`--token-file`): send `Authorization: Bearer <token>`. \
+         Every write needs one; reads too when the server is started with `--auth-reads`.");
+    CROSS_SITE = ("cross-site", FORBIDDEN, "Cross-site request refused",
+        "A browser sent this write from another site (`Origin` or `Sec-Fetch-Site` say so). \
+         Writes are accepted from the server's own pages and from non-browser clients.");
+    HOST_NOT_ALLOWED = ("host-not-allowed", MISDIRECTED_REQUEST, "Host not allowed",
+        "The `Host` header names no host this server answers for (`--allowed-hosts`; by \
+         default the loopback names when bound to loopback): a defence against DNS \
+         rebinding.");
+    REQUEST_TIMEOUT = ("request-timeout", REQUEST_TIMEOUT, "The request took too long",
+        "The body did not arrive within `--body-timeout-s`.");
+    URI_TOO_LONG = ("uri-too-long", URI_TOO_LONG, "The URI is too long",
+        "The request's path and query exceed `--max-uri-bytes`.");
+    HEADERS_TOO_LARGE = ("headers-too-large", REQUEST_HEADER_FIELDS_TOO_LARGE,
+        "The headers are too large",
+        "The request's headers exceed `--max-header-bytes` in all, or there are more than \
+         `--max-headers` of them.");
+    STORAGE_FULL = ("storage-full", INSUFFICIENT_STORAGE, "The database cannot grow",
+        "The run database reached `--max-db-bytes`, or its disk is full. Runs already \
+         recorded stay readable; delete some (`DELETE /v1/runs/{id}/data`, or lower \
+         `--retain-runs`) or free disk space, then retry.");
+    TOO_MANY_CONNECTIONS = ("too-many-connections", SERVICE_UNAVAILABLE,
+        "Too many connections",
+        "The server holds `--max-connections` connections, none of them idle; retry after \
+         `Retry-After` seconds.");
 }
 
 /// The error of every handler (boxed: it travels through many `Result`s).
@@ -100,6 +131,8 @@ pub struct ErrorParts {
     pub retry_after_s: Option<u64>,
     /// For 405: the methods the path accepts.
     pub allow: Option<String>,
+    /// The limit a request exceeded.
+    pub limit: Option<LimitExceeded>,
 }
 
 /// An RFC 9457 problem document.
@@ -120,6 +153,20 @@ pub struct Problem {
     /// Invalid fields or settings, by dotted key.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<SettingErrorView>,
+    /// The limit exceeded (`limit-exceeded`, `payload-too-large` and the other bounds).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limit: Option<LimitView>,
+}
+
+/// A limit of the server: its name (the flag is `--` and the name with dashes) and value.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct LimitView {
+    #[schema(example = "max_stakeholders")]
+    pub name: String,
+    /// The limit in force.
+    pub value: u64,
+    /// What the request asked for, when it was counted.
+    pub actual: Option<u64>,
 }
 
 impl std::ops::Deref for ApiError {
@@ -145,7 +192,22 @@ impl ApiError {
             errors: Vec::new(),
             retry_after_s: None,
             allow: None,
+            limit: None,
         }))
+    }
+
+    /// A refusal by a limit: which one, and its value.
+    pub fn limit(problem: ProblemType, limit: LimitExceeded) -> ApiError {
+        let detail = format!(
+            "{}: {} exceeds the limit of {} (`{}`)",
+            limit.what,
+            limit.actual,
+            limit.value,
+            limit.flag()
+        );
+        let mut err = ApiError::new(problem, detail);
+        err.limit = Some(limit);
+        err
     }
 
     pub fn malformed(detail: impl Into<String>) -> ApiError {
@@ -206,10 +268,20 @@ impl ApiError {
     }
 
     pub fn too_large(limit_bytes: usize) -> ApiError {
-        ApiError::new(
+        let mut err = ApiError::new(
             PAYLOAD_TOO_LARGE,
-            format!("the request body exceeds the limit of {limit_bytes} bytes"),
-        )
+            format!(
+                "the request body exceeds the limit of {limit_bytes} bytes (`--max-body-bytes`)"
+            ),
+        );
+        // The body's size is not known (it was cut off at the limit): `actual` 0.
+        err.limit = Some(LimitExceeded::new(
+            "max_body_bytes",
+            limit_bytes as u64,
+            0,
+            "bytes of the body",
+        ));
+        err
     }
 
     pub fn internal(detail: impl std::fmt::Display) -> ApiError {
@@ -224,14 +296,27 @@ impl ApiError {
             detail: self.detail.clone(),
             diagnostics: self.diagnostics.clone(),
             errors: self.errors.iter().map(SettingErrorView::from).collect(),
+            limit: self.limit.as_ref().map(|l| LimitView {
+                name: l.name.to_owned(),
+                value: l.value,
+                actual: (l.actual > 0).then_some(l.actual),
+            }),
         }
+    }
+}
+
+impl From<LimitExceeded> for ApiError {
+    fn from(e: LimitExceeded) -> ApiError {
+        ApiError::limit(LIMIT_EXCEEDED, e)
     }
 }
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
-        tracing::error!(error = %e, "store error");
-        ApiError::internal(e)
+        match e {
+            StoreError::Full(_) => ApiError::new(STORAGE_FULL, e.to_string()),
+            _ => ApiError::internal(e),
+        }
     }
 }
 
@@ -257,6 +342,7 @@ impl From<StartError> for ApiError {
                     SettingError::new("time.limit_s", e.to_string())
                         .with_allowed("a shorter time limit or a longer time step"),
                 ]),
+            StartError::Limit(l) => l.into(),
             StartError::Store(s) => s.into(),
             StartError::Internal(_) => ApiError::internal(e),
         }
@@ -266,13 +352,21 @@ impl From<StartError> for ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.problem.status;
-        if status.is_server_error() {
-            tracing::warn!(status = status.as_u16(), detail = %self.detail, "request failed");
+        // The one log line of a refusal (the trace layer logs no failures of its own).
+        if status == StatusCode::INTERNAL_SERVER_ERROR {
+            tracing::error!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request failed");
+        } else if status.is_server_error() || self.limit.is_some() {
+            tracing::warn!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request refused");
+        } else {
+            tracing::debug!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request refused");
         }
         let body = serde_json::to_vec(&self.body()).unwrap_or_default();
         let mut response = (status, body).into_response();
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+        if status == StatusCode::UNAUTHORIZED {
+            headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
         if let Some(s) = self.retry_after_s {
             headers.insert(header::RETRY_AFTER, HeaderValue::from(s));
         }

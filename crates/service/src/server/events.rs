@@ -6,6 +6,10 @@
 //! delivered are skipped by sequence number, so there is no duplicate. A client that falls
 //! behind the broadcast (lag) goes back to the store. The feeder waits on its own client
 //! only: a slow client never slows the run or other clients.
+//!
+//! What a client may have on its way is bounded in bytes (`sse_buffer_bytes`: store pages
+//! and encoded events); a client that takes nothing for `sse_stall_s` with its buffer full
+//! is dropped, and resumes from its `Last-Event-ID` when it reconnects.
 
 // `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
 #![allow(unused_qualifications)]
@@ -19,7 +23,8 @@ use axum::http::HeaderMap;
 use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
 use futures::Stream;
 use serde::Deserialize;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::{OwnedSemaphorePermit, Semaphore, broadcast, mpsc};
+use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use utoipa::IntoParams;
 
@@ -30,9 +35,10 @@ use super::wire::EndView;
 use crate::store::{Event, EventData, RunId};
 use reasonable_format::records::{ReplanView, StepView};
 
-/// Events read from the store per query.
+/// Events read from the store per query (and at most a quarter of the client's buffer).
 const STORE_PAGE: u32 = 256;
-/// Events buffered per client between its feeder and its connection.
+/// Events queued per client between its feeder and its connection (and at most its
+/// buffer's bytes).
 const CLIENT_BUFFER: usize = 64;
 
 /// Where to resume.
@@ -41,6 +47,7 @@ const CLIENT_BUFFER: usize = 64;
 pub(super) struct EventsParams {
     /// Start after this event id (as `Last-Event-ID`, for clients that cannot set headers;
     /// the header wins).
+    #[param(minimum = 0, maximum = 9_223_372_036_854_775_807_i64)]
     pub after: Option<u64>,
 }
 
@@ -57,13 +64,13 @@ pub(super) struct EventsParams {
     tag = "runs",
     params(
         ("id" = u64, Path, description = "The run's id"),
-        ("Last-Event-ID" = Option<u64>, Header, description = "The last event id received: the stream continues after it"),
+        ("Last-Event-ID" = u64, Header, minimum = 0, maximum = 9_223_372_036_854_775_807_i64, description = "The last event id received: the stream continues after it (optional: `openapi()` marks it so)"),
         EventsParams,
     ),
     responses(
-        (status = 200, description = "An event stream (`step`, `replan`, `end`; data as StepView, ReplanView, EndView)",
-            content_type = "text/event-stream", body = String),
-        (status = 400, description = "A bad `Last-Event-ID`", body = Problem, content_type = "application/problem+json"),
+        (status = 200, description = "An event stream (`step`, `replan`, `end`; data as StepView, ReplanView, EndView). After the run's last event, the stream is its `end` event again.",
+            content_type = "text/event-stream"),
+        (status = 400, description = "A bad `Last-Event-ID`, or one beyond the last event of a running run", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
     )
 )]
@@ -73,17 +80,37 @@ pub(super) async fn run_events(
     ApiQuery(params): ApiQuery<EventsParams>,
     headers: HeaderMap,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
-    let after = last_event_id(&headers)?.or(params.after).unwrap_or(0);
+    let mut after = last_event_id(&headers)?.or(params.after).unwrap_or(0);
     // Subscribe before anything is read from the store (see the module docs).
     let live = app.runtime().subscribe(id);
-    if live.is_none() {
-        app.run_row(id).await?;
+    let row = app.run_row(id).await?;
+    if after >= row.last_seq && row.status.is_final() {
+        // Past the end of an ended run: its `end` again, so that the client stops (an
+        // empty stream would have a browser reconnect for ever).
+        after = row.last_seq.saturating_sub(1);
+    } else if after > row.last_seq {
+        return Err(ApiError::malformed(format!(
+            "`Last-Event-ID` {after} is beyond run {id}'s last event ({})",
+            row.last_seq
+        )));
     }
+    let budget = app.settings().sse_buffer_bytes;
     let (tx, rx) = mpsc::channel(CLIENT_BUFFER);
-    tokio::spawn(feed(app.clone(), id, after, live, tx));
+    let client = Client {
+        tx,
+        budget: Arc::new(Semaphore::new(budget)),
+        budget_bytes: budget,
+        stall: Duration::from_secs(app.settings().sse_stall_s),
+    };
+    tokio::spawn(feed(app.clone(), id, after, live, client));
     let keep_alive =
         KeepAlive::new().interval(Duration::from_secs(app.settings().sse_keep_alive_s));
-    Ok(Sse::new(ReceiverStream::new(rx)).keep_alive(keep_alive))
+    // An event's bytes are given back to the budget as the connection takes it.
+    let stream = ReceiverStream::new(rx).map(|(event, permit): Queued| {
+        drop(permit);
+        Ok::<SseEvent, Infallible>(event)
+    });
+    Ok(Sse::new(stream).keep_alive(keep_alive))
 }
 
 fn last_event_id(headers: &HeaderMap) -> Result<Option<u64>, ApiError> {
@@ -101,21 +128,39 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<u64>, ApiError> {
     })
 }
 
-/// The SSE form of an event.
-pub(super) fn sse_event(event: &Event) -> SseEvent {
-    let sse = SseEvent::default()
-        .id(event.seq.to_string())
-        .event(event.data.kind());
+/// The SSE form of an event, and its size in bytes (about).
+pub(super) fn sse_event(event: &Event) -> (SseEvent, usize) {
     let data = match &event.data {
-        EventData::Step(r) => sse.json_data(StepView::from(r)),
-        EventData::Replan(r) => sse.json_data(ReplanView::from(r.as_ref())),
-        EventData::End(e) => sse.json_data(EndView::from(e)),
+        EventData::Step(r) => serde_json::to_string(&StepView::from(r)),
+        EventData::Replan(r) => serde_json::to_string(&ReplanView::from(r.as_ref())),
+        EventData::End(e) => serde_json::to_string(&EndView::from(e)),
     };
     // Serialising the wire types cannot fail (no maps with non-string keys).
-    data.unwrap_or_else(|_| SseEvent::default().id(event.seq.to_string()).event("error"))
+    let data = data.unwrap_or_else(|_| "null".to_owned());
+    let len = data.len() + 40;
+    let sse = SseEvent::default()
+        .id(event.seq.to_string())
+        .event(event.data.kind())
+        .data(data);
+    (sse, len)
 }
 
-type ClientTx = mpsc::Sender<Result<SseEvent, Infallible>>;
+/// An encoded event on its way, holding its bytes of the client's budget.
+type Queued = (SseEvent, OwnedSemaphorePermit);
+
+/// One client's side of the feeder.
+struct Client {
+    tx: mpsc::Sender<Queued>,
+    budget: Arc<Semaphore>,
+    budget_bytes: usize,
+    stall: Duration,
+}
+
+impl Client {
+    fn closed(&self) -> impl std::future::Future<Output = ()> + '_ {
+        self.tx.closed()
+    }
+}
 
 /// What the feeder should do after delivering an event.
 enum Next {
@@ -124,8 +169,28 @@ enum Next {
     Stop,
 }
 
-async fn deliver(tx: &ClientTx, event: &Event, last: &mut u64) -> Next {
-    if tx.send(Ok(sse_event(event))).await.is_err() {
+async fn deliver(client: &Client, event: &Event, last: &mut u64) -> Next {
+    let (sse, len) = sse_event(event);
+    // An event larger than the whole budget takes all of it (and goes alone).
+    let want = u32::try_from(len.min(client.budget_bytes)).unwrap_or(u32::MAX);
+    let permit = match tokio::time::timeout(
+        client.stall,
+        client.budget.clone().acquire_many_owned(want),
+    )
+    .await
+    {
+        Ok(Ok(permit)) => permit,
+        Ok(Err(_)) => return Next::Stop,
+        Err(_) => {
+            tracing::info!(
+                last_event_id = *last,
+                stall_s = client.stall.as_secs(),
+                "dropped an event stream whose client stopped reading (it resumes with Last-Event-ID)"
+            );
+            return Next::Stop;
+        }
+    };
+    if client.tx.send((sse, permit)).await.is_err() {
         return Next::Stop;
     }
     *last = event.seq;
@@ -141,28 +206,31 @@ async fn feed(
     id: RunId,
     mut last: u64,
     mut live: Option<broadcast::Receiver<Arc<Event>>>,
-    tx: ClientTx,
+    client: Client,
 ) {
     let mut shutdown = app.shutdown_signal();
+    let page_bytes = client.budget_bytes / 4;
     loop {
         // Catch up from the store, page by page.
         loop {
             let after = last;
-            let page = match app.db(move |s| s.events_after(id, after, STORE_PAGE)).await {
+            let page = match app
+                .db(move |s| s.events_after(id, after, STORE_PAGE, page_bytes))
+                .await
+            {
                 Ok(page) => page,
                 Err(e) => {
                     tracing::warn!(run = id, error = %e.detail, "event stream ended: store read failed");
                     return;
                 }
             };
-            let full = page.len() == STORE_PAGE as usize;
+            if page.is_empty() {
+                break;
+            }
             for event in &page {
-                if let Next::Stop = deliver(&tx, event, &mut last).await {
+                if let Next::Stop = deliver(&client, event, &mut last).await {
                     return;
                 }
-            }
-            if !full {
-                break;
             }
         }
         // Follow the live run.
@@ -174,12 +242,12 @@ async fn feed(
             let received = tokio::select! {
                 r = rx.recv() => r,
                 _ = shutdown.wait_for(|s| *s) => return,
-                () = tx.closed() => return,
+                () = client.closed() => return,
             };
             match received {
                 Ok(event) if event.seq <= last => {}
                 Ok(event) if event.seq == last + 1 => {
-                    if let Next::Stop = deliver(&tx, &event, &mut last).await {
+                    if let Next::Stop = deliver(&client, &event, &mut last).await {
                         return;
                     }
                 }

@@ -1,14 +1,34 @@
 //! Reading requests: bodies (JSON or multipart, with the size limit), path and query
 //! parameters, and content negotiation. Every rejection becomes an [`ApiError`].
 
+use std::time::Duration;
+
 use axum::body::Bytes;
-use axum::extract::{FromRequest, FromRequestParts, Multipart, Path, Query, Request};
+use axum::extract::{
+    FromRequest, FromRequestParts, Multipart, Path, Query, RawPathParams, Request,
+};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode, header};
 use serde::de::DeserializeOwned;
 
 use super::AppState;
-use super::error::{ApiError, NOT_ACCEPTABLE, NOT_FOUND, UNSUPPORTED_MEDIA_TYPE};
+use super::error::{ApiError, NOT_ACCEPTABLE, NOT_FOUND, REQUEST_TIMEOUT, UNSUPPORTED_MEDIA_TYPE};
+
+/// `read` within the body timeout (408 after it).
+async fn in_time<T>(
+    state: &AppState,
+    read: impl Future<Output = Result<T, ApiError>>,
+) -> Result<T, ApiError> {
+    let limit = state.settings().body_timeout_s;
+    tokio::time::timeout(Duration::from_secs(limit), read)
+        .await
+        .unwrap_or_else(|_| {
+            Err(ApiError::new(
+                REQUEST_TIMEOUT,
+                format!("the body did not arrive within {limit} s (`--body-timeout-s`)"),
+            ))
+        })
+}
 
 /// The body forms an endpoint reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,13 +79,16 @@ pub(super) fn body_kind(headers: &HeaderMap, allowed: &[BodyKind]) -> Result<Bod
 
 /// Buffers the body within the limit (413 beyond it).
 async fn body_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
-    Bytes::from_request(req, state).await.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::too_large(state.settings().max_body_bytes)
-        } else {
-            ApiError::malformed(format!("cannot read the body: {}", e.body_text()))
-        }
+    in_time(state, async {
+        Bytes::from_request(req, state).await.map_err(|e| {
+            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::too_large(state.settings().max_body_bytes)
+            } else {
+                ApiError::malformed(format!("cannot read the body: {}", e.body_text()))
+            }
+        })
     })
+    .await
 }
 
 /// Parses a JSON body: 400 with line and column when it is not JSON, 422 when it is JSON of
@@ -104,6 +127,10 @@ impl FormPart {
 
 /// Reads every part of a multipart form (within the body limit).
 pub(super) async fn form_parts(req: Request, state: &AppState) -> Result<Vec<FormPart>, ApiError> {
+    in_time(state, read_form(req, state)).await
+}
+
+async fn read_form(req: Request, state: &AppState) -> Result<Vec<FormPart>, ApiError> {
     let limit = state.settings().max_body_bytes;
     let mut form = Multipart::from_request(req, state)
         .await
@@ -133,14 +160,33 @@ fn form_error(e: &axum::extract::multipart::MultipartError, limit: usize) -> Api
     }
 }
 
-/// A path parameter. A segment that does not parse names no resource: 404.
+/// A path parameter. A segment that does not parse names no resource: 404. Ids (`id`,
+/// `n`) are written in one way only, plain decimal digits: `+1` and `01` name nothing.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ApiPath<T>(pub T);
+
+/// `0`, or digits without a leading zero.
+fn canonical_number(text: &str) -> bool {
+    !text.is_empty()
+        && text.bytes().all(|b| b.is_ascii_digit())
+        && (text == "0" || !text.starts_with('0'))
+}
 
 impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiPath<T> {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
+        if let Ok(raw) = RawPathParams::from_request_parts(parts, state).await {
+            for (key, value) in &raw {
+                if matches!(key, "id" | "n") && !canonical_number(value) {
+                    let shown: String = value.chars().take(40).collect();
+                    return Err(ApiError::new(
+                        NOT_FOUND,
+                        format!("no such resource: `{shown}` is not a {key} (decimal digits)"),
+                    ));
+                }
+            }
+        }
         Path::<T>::from_request_parts(parts, state)
             .await
             .map(|Path(t)| ApiPath(t))

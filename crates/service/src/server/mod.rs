@@ -12,12 +12,14 @@
 //! - Blocking work (the store, compiling, scoring) runs on the blocking pool, runs on their
 //!   own threads (the runtime): async workers only move bytes.
 
+mod access;
 mod analysis;
 mod dashboard;
 mod docs;
 mod error;
 mod events;
 mod extract;
+mod net;
 mod runs;
 mod wire;
 
@@ -35,8 +37,11 @@ use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+pub use access::{AccessSettings, LOOPBACK_HOSTS};
 pub use error::{ApiError, PROBLEMS, Problem, ProblemType};
+pub use net::ConnectionSettings;
 
+use crate::limits::Limits;
 use crate::runtime::Runtime;
 use crate::store::{RunId, RunRow, Store, StoreError};
 use reasonable_base::settings::{SettingError, Validator};
@@ -56,6 +61,24 @@ pub struct ServerSettings {
     pub max_page: u32,
     /// How far ahead `explain` projects a stakeholder's score by default, s. Default 30.
     pub explain_horizon_s: f64,
+    /// The whole body must arrive within this, s (408 after). Default 30.
+    pub body_timeout_s: u64,
+    /// A request's head must arrive within this, s (the connection is closed after).
+    /// Default 10.
+    pub header_timeout_s: u64,
+    /// A connection with no request for this long is closed, s. Default 60.
+    pub idle_timeout_s: u64,
+    /// Connections held at once; beyond it the one idle the longest is closed, or, when
+    /// none is idle, the newcomer gets 503. Default 512.
+    pub max_connections: usize,
+    /// What an SSE client may have buffered, bytes (store pages and events on their way);
+    /// a client that takes nothing for `sse_stall_s` while its buffer is full is dropped
+    /// (it resumes with `Last-Event-ID`). Default 1 MiB.
+    pub sse_buffer_bytes: usize,
+    /// See `sse_buffer_bytes`, s. Default 30.
+    pub sse_stall_s: u64,
+    /// Tokens, `Host` names, the bounds of a request's head.
+    pub access: AccessSettings,
 }
 
 impl Default for ServerSettings {
@@ -66,6 +89,13 @@ impl Default for ServerSettings {
             sse_keep_alive_s: 15,
             max_page: 100,
             explain_horizon_s: 30.0,
+            body_timeout_s: 30,
+            header_timeout_s: 10,
+            idle_timeout_s: 60,
+            max_connections: 512,
+            sse_buffer_bytes: 1 << 20,
+            sse_stall_s: 30,
+            access: AccessSettings::default(),
         }
     }
 }
@@ -88,7 +118,34 @@ impl ServerSettings {
         );
         v.check_count("max_page", self.max_page as usize, 1, 10_000);
         v.check_range("explain_horizon_s", self.explain_horizon_s, 0.1, 3600.0);
+        let secs = |v: u64| usize::try_from(v).unwrap_or(usize::MAX);
+        v.check_count("body_timeout_s", secs(self.body_timeout_s), 1, 3600);
+        v.check_count("header_timeout_s", secs(self.header_timeout_s), 1, 3600);
+        v.check_count("idle_timeout_s", secs(self.idle_timeout_s), 1, 86_400);
+        v.check_count("max_connections", self.max_connections, 4, 1_000_000);
+        v.check_count("sse_buffer_bytes", self.sse_buffer_bytes, 64 << 10, 1 << 30);
+        v.check_count("sse_stall_s", secs(self.sse_stall_s), 1, 3600);
+        let a = &self.access;
+        v.check_count("max_uri_bytes", a.max_uri_bytes, 256, 1 << 20);
+        v.check_count("max_header_bytes", a.max_header_bytes, 1024, 1 << 20);
+        v.check_count("max_headers", a.max_headers, 8, 1000);
+        if a.tokens.iter().any(|t| t.len() < 16) {
+            v.push(
+                SettingError::new("token_file", "a token is shorter than 16 characters")
+                    .with_allowed("tokens of 16 or more characters, one per line"),
+            );
+        }
         v.finish()
+    }
+
+    /// What the accept loop needs.
+    fn connections(&self) -> ConnectionSettings {
+        ConnectionSettings {
+            header_timeout_s: self.header_timeout_s,
+            idle_timeout_s: self.idle_timeout_s,
+            max_connections: self.max_connections,
+            head_buffer_bytes: (self.access.max_header_bytes + self.access.max_uri_bytes) * 2,
+        }
     }
 }
 
@@ -130,6 +187,11 @@ impl AppState {
 
     pub fn settings(&self) -> &ServerSettings {
         &self.inner.settings
+    }
+
+    /// The request limits (the runtime's: one set for the server and the runs).
+    fn limits(&self) -> &Limits {
+        &self.inner.runtime.settings().limits
     }
 
     fn store(&self) -> Arc<Store> {
@@ -255,6 +317,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(runs::create_run, runs::list_runs))
         .routes(routes!(runs::get_run, runs::cancel_run))
+        .routes(routes!(runs::delete_run_data))
         .routes(routes!(runs::run_steps))
         .routes(routes!(events::run_events))
         .routes(routes!(runs::run_replans))
@@ -269,7 +332,28 @@ fn api_routes() -> OpenApiRouter<AppState> {
 
 /// The OpenAPI document of the API (what `GET /openapi.json` serves).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_routes().into_openapi()
+    let mut spec = api_routes().into_openapi();
+    // A header parameter declared `Option<u64>` would be typed `integer | null`, and a
+    // client may then send `Last-Event-ID: null`; it is an integer that may be left out.
+    for item in spec.paths.paths.values_mut() {
+        for op in [&mut item.get, &mut item.post, &mut item.delete]
+            .into_iter()
+            .flatten()
+        {
+            for p in op.parameters.iter_mut().flatten() {
+                if let utoipa::openapi::RefOr::T(p) = p
+                    && p.name == "Last-Event-ID"
+                {
+                    p.required = utoipa::openapi::Required::False;
+                    p.description = p
+                        .description
+                        .take()
+                        .map(|d| d.replace(" (optional: `openapi()` marks it so)", ""));
+                }
+            }
+        }
+    }
+    spec
 }
 
 /// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
@@ -285,12 +369,19 @@ pub fn openapi_json() -> String {
 pub fn router(state: AppState) -> Router {
     let limit = state.settings().max_body_bytes;
     let (router, _) = api_routes().split_for_parts();
+    // The trace layer logs no failures: the problem document logs its one line.
+    let trace = TraceLayer::new_for_http().on_failure(());
     router
         .merge(dashboard::routes())
+        .merge(docs::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(limit))
-        .layer(TraceLayer::new_for_http())
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            access::guard,
+        ))
+        .layer(trace)
         .with_state(state)
 }
 
@@ -352,13 +443,30 @@ pub async fn serve(
     grace: std::time::Duration,
 ) -> std::io::Result<()> {
     let app = router(state.clone());
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down: stopping the runs");
-            state.shut_down(grace).await;
-        })
-        .await
+    let connections = state.settings().connections();
+    let maintenance = tokio::spawn(maintain(state.clone()));
+    let stopping = state.clone();
+    net::serve_until(
+        listener,
+        app,
+        connections,
+        shutdown,
+        async move { stopping.shut_down(grace).await },
+        grace + std::time::Duration::from_secs(5),
+    )
+    .await;
+    maintenance.abort();
+    Ok(())
+}
+
+/// Every minute (and at the start): the retention, and the disk reserve.
+async fn maintain(state: AppState) {
+    let mut tick = tokio::time::interval(std::time::Duration::from_secs(60));
+    loop {
+        tick.tick().await;
+        let runtime = state.runtime().clone();
+        let _ = tokio::task::spawn_blocking(move || runtime.maintain()).await;
+    }
 }
 
 #[cfg(test)]

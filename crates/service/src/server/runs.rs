@@ -3,13 +3,17 @@
 // `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
 #![allow(unused_qualifications)]
 
+use std::convert::Infallible;
 use std::time::Duration;
 
 use axum::Json;
+use axum::body::{Body, Bytes};
 use axum::extract::{FromRequest, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
 use utoipa::{IntoParams, ToSchema};
 
 use super::AppState;
@@ -21,8 +25,9 @@ use super::extract::{
 use super::wire::{
     CreateRunForm, CreateRunRequest, PaceWire, RunCreated, RunPage, RunView, StepPage,
 };
+use crate::limits::Limits;
 use crate::runtime::{CancelOutcome, Pace, RunSpec};
-use crate::store::{RunId, RunQuery, RunRow, RunStatus};
+use crate::store::{RunId, RunQuery, RunRow, RunStatus, Store};
 use reasonable_base::settings::SettingError;
 use reasonable_base::text::{Diagnostic, Source};
 use reasonable_dsl::{SourceFiles, Vocabulary, compile, source_from_bytes};
@@ -52,26 +57,41 @@ impl FromRequest<AppState> for RunInput {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        let limits = state.limits();
         match body_kind(req.headers(), &[BodyKind::Json, BodyKind::Multipart])? {
             BodyKind::Json => {
                 let body: CreateRunRequest = json_body(req, state).await?;
-                Ok(RunInput::from_json(body))
+                RunInput::from_json(body, limits)
             }
-            BodyKind::Multipart => RunInput::from_form(form_parts(req, state).await?),
+            BodyKind::Multipart => RunInput::from_form(form_parts(req, state).await?, limits),
         }
     }
 }
 
+/// Stakeholder files sent as JSON, their names sanitised and bounded.
+pub(super) fn json_sources(
+    files: Vec<super::wire::SourceFile>,
+    limits: &Limits,
+) -> Result<Vec<Source>, ApiError> {
+    if files.len() > limits.max_stakeholders {
+        limits.check_sources(&vec![Source::new("", ""); files.len()])?;
+    }
+    files
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let name = limits.file_name(&f.name, &format!("stakeholders[{i}]"))?;
+            Ok(Source::new(name, f.text))
+        })
+        .collect()
+}
+
 impl RunInput {
-    fn from_json(body: CreateRunRequest) -> RunInput {
+    fn from_json(body: CreateRunRequest, limits: &Limits) -> Result<RunInput, ApiError> {
         let mut input = RunInput {
             scenario: Some(Source::new(JSON_SCENARIO_NAME, body.scenario)),
             stakeholders: SourceFiles {
-                sources: body
-                    .stakeholders
-                    .into_iter()
-                    .map(|f| Source::new(f.name, f.text))
-                    .collect(),
+                sources: json_sources(body.stakeholders, limits)?,
                 ..SourceFiles::default()
             },
             mode: body.mode.map(Mode::from),
@@ -88,11 +108,15 @@ impl RunInput {
                 Err(e) => input.errors.push(e),
             },
         }
-        input
+        Ok(input)
     }
 
-    fn from_form(parts: Vec<FormPart>) -> Result<RunInput, ApiError> {
+    fn from_form(parts: Vec<FormPart>, limits: &Limits) -> Result<RunInput, ApiError> {
         let mut input = RunInput::default();
+        let files = parts.iter().filter(|p| p.name == "stakeholders").count();
+        if files > limits.max_stakeholders {
+            limits.check_sources(&vec![Source::new("", ""); files])?;
+        }
         for (i, part) in parts.iter().enumerate() {
             match part.name.as_str() {
                 "scenario" => {
@@ -102,8 +126,9 @@ impl RunInput {
                             .push(SettingError::new("scenario", "sent more than once"));
                         continue;
                     }
-                    let name = part.file_name.as_deref().unwrap_or(JSON_SCENARIO_NAME);
-                    match source_from_bytes(name, &part.bytes) {
+                    let name = limits
+                        .file_name(part.file_name.as_deref().unwrap_or(""), JSON_SCENARIO_NAME)?;
+                    match source_from_bytes(&name, &part.bytes) {
                         Ok(s) => input.scenario = Some(s),
                         Err(rejected) => {
                             return Err(ApiError::invalid_scenario(
@@ -114,9 +139,11 @@ impl RunInput {
                     }
                 }
                 "stakeholders" => {
-                    let default_name = format!("stakeholders[{i}]");
-                    let name = part.file_name.as_deref().unwrap_or(&default_name);
-                    input.stakeholders.add_bytes(name, &part.bytes);
+                    let name = limits.file_name(
+                        part.file_name.as_deref().unwrap_or(""),
+                        &format!("stakeholders[{i}]"),
+                    )?;
+                    input.stakeholders.add_bytes(&name, &part.bytes);
                 }
                 "mode" => match part.text()? {
                     text if Mode::parse(text).is_some() => input.mode = Mode::parse(text),
@@ -130,8 +157,11 @@ impl RunInput {
                     Err(e) => input.errors.push(e),
                 },
                 other => input.errors.push(
-                    SettingError::new(other, "unknown form field")
-                        .with_allowed("scenario, stakeholders, mode, pace"),
+                    SettingError::new(
+                        other.chars().take(64).collect::<String>(),
+                        "unknown form field",
+                    )
+                    .with_allowed("scenario, stakeholders, mode, pace"),
                 ),
             }
         }
@@ -140,7 +170,10 @@ impl RunInput {
 
     /// Parses the scenario and compiles the stakeholders (the paper's when none were sent):
     /// every problem becomes a 4xx with its diagnostics. Returns the spec and the warnings.
-    pub(super) fn into_spec(self) -> Result<(RunSpec, Vec<DiagnosticView>), ApiError> {
+    pub(super) fn into_spec(
+        self,
+        limits: &Limits,
+    ) -> Result<(RunSpec, Vec<DiagnosticView>), ApiError> {
         if !self.errors.is_empty() {
             return Err(
                 ApiError::invalid("some fields have invalid values").with_errors(self.errors)
@@ -161,6 +194,7 @@ impl RunInput {
         if default_stakeholders {
             files.sources = defaults::stakeholder_sources();
         }
+        limits.check_sources(&files.sources)?;
         let compiled = compile(&files.sources, &Vocabulary::standard());
         let all_sources = files.all_sources();
         let diagnostics: Vec<Diagnostic> = files.diagnostics(&compiled).cloned().collect();
@@ -168,6 +202,7 @@ impl RunInput {
             Some(p) if files.is_ok(&compiled) => p,
             _ => return Err(ApiError::invalid_stakeholders(&diagnostics, &all_sources)),
         };
+        limits.check_program(&program)?;
         let warnings = diagnostics
             .iter()
             .map(|d| DiagnosticView::rendered(d, &all_sources))
@@ -212,16 +247,18 @@ impl RunInput {
         (status = 400, description = "The body is not JSON or not a multipart form", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "The body is too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Neither JSON nor multipart", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A field, the scenario or a stakeholder file is invalid (with diagnostics)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A field, the scenario or a stakeholder file is invalid (with diagnostics), or a limit is exceeded (`limit-exceeded`)", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "At capacity or shutting down; see Retry-After", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u64, description = "Seconds until a slot should be free"))),
+        (status = 507, description = "The database cannot grow (`--max-db-bytes` or a full disk)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub(super) async fn create_run(
     State(app): State<AppState>,
     input: RunInput,
 ) -> Result<Response, ApiError> {
-    let (spec, warnings) = input.into_spec()?;
+    let limits = app.limits().clone();
+    let (spec, warnings) = app.compute(move || input.into_spec(&limits)).await??;
     let id = app.runtime().start(spec).await?;
     let row = app
         .db(move |s| s.run(id))
@@ -245,8 +282,10 @@ pub(super) async fn create_run(
 #[into_params(parameter_in = Query)]
 pub(super) struct ListParams {
     /// Runs per page, 1 ..= 100 (default 20).
+    #[param(minimum = 1, maximum = 100)]
     pub limit: Option<u32>,
     /// Only runs older than this id: the cursor from the previous page's `next`.
+    #[param(minimum = 0, maximum = 9_223_372_036_854_775_807_i64)]
     pub before: Option<u64>,
     /// Only runs with this status.
     pub status: Option<String>,
@@ -363,6 +402,41 @@ pub(super) async fn cancel_run(
     Ok(Json(RunView::from(&app.run_row(id).await?)))
 }
 
+/// Delete an ended run's data.
+///
+/// Its description, submitted files and log are deleted; its id is never used again. A
+/// running run must be cancelled first.
+#[utoipa::path(
+    delete,
+    path = "/v1/runs/{id}/data",
+    tag = "runs",
+    params(("id" = u64, Path, description = "The run's id")),
+    responses(
+        (status = 204, description = "The run's data was deleted"),
+        (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The run is running: cancel it first", body = Problem, content_type = "application/problem+json"),
+        (status = 507, description = "The disk is too full even to delete", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub(super) async fn delete_run_data(
+    State(app): State<AppState>,
+    ApiPath(id): ApiPath<RunId>,
+) -> Result<StatusCode, ApiError> {
+    match app.db(move |s| s.delete_run(id)).await? {
+        None => Err(ApiError::run_not_found(id)),
+        Some(false) => Err(ApiError::new(
+            RUN_ENDED,
+            format!(
+                "run {id} is running: cancel it (`DELETE /v1/runs/{id}`) before deleting its data"
+            ),
+        )),
+        Some(true) => {
+            tracing::info!(run = id, "deleted the run's data");
+            Ok(StatusCode::NO_CONTENT)
+        }
+    }
+}
+
 /// The time range and representation of `GET /v1/runs/{id}/steps`.
 #[derive(Debug, Clone, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -428,24 +502,109 @@ pub(super) async fn run_steps(
     if from_s.is_nan() || to_s.is_nan() || from_s > to_s {
         return Err(ApiError::malformed("`from_s` must not be after `to_s`"));
     }
-    app.run_row(id).await?;
+    let row = app.run_row(id).await?;
     // Half a microsecond of slack: recorded times are sums of `dt` and not exact decimals.
-    let steps = app
-        .db(move |s| s.steps(id, from_s - 5e-7, to_s + 5e-7))
-        .await?;
-    Ok(match representation {
-        Representation::Csv => (
-            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
-            steps_csv(&steps),
-        )
-            .into_response(),
-        Representation::Json => Json(StepPage {
-            run: id,
-            count: steps.len(),
-            steps: steps.iter().map(StepView::from).collect(),
-        })
-        .into_response(),
-    })
+    let range = (from_s - 5e-7, to_s + 5e-7);
+    // The steps recorded up to now: the count and the rows agree even while the run goes on.
+    let max_seq = row.last_seq;
+    let count = app.db(move |s| s.count_steps(id, range, max_seq)).await?;
+    let content_type = match representation {
+        Representation::Csv => "text/csv; charset=utf-8",
+        Representation::Json => "application/json",
+    };
+    // Rows stream from the store a page at a time: the run is never whole in memory.
+    let (tx, rx) = mpsc::channel::<Result<Bytes, Infallible>>(4);
+    let store = app.store();
+    tokio::task::spawn_blocking(move || {
+        let stream = StepStream {
+            store: &store,
+            id,
+            range,
+            max_seq,
+            count,
+            representation,
+        };
+        if let Err(e) = stream.send(&tx) {
+            tracing::warn!(run = id, error = %e, "the steps response was cut short: store read failed");
+        }
+    });
+    Ok((
+        [(header::CONTENT_TYPE, content_type)],
+        Body::from_stream(ReceiverStream::new(rx)),
+    )
+        .into_response())
+}
+
+/// Rows of the store per chunk of a steps response.
+const STEPS_PAGE: u32 = 128;
+
+/// A steps response, written page by page to a channel (on a blocking thread).
+struct StepStream<'a> {
+    store: &'a Store,
+    id: RunId,
+    range: (f64, f64),
+    max_seq: u64,
+    count: u64,
+    representation: Representation,
+}
+
+impl StepStream<'_> {
+    /// Stops quietly when the client is gone; a store error ends the body early (the
+    /// client sees a truncated response, never a wrong one).
+    fn send(
+        &self,
+        tx: &mpsc::Sender<Result<Bytes, Infallible>>,
+    ) -> Result<(), crate::store::StoreError> {
+        let json = self.representation == Representation::Json;
+        let mut after = 0;
+        let mut first = true;
+        if json
+            && tx
+                .blocking_send(Ok(Bytes::from(format!(
+                    "{{\"run\":{},\"count\":{},\"steps\":[",
+                    self.id, self.count
+                ))))
+                .is_err()
+        {
+            return Ok(());
+        }
+        loop {
+            let page =
+                self.store
+                    .steps_page(self.id, self.range, after, self.max_seq, STEPS_PAGE)?;
+            let Some((last, _)) = page.last() else { break };
+            after = *last;
+            let mut chunk = Vec::new();
+            if json {
+                for (_, record) in &page {
+                    if !first {
+                        chunk.push(b',');
+                    }
+                    first = false;
+                    // Serialising the public view cannot fail (string keys only).
+                    let _ = serde_json::to_writer(&mut chunk, &StepView::from(record));
+                }
+            } else {
+                let records: Vec<_> = page.into_iter().map(|(_, r)| r).collect();
+                let csv = steps_csv(&records);
+                // Every page repeats the header (the run's columns); keep the first.
+                let body = if first {
+                    csv.as_str()
+                } else {
+                    csv.split_once('\n').map_or("", |(_, rows)| rows)
+                };
+                first = false;
+                chunk.extend_from_slice(body.as_bytes());
+            }
+            if tx.blocking_send(Ok(Bytes::from(chunk))).is_err() {
+                return Ok(());
+            }
+        }
+        if json {
+            let _ = tx.blocking_send(Ok(Bytes::from_static(b"]}")));
+        }
+        Ok(())
+    }
 }
 
 /// Why a run replanned, every time it did.

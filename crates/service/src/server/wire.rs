@@ -242,8 +242,9 @@ impl From<&RunRow> for RunView {
     }
 }
 
-/// Step records of a run.
+/// Step records of a run (streamed from the store: the handler writes this shape itself).
 #[derive(Debug, Clone, Serialize, ToSchema)]
+#[allow(dead_code)] // Documents the streamed body.
 pub(super) struct StepPage {
     pub run: u64,
     pub count: usize,

@@ -214,12 +214,45 @@ pub struct RunQuery {
     pub status: Option<RunStatus>,
 }
 
+/// How big the database may grow, and what it keeps back for bad days.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StoreSettings {
+    /// The database's largest size, bytes (SQLite's `max_page_count`); a write beyond it
+    /// fails as [`StoreError::Full`]. Default 2 GiB.
+    pub max_db_bytes: u64,
+    /// Kept in reserve: a file of this size beside the database (`<db>.reserve`), released
+    /// when the disk is full so that a failing run can still record its end and a restart
+    /// can still start; the same number of bytes above `max_db_bytes` for those ends.
+    /// 0: none. Default 4 MiB.
+    pub reserve_bytes: u64,
+}
+
+impl Default for StoreSettings {
+    fn default() -> Self {
+        Self {
+            max_db_bytes: 2 << 30,
+            reserve_bytes: 4 << 20,
+        }
+    }
+}
+
+/// How much the database holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StoreUsage {
+    /// Bytes of pages in use (the file may be larger: free pages are reused).
+    pub used_bytes: u64,
+    pub max_db_bytes: u64,
+}
+
 /// Why the store could not do what it was asked. Outcomes such as "no such run" are not
 /// errors: those methods return `Option`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StoreError {
     #[error("database error: {0}")]
     Database(String),
+    /// The database reached its size limit, or its disk is full.
+    #[error("the database cannot grow: {0}")]
+    Full(String),
     /// A stored record could not be read back (written by an incompatible build?).
     #[error("stored data is unreadable: {0}")]
     Corrupt(String),
@@ -239,9 +272,51 @@ pub struct Store {
 
 impl Store {
     pub fn open(location: &Location) -> Result<Store, StoreError> {
+        Store::open_with(location, StoreSettings::default())
+    }
+
+    pub fn open_with(location: &Location, settings: StoreSettings) -> Result<Store, StoreError> {
         Ok(Store {
-            db: sqlite::Db::open(location)?,
+            db: sqlite::Db::open(location, settings)?,
         })
+    }
+
+    /// Pages in use against the limit.
+    pub fn usage(&self) -> Result<StoreUsage, StoreError> {
+        self.db.usage()
+    }
+
+    /// Appends a run's last event after its records could not be stored: with the reserve
+    /// (the pages above the limit, and on a full disk the reserve file's space) so that the
+    /// end is durable whenever anything can be written.
+    pub fn close_failed(
+        &self,
+        id: RunId,
+        end: &Event,
+        progress: Progress,
+    ) -> Result<(), StoreError> {
+        self.db.close_failed(id, end, progress)
+    }
+
+    /// Deletes an ended run: its row, files and log (its id is never reused). `None`: no
+    /// such run; `Err(NotRunning)` is never returned, a running run is `Some(false)`.
+    pub fn delete_run(&self, id: RunId) -> Result<Option<bool>, StoreError> {
+        self.db.delete_run(id)
+    }
+
+    /// Deletes the ended runs beyond the newest `keep_runs` ended ones and those that ended
+    /// before `ended_before_ms`; returns their ids. Running runs are never touched.
+    pub fn prune(
+        &self,
+        keep_runs: Option<u64>,
+        ended_before_ms: Option<i64>,
+    ) -> Result<Vec<RunId>, StoreError> {
+        self.db.prune(keep_runs, ended_before_ms)
+    }
+
+    /// Re-creates the reserve file when it was released and there is room again.
+    pub fn restore_reserve(&self) {
+        self.db.restore_reserve();
     }
 
     pub fn open_in_memory() -> Result<Store, StoreError> {
@@ -279,19 +354,47 @@ impl Store {
         self.db.runs(query)
     }
 
-    /// Up to `limit` events with `seq > after_seq`, in order.
+    /// Up to `limit` events with `seq > after_seq`, in order, and no more than about
+    /// `max_bytes` of stored data (at least one event).
     pub fn events_after(
         &self,
         id: RunId,
         after_seq: u64,
         limit: u32,
+        max_bytes: usize,
     ) -> Result<Vec<Event>, StoreError> {
-        self.db.events_after(id, after_seq, limit)
+        self.db.events_after(id, after_seq, limit, max_bytes)
     }
 
     /// The step records with `from_s <= t_s <= to_s`, in order.
     pub fn steps(&self, id: RunId, from_s: f64, to_s: f64) -> Result<Vec<StepRecord>, StoreError> {
-        self.db.steps(id, from_s, to_s)
+        self.db
+            .steps(id, from_s, to_s, 0, u64::MAX, u32::MAX)
+            .map(|rows| rows.into_iter().map(|(_, r)| r).collect())
+    }
+
+    /// One page of [`Store::steps`]: those with `after_seq < seq <= max_seq`, at most
+    /// `limit`, with their sequence numbers (the cursor of the next page).
+    pub fn steps_page(
+        &self,
+        id: RunId,
+        range: (f64, f64),
+        after_seq: u64,
+        max_seq: u64,
+        limit: u32,
+    ) -> Result<Vec<(u64, StepRecord)>, StoreError> {
+        self.db
+            .steps(id, range.0, range.1, after_seq, max_seq, limit)
+    }
+
+    /// How many step records [`Store::steps_page`] would give for `seq <= max_seq`.
+    pub fn count_steps(
+        &self,
+        id: RunId,
+        range: (f64, f64),
+        max_seq: u64,
+    ) -> Result<u64, StoreError> {
+        self.db.count_steps(id, range.0, range.1, max_seq)
     }
 
     /// The step record nearest to `t_s` (the earlier one on a tie); `None` when the run has

@@ -4,15 +4,16 @@
 //! not wait for the writer, so SSE catch-up and GETs proceed while runs are being recorded.
 //! An in-memory database is private to its connection, so it uses the writer for reads too.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use rusqlite::{Connection, OptionalExtension, Row, params};
+use rusqlite::{Connection, ErrorCode, OptionalExtension, Row, params};
 
 use super::{
     Event, EventData, Location, NewRun, Progress, RunEnd, RunId, RunQuery, RunRow, RunSources,
-    RunStatus, StoreError,
+    RunStatus, StoreError, StoreSettings, StoreUsage,
 };
 use reasonable_base::text::Source;
 use reasonable_supervisor::Mode;
@@ -85,10 +86,51 @@ pub(super) struct Db {
     writer: Mutex<Connection>,
     readers: Vec<Mutex<Connection>>,
     next_reader: AtomicUsize,
+    settings: StoreSettings,
+    /// The writer's `max_page_count` in normal operation.
+    max_pages: u64,
+    page_size: u64,
+    /// `<db>.reserve`, for a file database with a reserve.
+    reserve: Option<PathBuf>,
+    /// The reserve file was given back to the disk (a write failed for want of space).
+    reserve_released: AtomicBool,
 }
 
 fn db_err(e: rusqlite::Error) -> StoreError {
-    StoreError::Database(e.to_string())
+    if e.sqlite_error_code() == Some(ErrorCode::DiskFull) {
+        StoreError::Full(e.to_string())
+    } else {
+        StoreError::Database(e.to_string())
+    }
+}
+
+/// Pages of `settings.max_db_bytes` (at least the few a schema needs).
+fn pages(bytes: u64, page_size: u64) -> u64 {
+    (bytes / page_size.max(512)).max(16)
+}
+
+/// Writes the reserve file: real blocks (zeros), so that releasing it frees disk space.
+fn write_reserve(path: &Path, bytes: u64) -> std::io::Result<()> {
+    use std::io::Write;
+    if std::fs::metadata(path).is_ok_and(|m| m.len() >= bytes) {
+        return Ok(());
+    }
+    let mut file = std::fs::File::create(path)?;
+    let block = vec![0u8; 64 << 10];
+    let mut left = bytes;
+    let written = (|| {
+        while left > 0 {
+            let n = left.min(block.len() as u64) as usize;
+            file.write_all(&block[..n])?;
+            left -= n as u64;
+        }
+        file.sync_all()
+    })();
+    if written.is_err() {
+        // A partial reserve would only take space: no reserve until there is room.
+        let _ = std::fs::remove_file(path);
+    }
+    written
 }
 
 fn corrupt(what: &str, e: impl std::fmt::Display) -> StoreError {
@@ -117,17 +159,73 @@ fn configure(conn: &Connection, file: bool) -> Result<(), StoreError> {
             .map_err(db_err)?;
         conn.pragma_update(None, "synchronous", "NORMAL")
             .map_err(db_err)?;
+        // After a checkpoint the WAL is cut back to this size instead of keeping its peak.
+        conn.pragma_update(None, "journal_size_limit", 16i64 << 20)
+            .map_err(db_err)?;
     }
     Ok(())
 }
 
 impl Db {
-    pub(super) fn open(location: &Location) -> Result<Db, StoreError> {
-        let (writer, readers) = match location {
-            Location::Memory => (Connection::open_in_memory().map_err(db_err)?, Vec::new()),
+    pub(super) fn open(location: &Location, settings: StoreSettings) -> Result<Db, StoreError> {
+        let reserve = match location {
+            Location::File(path) if settings.reserve_bytes > 0 => {
+                let mut name = path.as_os_str().to_owned();
+                name.push(".reserve");
+                Some(PathBuf::from(name))
+            }
+            _ => None,
+        };
+        let opened = Db::open_connections(location);
+        let (writer, readers) = match (opened, &reserve) {
+            // Nearly full disk: opening may need a few pages (the WAL, a recovery); give
+            // the reserve back and try once more.
+            (Err(StoreError::Full(e)), Some(reserve)) => {
+                tracing::warn!(error = %e, "the disk is full: releasing the reserve to open the database");
+                let _ = std::fs::remove_file(reserve);
+                Db::open_connections(location)?
+            }
+            (opened, _) => opened?,
+        };
+        let page_size: u64 = writer
+            .pragma_query_value(None, "page_size", |r| r.get::<_, i64>(0))
+            .map_err(db_err)?
+            .max(512) as u64;
+        let max_pages = pages(settings.max_db_bytes, page_size);
+        let db = Db {
+            writer: Mutex::new(writer),
+            readers,
+            next_reader: AtomicUsize::new(0),
+            settings,
+            max_pages,
+            page_size,
+            reserve_released: AtomicBool::new(false),
+            reserve,
+        };
+        db.set_max_pages(max_pages)?;
+        if let Some(path) = &db.reserve
+            && let Err(e) = write_reserve(path, settings.reserve_bytes)
+        {
+            db.reserve_released.store(true, Ordering::SeqCst);
+            tracing::warn!(path = %path.display(), error = %e, "cannot write the disk reserve (the disk is nearly full?)");
+        }
+        Ok(db)
+    }
+
+    fn open_connections(
+        location: &Location,
+    ) -> Result<(Connection, Vec<Mutex<Connection>>), StoreError> {
+        match location {
+            Location::Memory => {
+                let writer = Connection::open_in_memory().map_err(db_err)?;
+                configure(&writer, false)?;
+                migrate(&writer)?;
+                Ok((writer, Vec::new()))
+            }
             Location::File(path) => {
-                let writer = Connection::open(path).map_err(|e| {
-                    StoreError::Database(format!("cannot open `{}`: {e}", path.display()))
+                let writer = Connection::open(path).map_err(|e| match db_err(e) {
+                    StoreError::Full(e) => StoreError::Full(e),
+                    e => StoreError::Database(format!("cannot open `{}`: {e}", path.display())),
                 })?;
                 configure(&writer, true)?;
                 migrate(&writer)?;
@@ -137,18 +235,72 @@ impl Db {
                     configure(&r, true)?;
                     readers.push(Mutex::new(r));
                 }
-                (writer, readers)
+                Ok((writer, readers))
             }
-        };
-        if matches!(location, Location::Memory) {
-            configure(&writer, false)?;
-            migrate(&writer)?;
         }
-        Ok(Db {
-            writer: Mutex::new(writer),
-            readers,
-            next_reader: AtomicUsize::new(0),
+    }
+
+    fn set_max_pages(&self, pages: u64) -> Result<(), StoreError> {
+        let conn = lock(&self.writer);
+        // SQLite never lowers the limit below the pages in use; that is fine.
+        let _: i64 = conn
+            .query_row(&format!("PRAGMA max_page_count = {pages}"), [], |r| {
+                r.get(0)
+            })
+            .map_err(db_err)?;
+        Ok(())
+    }
+
+    pub(super) fn usage(&self) -> Result<StoreUsage, StoreError> {
+        let conn = self.reader();
+        let count: i64 = conn
+            .pragma_query_value(None, "page_count", |r| r.get(0))
+            .map_err(db_err)?;
+        let free: i64 = conn
+            .pragma_query_value(None, "freelist_count", |r| r.get(0))
+            .map_err(db_err)?;
+        Ok(StoreUsage {
+            used_bytes: (count - free).max(0) as u64 * self.page_size,
+            max_db_bytes: self.settings.max_db_bytes,
         })
+    }
+
+    /// Gives the reserve file's space back to the disk (once).
+    fn release_reserve(&self) {
+        if let Some(path) = &self.reserve
+            && !self.reserve_released.swap(true, Ordering::SeqCst)
+        {
+            let _ = std::fs::remove_file(path);
+            tracing::warn!(path = %path.display(), "the disk is full: released the reserve");
+        }
+    }
+
+    pub(super) fn restore_reserve(&self) {
+        if let Some(path) = &self.reserve
+            && self.reserve_released.load(Ordering::SeqCst)
+            && write_reserve(path, self.settings.reserve_bytes).is_ok()
+        {
+            self.reserve_released.store(false, Ordering::SeqCst);
+            tracing::info!(path = %path.display(), "the disk reserve is back");
+        }
+    }
+
+    /// Runs `write` with the reserve: first as is; if the database is full, with the pages
+    /// above the limit and, on a full disk, with the reserve file's space given back.
+    fn with_reserve<T>(&self, write: impl Fn() -> Result<T, StoreError>) -> Result<T, StoreError> {
+        match write() {
+            Err(StoreError::Full(_)) => {}
+            done => return done,
+        }
+        let extra = pages(self.settings.reserve_bytes.max(1 << 20), self.page_size);
+        self.set_max_pages(self.max_pages + extra)?;
+        let mut result = write();
+        if matches!(result, Err(StoreError::Full(_))) {
+            self.release_reserve();
+            result = write();
+        }
+        let _ = self.set_max_pages(self.max_pages);
+        result
     }
 
     fn reader(&self) -> MutexGuard<'_, Connection> {
@@ -166,6 +318,10 @@ impl Db {
     }
 
     pub(super) fn recover_interrupted(&self, now_ms: i64) -> Result<Vec<RunId>, StoreError> {
+        self.with_reserve(|| self.recover_interrupted_once(now_ms))
+    }
+
+    fn recover_interrupted_once(&self, now_ms: i64) -> Result<Vec<RunId>, StoreError> {
         let mut conn = lock(&self.writer);
         let tx = conn.transaction().map_err(db_err)?;
         let open: Vec<(i64, i64)> = {
@@ -185,6 +341,10 @@ impl Db {
             detail: Some(detail.to_owned()),
         };
         let data = encode(&end, "end event")?;
+        if open.is_empty() {
+            // Nothing to write: a read-only look (a full disk must not stop a start).
+            return Ok(Vec::new());
+        }
         for (id, last_seq) in &open {
             tx.execute(
                 "INSERT INTO events (run_id, seq, kind, t_s, num, data, v) \
@@ -204,6 +364,16 @@ impl Db {
     }
 
     pub(super) fn create_run(&self, run: &NewRun) -> Result<RunId, StoreError> {
+        // A new run needs room for its log: refuse it near the limit rather than start it
+        // only to fail at its first batch.
+        let usage = self.usage()?;
+        let margin = (self.settings.max_db_bytes / 100).max(1 << 20);
+        if usage.used_bytes.saturating_add(margin) > usage.max_db_bytes {
+            return Err(StoreError::Full(format!(
+                "{} of {} bytes (`--max-db-bytes`) are in use",
+                usage.used_bytes, usage.max_db_bytes
+            )));
+        }
         let stakeholders =
             serde_json::to_string(&run.stakeholders).map_err(|e| corrupt("stakeholders", e))?;
         let mut conn = lock(&self.writer);
@@ -235,6 +405,86 @@ impl Db {
         }
         tx.commit().map_err(db_err)?;
         Ok(id as RunId)
+    }
+
+    pub(super) fn close_failed(
+        &self,
+        id: RunId,
+        end: &Event,
+        progress: Progress,
+    ) -> Result<(), StoreError> {
+        self.with_reserve(|| self.append(id, &[end], progress))
+    }
+
+    pub(super) fn delete_run(&self, id: RunId) -> Result<Option<bool>, StoreError> {
+        let sql_id = to_sql_id(id);
+        let deleted = self.with_reserve(|| {
+            let mut conn = lock(&self.writer);
+            let tx = conn.transaction().map_err(db_err)?;
+            let status: Option<String> = tx
+                .query_row("SELECT status FROM runs WHERE id = ?1", [sql_id], |r| {
+                    r.get(0)
+                })
+                .optional()
+                .map_err(db_err)?;
+            match status.as_deref() {
+                None => return Ok(None),
+                Some(s) if s == RunStatus::Running.as_str() => return Ok(Some(false)),
+                Some(_) => {}
+            }
+            tx.execute("DELETE FROM events WHERE run_id = ?1", [sql_id])
+                .map_err(db_err)?;
+            tx.execute("DELETE FROM sources WHERE run_id = ?1", [sql_id])
+                .map_err(db_err)?;
+            tx.execute("DELETE FROM runs WHERE id = ?1", [sql_id])
+                .map_err(db_err)?;
+            tx.commit().map_err(db_err)?;
+            Ok(Some(true))
+        })?;
+        if deleted == Some(true) {
+            self.vacuum_some();
+        }
+        Ok(deleted)
+    }
+
+    /// Gives free pages back to the file system (databases created with incremental
+    /// auto-vacuum; older ones reuse their free pages).
+    fn vacuum_some(&self) {
+        let conn = lock(&self.writer);
+        if let Err(e) = conn.execute_batch("PRAGMA incremental_vacuum(4096)") {
+            tracing::debug!(error = %e, "incremental vacuum failed");
+        }
+    }
+
+    pub(super) fn prune(
+        &self,
+        keep_runs: Option<u64>,
+        ended_before_ms: Option<i64>,
+    ) -> Result<Vec<RunId>, StoreError> {
+        let ids: Vec<i64> = {
+            let conn = self.reader();
+            let keep = keep_runs.map_or(i64::MAX, |k| i64::try_from(k).unwrap_or(i64::MAX));
+            let before = ended_before_ms.unwrap_or(i64::MIN);
+            let mut stmt = conn
+                .prepare_cached(
+                    "SELECT id FROM (SELECT id, updated_ms, \
+                     ROW_NUMBER() OVER (ORDER BY id DESC) AS rank FROM runs \
+                     WHERE status != 'running') WHERE rank > ?1 OR updated_ms < ?2 ORDER BY id",
+                )
+                .map_err(db_err)?;
+            stmt.query_map(params![keep, before], |r| r.get(0))
+                .map_err(db_err)?
+                .collect::<Result<_, _>>()
+                .map_err(db_err)?
+        };
+        let mut pruned = Vec::new();
+        for id in ids {
+            // One run per transaction: the writer is never held for long.
+            if self.delete_run(id as RunId)? == Some(true) {
+                pruned.push(id as RunId);
+            }
+        }
+        Ok(pruned)
     }
 
     pub(super) fn append(
@@ -359,6 +609,7 @@ impl Db {
         id: RunId,
         after_seq: u64,
         limit: u32,
+        max_bytes: usize,
     ) -> Result<Vec<Event>, StoreError> {
         let conn = self.reader();
         let mut stmt = conn
@@ -367,7 +618,7 @@ impl Db {
                  ORDER BY seq LIMIT ?3",
             )
             .map_err(db_err)?;
-        let raws: Vec<(i64, String, Vec<u8>, i64)> = stmt
+        let rows = stmt
             .query_map(
                 params![
                     to_sql_id(id),
@@ -376,9 +627,17 @@ impl Db {
                 ],
                 |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)),
             )
-            .map_err(db_err)?
-            .collect::<Result<_, _>>()
             .map_err(db_err)?;
+        let mut raws: Vec<(i64, String, Vec<u8>, i64)> = Vec::new();
+        let mut bytes = 0usize;
+        for row in rows {
+            let row: (i64, String, Vec<u8>, i64) = row.map_err(db_err)?;
+            bytes += row.2.len();
+            raws.push(row);
+            if bytes >= max_bytes {
+                break;
+            }
+        }
         drop(stmt);
         drop(conn);
         raws.into_iter()
@@ -416,15 +675,56 @@ impl Db {
         id: RunId,
         from_s: f64,
         to_s: f64,
-    ) -> Result<Vec<StepRecord>, StoreError> {
-        let rows = self.kind_data(
-            "SELECT v, data FROM events WHERE run_id = ?1 AND kind = 'step' AND t_s >= ?2 \
-             AND t_s <= ?3 ORDER BY seq",
-            params![to_sql_id(id), from_s, to_s],
-        )?;
+        after_seq: u64,
+        max_seq: u64,
+        limit: u32,
+    ) -> Result<Vec<(u64, StepRecord)>, StoreError> {
+        let rows: Vec<(i64, i64, Vec<u8>)> = {
+            let conn = self.reader();
+            let mut stmt = conn
+                .prepare_cached(
+                    "SELECT seq, v, data FROM events WHERE run_id = ?1 AND seq > ?2 \
+                     AND seq <= ?3 AND kind = 'step' AND t_s >= ?4 AND t_s <= ?5 \
+                     ORDER BY seq LIMIT ?6",
+                )
+                .map_err(db_err)?;
+            stmt.query_map(
+                params![
+                    to_sql_id(id),
+                    to_sql_id(after_seq),
+                    to_sql_id(max_seq),
+                    from_s,
+                    to_s,
+                    i64::from(limit)
+                ],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .map_err(db_err)?
+            .collect::<Result<_, _>>()
+            .map_err(db_err)?
+        };
         rows.iter()
-            .map(|(v, d)| decode(*v, d, "step record"))
+            .map(|(seq, v, d)| Ok((*seq as u64, decode(*v, d, "step record")?)))
             .collect()
+    }
+
+    pub(super) fn count_steps(
+        &self,
+        id: RunId,
+        from_s: f64,
+        to_s: f64,
+        max_seq: u64,
+    ) -> Result<u64, StoreError> {
+        let conn = self.reader();
+        let n: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM events WHERE run_id = ?1 AND seq <= ?2 AND kind = 'step' \
+                 AND t_s >= ?3 AND t_s <= ?4",
+                params![to_sql_id(id), to_sql_id(max_seq), from_s, to_s],
+                |r| r.get(0),
+            )
+            .map_err(db_err)?;
+        Ok(n.max(0) as u64)
     }
 
     pub(super) fn step_nearest(
@@ -690,8 +990,22 @@ fn migrate(conn: &Connection) -> Result<(), StoreError> {
     let version: i64 = conn
         .pragma_query_value(None, "user_version", |r| r.get(0))
         .map_err(db_err)?;
+    if version == SCHEMA_VERSION {
+        // Up to date: nothing to write (a restart on a full disk must not need a page).
+        return Ok(());
+    }
+    if version == 0 {
+        let tables: i64 = conn
+            .query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get(0))
+            .map_err(db_err)?;
+        if tables == 0 {
+            // A new database: free pages go back to the file system (runs are deleted).
+            conn.pragma_update(None, "auto_vacuum", "INCREMENTAL")
+                .map_err(db_err)?;
+        }
+    }
     match version {
-        0 | SCHEMA_VERSION => {}
+        0 => {}
         // Schema 1 stored records without their version: they are version 1.
         1 => conn
             .execute_batch(

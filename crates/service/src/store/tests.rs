@@ -82,11 +82,16 @@ fn events_round_trip_in_batches_with_their_counters() {
     assert_eq!(row.stakeholders, ["policymaker", "cyclist", "driver"]);
 
     // Paging through the log gives back exactly what was written, bit for bit.
-    let mut read = store.events_after(id, 0, 7).unwrap();
+    let mut read = store.events_after(id, 0, 7, usize::MAX).unwrap();
     assert_eq!(read.len(), 7);
-    read.extend(store.events_after(id, 7, 100).unwrap());
+    read.extend(store.events_after(id, 7, 100, usize::MAX).unwrap());
     assert_eq!(read, events);
-    assert!(store.events_after(id, 30, 100).unwrap().is_empty());
+    assert!(
+        store
+            .events_after(id, 30, 100, usize::MAX)
+            .unwrap()
+            .is_empty()
+    );
 
     // Time filter (inclusive, with a margin for the binary representation of 0.1 s steps).
     let steps = store.steps(id, 0.95, 1.55).unwrap();
@@ -132,7 +137,7 @@ fn an_end_event_closes_the_run_and_its_log() {
         store.append(id, &[&late[0]], progress(&late, 4)),
         Err(StoreError::NotRunning(id))
     );
-    assert_eq!(store.events_after(id, 0, 100).unwrap(), events);
+    assert_eq!(store.events_after(id, 0, 100, usize::MAX).unwrap(), events);
 }
 
 #[test]
@@ -225,7 +230,7 @@ fn a_reopened_file_marks_unfinished_runs_interrupted() {
         (row.status, row.last_seq, row.steps),
         (RunStatus::Interrupted, 6, 5)
     );
-    let log = store.events_after(1, 0, 100).unwrap();
+    let log = store.events_after(1, 0, 100, usize::MAX).unwrap();
     assert_eq!(&log[..5], &events[..]);
     match &log[5].data {
         EventData::End(end) => assert_eq!(end.status, RunStatus::Interrupted),

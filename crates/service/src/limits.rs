@@ -1,0 +1,295 @@
+//! What one request may cost: the bounds on what a client may submit and on what a run may
+//! produce. Each has a setting key that is also its command-line flag (`max_stakeholders` is
+//! `--max-stakeholders`, env `REASONABLE_MAX_STAKEHOLDERS`); a refusal names the limit and
+//! its value ([`LimitExceeded`]), and the API turns it into a problem document.
+
+use reasonable_base::settings::{SettingError, Validator};
+use reasonable_base::text::Source;
+use reasonable_dsl::Program;
+
+/// The bounds on what a request may submit and a run may produce.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Limits {
+    /// Stakeholders in one run, check or evaluation. Default 32.
+    pub max_stakeholders: usize,
+    /// Reason terms of one stakeholder. Default 64.
+    pub max_terms: usize,
+    /// Compiled instructions of one stakeholder, on average over a request's stakeholders
+    /// (the program may have at most this many times the number of stakeholders). Default
+    /// 2048.
+    pub max_instructions: usize,
+    /// Bytes of a submitted file name (after sanitising). Default 255.
+    pub max_file_name_bytes: usize,
+    /// A run's outputs: its longest possible number of steps times its stakeholders (an
+    /// evaluation: points times stakeholders). Default 250 000.
+    pub max_run_outputs: u64,
+    /// Bytes of one step event's JSON (an SSE `step` event, a row of `/steps`). Default
+    /// 64 KiB.
+    pub max_step_event_bytes: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_stakeholders: 32,
+            max_terms: 64,
+            max_instructions: 2048,
+            max_file_name_bytes: 255,
+            max_run_outputs: 250_000,
+            max_step_event_bytes: 64 << 10,
+        }
+    }
+}
+
+/// A request over one of the [`Limits`] (or another documented bound).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what}: {actual} exceeds the limit of {value} (`{name}`)")]
+pub struct LimitExceeded {
+    /// The setting's key (its flag without the dashes, e.g. `max_stakeholders`).
+    pub name: &'static str,
+    /// The limit in force.
+    pub value: u64,
+    /// What the request asked for.
+    pub actual: u64,
+    /// What was counted, in words.
+    pub what: String,
+}
+
+impl LimitExceeded {
+    pub fn new(name: &'static str, value: u64, actual: u64, what: impl Into<String>) -> Self {
+        Self {
+            name,
+            value,
+            actual,
+            what: what.into(),
+        }
+    }
+
+    /// The command-line flag that sets the limit.
+    pub fn flag(&self) -> String {
+        format!("--{}", self.name.replace('_', "-"))
+    }
+}
+
+fn count(n: usize) -> u64 {
+    u64::try_from(n).unwrap_or(u64::MAX)
+}
+
+impl Limits {
+    pub fn validate(&self) -> Result<(), Vec<SettingError>> {
+        let mut v = Validator::new();
+        v.check_count("max_stakeholders", self.max_stakeholders, 1, 100_000);
+        v.check_count("max_terms", self.max_terms, 1, 100_000);
+        v.check_count("max_instructions", self.max_instructions, 16, 10_000_000);
+        v.check_count("max_file_name_bytes", self.max_file_name_bytes, 16, 4096);
+        v.check_count(
+            "max_run_outputs",
+            usize::try_from(self.max_run_outputs).unwrap_or(usize::MAX),
+            1,
+            1_000_000_000,
+        );
+        v.check_count(
+            "max_step_event_bytes",
+            self.max_step_event_bytes,
+            1024,
+            1 << 30,
+        );
+        v.finish()
+    }
+
+    /// Before compiling: the number of files, and an upper bound of the stakeholder blocks
+    /// (the word `stakeholder` where a block can start), so that compiling stays cheap.
+    pub fn check_sources(&self, sources: &[Source]) -> Result<(), LimitExceeded> {
+        let max = self.max_stakeholders;
+        if sources.len() > max {
+            return Err(LimitExceeded::new(
+                "max_stakeholders",
+                count(max),
+                count(sources.len()),
+                "stakeholder files (each declares at least one stakeholder)",
+            ));
+        }
+        let blocks: usize = sources.iter().map(|s| block_starts(&s.text)).sum();
+        if blocks > max.saturating_mul(4).max(64) {
+            return Err(LimitExceeded::new(
+                "max_stakeholders",
+                count(max),
+                count(blocks),
+                "stakeholder declarations (lines starting with `stakeholder`)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// After compiling: stakeholders, terms per stakeholder and instructions.
+    pub fn check_program(&self, program: &Program) -> Result<(), LimitExceeded> {
+        let stakeholders = program.stakeholders();
+        if stakeholders.len() > self.max_stakeholders {
+            return Err(LimitExceeded::new(
+                "max_stakeholders",
+                count(self.max_stakeholders),
+                count(stakeholders.len()),
+                "stakeholders",
+            ));
+        }
+        if let Some(s) = stakeholders.iter().find(|s| s.terms.len() > self.max_terms) {
+            return Err(LimitExceeded::new(
+                "max_terms",
+                count(self.max_terms),
+                count(s.terms.len()),
+                format!("reason terms of stakeholder `{}`", s.name),
+            ));
+        }
+        let budget = self
+            .max_instructions
+            .saturating_mul(stakeholders.len().max(1));
+        if program.instruction_count() > budget {
+            return Err(LimitExceeded::new(
+                "max_instructions",
+                count(self.max_instructions),
+                count(
+                    program
+                        .instruction_count()
+                        .div_ceil(stakeholders.len().max(1)),
+                ),
+                "compiled instructions per stakeholder (on average)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `steps` (at most) times the program's stakeholders.
+    pub fn check_outputs(
+        &self,
+        steps: u64,
+        program: &Program,
+        what: &str,
+    ) -> Result<(), LimitExceeded> {
+        let outputs = steps.saturating_mul(count(program.stakeholders().len()));
+        if outputs > self.max_run_outputs {
+            return Err(LimitExceeded::new(
+                "max_run_outputs",
+                self.max_run_outputs,
+                outputs,
+                format!(
+                    "{what} ({steps} x {} stakeholders)",
+                    program.stakeholders().len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// A submitted file name, sanitised: the last path component, without control
+    /// characters, trimmed; `fallback` when nothing is left. Refused beyond
+    /// `max_file_name_bytes`.
+    pub fn file_name(&self, raw: &str, fallback: &str) -> Result<String, LimitExceeded> {
+        // Refuse before copying: a name may be megabytes long.
+        if raw.len() > self.max_file_name_bytes.saturating_mul(4) {
+            return Err(self.name_too_long(raw.len()));
+        }
+        let name = sanitise_file_name(raw);
+        if name.len() > self.max_file_name_bytes {
+            return Err(self.name_too_long(name.len()));
+        }
+        Ok(if name.is_empty() {
+            fallback.to_owned()
+        } else {
+            name
+        })
+    }
+
+    fn name_too_long(&self, len: usize) -> LimitExceeded {
+        LimitExceeded::new(
+            "max_file_name_bytes",
+            count(self.max_file_name_bytes),
+            count(len),
+            "bytes of a file name",
+        )
+    }
+}
+
+/// Lines whose first word is `stakeholder`: where a block may start.
+fn block_starts(text: &str) -> usize {
+    text.lines()
+        .filter(|l| {
+            let l = l.trim_start();
+            l.strip_prefix("stakeholder")
+                .is_some_and(|rest| rest.starts_with(|c: char| c.is_whitespace() || c == '{'))
+                || l == "stakeholder"
+        })
+        .count()
+}
+
+/// The last component of a path (`/` or `\` separated), without control or formatting
+/// characters, and trimmed of spaces and dots (no `..`, no hidden-file tricks in listings).
+pub fn sanitise_file_name(raw: &str) -> String {
+    let last = raw.rsplit(['/', '\\']).next().unwrap_or("");
+    let clean: String = last
+        .chars()
+        .filter(|c| !c.is_control() && !is_invisible_format(*c))
+        .collect();
+    clean
+        .trim_matches(|c: char| c.is_whitespace() || c == '.')
+        .to_owned()
+}
+
+/// Bidirectional overrides and zero-width characters, which make a name display as another.
+fn is_invisible_format(c: char) -> bool {
+    matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}' | '\u{FEFF}')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_names_are_sanitised_and_bounded() {
+        let limits = Limits::default();
+        assert_eq!(
+            limits.file_name("../../etc/passwd", "x").as_deref(),
+            Ok("passwd")
+        );
+        assert_eq!(
+            limits.file_name("C:\\a\\b.reasons", "x").as_deref(),
+            Ok("b.reasons")
+        );
+        assert_eq!(
+            limits.file_name("a\u{202E}b\nc.reasons", "x").as_deref(),
+            Ok("abc.reasons")
+        );
+        assert_eq!(
+            limits.file_name(" .. ", "fallback").as_deref(),
+            Ok("fallback")
+        );
+        let long = "a".repeat(256);
+        let err = limits.file_name(&long, "x").expect_err("too long");
+        assert_eq!(
+            (err.name, err.value, err.actual),
+            ("max_file_name_bytes", 255, 256)
+        );
+        assert_eq!(err.flag(), "--max-file-name-bytes");
+        let huge = "a".repeat(7 << 20);
+        assert!(limits.file_name(&huge, "x").is_err());
+    }
+
+    #[test]
+    fn stakeholder_blocks_are_counted_before_compiling() {
+        let limits = Limits {
+            max_stakeholders: 2,
+            ..Limits::default()
+        };
+        let one = Source::new("a", "stakeholder a \"A\" {\n}\n");
+        assert!(limits.check_sources(&[one.clone(), one.clone()]).is_ok());
+        let err = limits
+            .check_sources(&[one.clone(), one.clone(), one])
+            .expect_err("three files");
+        assert_eq!(
+            (err.name, err.value, err.actual),
+            ("max_stakeholders", 2, 3)
+        );
+        let many = Source::new("m", "stakeholder x {}\n".repeat(65));
+        assert!(limits.check_sources(&[many]).is_err());
+        assert!(Limits::default().validate().is_ok());
+    }
+}

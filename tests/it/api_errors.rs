@@ -374,14 +374,16 @@ async fn errors_about_a_runs_parts() {
         "invalid-request",
     )
     .await;
-    // steps: a reversed range (400), an unacceptable representation (406).
+    // steps: a reversed range (422: the query is well formed, its range is not; it was 400
+    // until the contract had to agree with the OpenAPI document for every schema-valid
+    // request), an unacceptable representation (406).
     problem(
         http.get(format!("{run}/steps?from_s=2&to_s=1"))
             .send()
             .await
             .unwrap(),
-        400,
-        "malformed-request",
+        422,
+        "invalid-request",
     )
     .await;
     let r = http
@@ -446,7 +448,7 @@ async fn at_capacity_a_run_is_refused_with_retry_after() {
         (Some(1), Some(1))
     );
     let r = http
-        .delete(server.url(&format!("/v1/runs/{id}")))
+        .post(server.url(&format!("/v1/runs/{id}/cancel")))
         .send()
         .await
         .unwrap();

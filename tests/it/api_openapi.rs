@@ -45,7 +45,8 @@ fn every_operation_is_documented_with_its_errors() {
                     "{where_}: 404 for an unknown run"
                 );
             }
-            if method == "post" {
+            // Requests with a body (a cancel has none).
+            if method == "post" && op["requestBody"].is_object() {
                 for status in ["400", "413", "415", "422"] {
                     assert!(responses.contains_key(status), "{where_}: {status}");
                 }
@@ -60,6 +61,6 @@ fn every_operation_is_documented_with_its_errors() {
             }
         }
     }
-    // 15: `DELETE /v1/runs/{id}/data` (deleting a run's data) joined the 14.
+    // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes).
     assert_eq!(operations, 15);
 }

@@ -54,10 +54,8 @@ impl FromRequest<AppState> for CheckInput {
                                 .with_allowed("stakeholders"),
                         ]));
                     }
-                    let name = limits.file_name(
-                        part.file_name.as_deref().unwrap_or(""),
-                        &format!("stakeholders[{i}]"),
-                    )?;
+                    let name = limits
+                        .file_name(part.require_file_name()?, &format!("stakeholders[{i}]"))?;
                     files.add_bytes(&name, &part.bytes);
                 }
             }

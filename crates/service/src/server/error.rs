@@ -58,8 +58,8 @@ problems! {
         "The `Accept` header names no media type this resource can produce (JSON, and CSV \
          for steps).");
     RUN_ENDED = ("run-ended", CONFLICT, "The run has already ended",
-        "A cancel of a run that is no longer running: there is nothing to stop. Its records \
-         are kept.");
+        "A cancel of a run that is no longer running (there is nothing to stop; its records \
+         are kept), or a delete of a run whose cancel has not been confirmed yet (retry).");
     PAYLOAD_TOO_LARGE = ("payload-too-large", PAYLOAD_TOO_LARGE, "The body is too large",
         "The request body exceeds the server's limit (`--max-body-bytes`); the detail gives \
          the limit. Stakeholder and scenario files are each limited to 1 MiB as well.");
@@ -109,7 +109,7 @@ problems! {
          `--max-headers` of them.");
     STORAGE_FULL = ("storage-full", INSUFFICIENT_STORAGE, "The database cannot grow",
         "The run database reached `--max-db-bytes`, or its disk is full. Runs already \
-         recorded stay readable; delete some (`DELETE /v1/runs/{id}/data`, or lower \
+         recorded stay readable; delete some (`DELETE /v1/runs/{id}`, or lower \
          `--retain-runs`) or free disk space, then retry.");
     TOO_MANY_CONNECTIONS = ("too-many-connections", SERVICE_UNAVAILABLE,
         "Too many connections",

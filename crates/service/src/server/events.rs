@@ -31,6 +31,7 @@ use utoipa::IntoParams;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery};
+use super::runs::MAX_ID;
 use super::wire::EndView;
 use crate::store::{Event, EventData, RunId};
 use reasonable_format::records::{ReplanView, StepView};
@@ -70,7 +71,8 @@ pub(super) struct EventsParams {
     responses(
         (status = 200, description = "An event stream (`step`, `replan`, `end`; data as StepView, ReplanView, EndView). After the run's last event, the stream is its `end` event again.",
             content_type = "text/event-stream"),
-        (status = 400, description = "A bad `Last-Event-ID`, or one beyond the last event of a running run", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "A bad `Last-Event-ID`", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A `Last-Event-ID` beyond the last event of a running run", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
     )
 )]
@@ -81,6 +83,11 @@ pub(super) async fn run_events(
     headers: HeaderMap,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
     let mut after = last_event_id(&headers)?.or(params.after).unwrap_or(0);
+    if after > MAX_ID {
+        return Err(ApiError::malformed(format!(
+            "an event id is 0 ..= {MAX_ID}, not {after}"
+        )));
+    }
     // Subscribe before anything is read from the store (see the module docs).
     let live = app.runtime().subscribe(id);
     let row = app.run_row(id).await?;
@@ -89,7 +96,7 @@ pub(super) async fn run_events(
         // empty stream would have a browser reconnect for ever).
         after = row.last_seq.saturating_sub(1);
     } else if after > row.last_seq {
-        return Err(ApiError::malformed(format!(
+        return Err(ApiError::invalid(format!(
             "`Last-Event-ID` {after} is beyond run {id}'s last event ({})",
             row.last_seq
         )));
@@ -118,8 +125,12 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<u64>, ApiError> {
         return Ok(None);
     };
     let text = value.to_str().unwrap_or("").trim();
-    if text.is_empty() {
-        return Ok(None);
+    // Digits only (`+1` is not an id), as the path's ids.
+    if text.is_empty() || !text.bytes().all(|b| b.is_ascii_digit()) {
+        return Err(ApiError::malformed(format!(
+            "`Last-Event-ID` must be an event id (decimal digits), not `{}`",
+            text.chars().take(40).collect::<String>()
+        )));
     }
     text.parse::<u64>().map(Some).map_err(|_| {
         ApiError::malformed(format!(

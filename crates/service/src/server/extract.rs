@@ -118,6 +118,22 @@ pub(super) struct FormPart {
 }
 
 impl FormPart {
+    /// The part's file name: a file part must have one (`curl -F name=@file` and a
+    /// browser's `FormData` send it), so that a text field is not taken for a file.
+    pub(super) fn require_file_name(&self) -> Result<&str, ApiError> {
+        self.file_name.as_deref().ok_or_else(|| {
+            ApiError::invalid(format!("`{}` must be a file part", self.name)).with_errors(vec![
+                reasonable_base::settings::SettingError::new(
+                    self.name.clone(),
+                    "sent as a text field, without a file name",
+                )
+                .with_allowed(
+                    "a file part: `Content-Disposition: form-data; name=...; filename=...`",
+                ),
+            ])
+        })
+    }
+
     pub(super) fn text(&self) -> Result<&str, ApiError> {
         std::str::from_utf8(&self.bytes)
             .map(str::trim)

@@ -53,7 +53,8 @@ use reasonable_supervisor::defaults;
 pub struct ServerSettings {
     /// Largest accepted request body, bytes (413 beyond). Default 8 MiB.
     pub max_body_bytes: usize,
-    /// How long `DELETE /v1/runs/{id}` waits for the run to stop, ms. Default 5000.
+    /// How long a cancel (and a delete of a running run) waits for the run to stop, ms.
+    /// Default 5000.
     pub cancel_wait_ms: u64,
     /// Interval of SSE keep-alive comments, s. Default 15.
     pub sse_keep_alive_s: u64,
@@ -316,8 +317,8 @@ struct ApiDoc;
 fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(runs::create_run, runs::list_runs))
-        .routes(routes!(runs::get_run, runs::cancel_run))
-        .routes(routes!(runs::delete_run_data))
+        .routes(routes!(runs::get_run, runs::delete_run))
+        .routes(routes!(runs::cancel_run))
         .routes(routes!(runs::run_steps))
         .routes(routes!(events::run_events))
         .routes(routes!(runs::run_replans))
@@ -358,11 +359,61 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 
 /// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
 pub fn openapi_json() -> String {
-    let mut text = openapi()
-        .to_pretty_json()
-        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    let mut doc = serde_json::to_value(openapi()).unwrap_or_default();
+    if let Some(schemas) = doc
+        .pointer_mut("/components/schemas")
+        .and_then(|s| s.as_object_mut())
+    {
+        for (name, schema) in schemas.iter_mut() {
+            if !REQUEST_SCHEMAS.contains(&name.as_str()) {
+                numbers_may_be_null(schema);
+            }
+        }
+    }
+    let mut text =
+        serde_json::to_string_pretty(&doc).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     text.push('\n');
     text
+}
+
+/// The schemas of request bodies; every other schema is of a response.
+const REQUEST_SCHEMAS: &[&str] = &[
+    "CheckForm",
+    "CheckRequest",
+    "CreateRunForm",
+    "CreateRunRequest",
+    "EgoSampleWire",
+    "EvaluateRequest",
+    "PaceWire",
+    "SourceFile",
+    "TrajectoryPointWire",
+    "VruSampleWire",
+];
+
+/// In a response, a number that is not finite (NaN, an infinity: e.g. the reference at a
+/// run's last step, a score before the first step, a signal of an extreme trajectory) is
+/// `null`, as JSON has no such numbers: every number of a response schema says so.
+fn numbers_may_be_null(schema: &mut serde_json::Value) {
+    use serde_json::Value;
+    match schema {
+        Value::Object(map) => {
+            if map.get("type").and_then(Value::as_str) == Some("number") {
+                map.insert("type".into(), serde_json::json!(["number", "null"]));
+            } else if let Some(Value::Array(types)) = map.get_mut("type")
+                && types.iter().any(|t| t == "number")
+                && !types.iter().any(|t| t == "null")
+            {
+                types.push(Value::from("null"));
+            }
+            for (key, value) in map.iter_mut() {
+                if key != "type" && key != "example" && key != "examples" {
+                    numbers_may_be_null(value);
+                }
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(numbers_may_be_null),
+        _ => {}
+    }
 }
 
 /// The whole app: the JSON API and the dashboard page (`GET /`).

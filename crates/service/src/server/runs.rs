@@ -23,7 +23,8 @@ use super::extract::{
     negotiate,
 };
 use super::wire::{
-    CreateRunForm, CreateRunRequest, PaceWire, RunCreated, RunPage, RunView, StepPage,
+    CreateRunForm, CreateRunRequest, PaceWire, RunCreated, RunPage, RunStatusWire, RunView,
+    StepPage,
 };
 use crate::limits::Limits;
 use crate::runtime::{CancelOutcome, Pace, RunSpec};
@@ -37,6 +38,9 @@ use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::scenario::Scenario;
+
+/// The largest id or event id a request may name (SQLite's integers are signed).
+pub(super) const MAX_ID: u64 = i64::MAX as u64;
 
 /// The name a scenario sent as JSON text goes by in diagnostics.
 const JSON_SCENARIO_NAME: &str = "scenario.toml";
@@ -139,10 +143,8 @@ impl RunInput {
                     }
                 }
                 "stakeholders" => {
-                    let name = limits.file_name(
-                        part.file_name.as_deref().unwrap_or(""),
-                        &format!("stakeholders[{i}]"),
-                    )?;
+                    let name = limits
+                        .file_name(part.require_file_name()?, &format!("stakeholders[{i}]"))?;
                     input.stakeholders.add_bytes(&name, &part.bytes);
                 }
                 "mode" => match part.text()? {
@@ -288,6 +290,7 @@ pub(super) struct ListParams {
     #[param(minimum = 0, maximum = 9_223_372_036_854_775_807_i64)]
     pub before: Option<u64>,
     /// Only runs with this status.
+    #[param(value_type = Option<RunStatusWire>)]
     pub status: Option<String>,
 }
 
@@ -328,6 +331,11 @@ impl ListParams {
                 ))
             })?),
         };
+        if self.before.is_some_and(|b| b > MAX_ID) {
+            return Err(ApiError::malformed(format!(
+                "`before` must be 0 ..= {MAX_ID}"
+            )));
+        }
         Ok(RunQuery {
             before: self.before,
             limit,
@@ -377,8 +385,8 @@ pub(super) async fn get_run(
 /// Stops it between two steps and waits until its log is closed (an `end` event with status
 /// `cancelled`). What was recorded stays: steps, replans, events and the summary so far.
 #[utoipa::path(
-    delete,
-    path = "/v1/runs/{id}",
+    post,
+    path = "/v1/runs/{id}/cancel",
     tag = "runs",
     params(("id" = u64, Path, description = "The run's id")),
     responses(
@@ -402,36 +410,36 @@ pub(super) async fn cancel_run(
     Ok(Json(RunView::from(&app.run_row(id).await?)))
 }
 
-/// Delete an ended run's data.
+/// Delete a run.
 ///
-/// Its description, submitted files and log are deleted; its id is never used again. A
-/// running run must be cancelled first.
+/// Its description, submitted files and log are deleted (a running run is cancelled
+/// first); its id is never used again, and every URL of the run answers 404 after.
 #[utoipa::path(
     delete,
-    path = "/v1/runs/{id}/data",
+    path = "/v1/runs/{id}",
     tag = "runs",
     params(("id" = u64, Path, description = "The run's id")),
     responses(
         (status = 204, description = "The run's data was deleted"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "The run is running: cancel it first", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The run is running and did not stop in time; retry", body = Problem, content_type = "application/problem+json"),
         (status = 507, description = "The disk is too full even to delete", body = Problem, content_type = "application/problem+json"),
     )
 )]
-pub(super) async fn delete_run_data(
+pub(super) async fn delete_run(
     State(app): State<AppState>,
     ApiPath(id): ApiPath<RunId>,
 ) -> Result<StatusCode, ApiError> {
+    let wait = Duration::from_millis(app.settings().cancel_wait_ms);
+    app.runtime().cancel(id, wait).await;
     match app.db(move |s| s.delete_run(id)).await? {
         None => Err(ApiError::run_not_found(id)),
         Some(false) => Err(ApiError::new(
             RUN_ENDED,
-            format!(
-                "run {id} is running: cancel it (`DELETE /v1/runs/{id}`) before deleting its data"
-            ),
+            format!("run {id} is still running (its cancel is pending): retry the delete"),
         )),
         Some(true) => {
-            tracing::info!(run = id, "deleted the run's data");
+            tracing::info!(run = id, "deleted the run");
             Ok(StatusCode::NO_CONTENT)
         }
     }
@@ -483,7 +491,8 @@ impl StepsParams {
             (StepPage = "application/json"),
             (String = "text/csv"),
         )),
-        (status = 400, description = "A bad time range", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "A time that is not a number", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A reversed time range", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
         (status = 406, description = "Neither JSON nor CSV is acceptable (and no `format`)", body = Problem, content_type = "application/problem+json"),
     )
@@ -499,8 +508,11 @@ pub(super) async fn run_steps(
         range.from_s.unwrap_or(f64::NEG_INFINITY),
         range.to_s.unwrap_or(f64::INFINITY),
     );
-    if from_s.is_nan() || to_s.is_nan() || from_s > to_s {
-        return Err(ApiError::malformed("`from_s` must not be after `to_s`"));
+    if from_s.is_nan() || to_s.is_nan() {
+        return Err(ApiError::malformed("`from_s` and `to_s` must be numbers"));
+    }
+    if from_s > to_s {
+        return Err(ApiError::invalid("`from_s` must not be after `to_s`"));
     }
     let row = app.run_row(id).await?;
     // Half a microsecond of slack: recorded times are sums of `dt` and not exact decimals.

@@ -50,8 +50,9 @@ pub(super) struct CreateRunRequest {
 }
 
 /// Start a run (multipart form, as `curl -F`): the same fields as the JSON form, files as
-/// file parts.
-#[derive(Debug, ToSchema)]
+/// file parts (with a file name).
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 #[allow(dead_code)] // Documents the form; the parts are read one by one.
 pub(super) struct CreateRunForm {
     /// The scenario file (TOML).
@@ -59,11 +60,13 @@ pub(super) struct CreateRunForm {
     pub scenario: Vec<u8>,
     /// A stakeholder file; repeat the part for each file. Its file name is used in
     /// diagnostics. None: the paper's three.
-    #[schema(value_type = Option<Vec<String>>, format = Binary)]
+    #[schema(value_type = Option<Vec<String>>, format = Binary, nullable = false)]
     pub stakeholders: Option<Vec<Vec<u8>>>,
     /// `supervised` or `baseline`.
+    #[schema(nullable = false)]
     pub mode: Option<ModeView>,
     /// `max` or a real-time factor.
+    #[schema(nullable = false)]
     pub pace: Option<String>,
 }
 
@@ -71,14 +74,18 @@ pub(super) struct CreateRunForm {
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub(super) struct CheckRequest {
+    /// One or more files.
+    #[schema(min_items = 1)]
     pub stakeholders: Vec<SourceFile>,
 }
 
-/// Check stakeholder files (multipart form): repeat the `stakeholders` file part.
-#[derive(Debug, ToSchema)]
+/// Check stakeholder files (multipart form): repeat the `stakeholders` file part (each
+/// with a file name).
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 #[allow(dead_code)] // Documents the form.
 pub(super) struct CheckForm {
-    #[schema(value_type = Vec<String>, format = Binary)]
+    #[schema(value_type = Vec<String>, format = Binary, min_items = 1)]
     pub stakeholders: Vec<Vec<u8>>,
 }
 
@@ -395,6 +402,7 @@ pub(super) struct EvaluateRequest {
     #[serde(default)]
     pub stakeholders: Vec<SourceFile>,
     /// The states over time (at most 100 000 points).
+    #[schema(min_items = 1, max_items = 100_000)]
     pub trajectory: Vec<TrajectoryPointWire>,
 }
 

@@ -91,5 +91,5 @@ export function checkFiles(files) {
 
 /** Stops a running run between two steps: the run, cancelled. */
 export function cancelRun(id) {
-  return api(`/v1/runs/${encodeURIComponent(id)}`, { method: "DELETE" });
+  return api(`/v1/runs/${encodeURIComponent(id)}/cancel`, { method: "POST" });
 }

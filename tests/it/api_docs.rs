@@ -81,8 +81,12 @@ fn examples(markdown: &str) -> Vec<Example> {
 
 /// Runs one example; returns its output and HTTP status.
 fn run(example: &Example, base: &str) -> (String, u16) {
+    // Under REASONABLE_TEST_TOKEN the server has a token; every example sends it.
+    let token = crate::support::test_token()
+        .map(|t| format!(" -H 'Authorization: Bearer {t}'"))
+        .unwrap_or_default();
     let command = format!(
-        "{} --max-time 60 -w '\\nHTTP_STATUS=%{{http_code}}'",
+        "{}{token} --max-time 60 -w '\\nHTTP_STATUS=%{{http_code}}'",
         example.command.replace(DOC_BASE, base)
     );
     let output = Command::new("sh")

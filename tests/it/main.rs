@@ -11,6 +11,7 @@
 mod episodes;
 mod support;
 
+mod api_access;
 mod api_analysis;
 mod api_docs;
 mod api_errors;
@@ -34,6 +35,7 @@ mod mpc_closed_loop;
 mod mpc_fallback;
 mod plan_astar;
 mod scenarios;
+mod serve_hardening;
 mod serve_process;
 mod store_fixture;
 mod sweeps;

@@ -3,75 +3,10 @@
 //! is served as `interrupted` by the next process on the same file.
 #![cfg(unix)]
 
-use std::path::Path;
-use std::process::Stdio;
-use std::time::Duration;
-
-use crate::support::{Sse, assert_complete, client, events, get_json, post_json, read, wait_ended};
+use crate::support::{
+    ServeProcess, Sse, assert_complete, client, events, get_json, post_json, read, wait_ended,
+};
 use serde_json::json;
-use tokio::io::{AsyncBufReadExt, BufReader};
-use tokio::process::{Child, Command};
-
-/// A `reasonable serve` process on a free port.
-struct ServeProcess {
-    child: Child,
-    base: String,
-}
-
-impl ServeProcess {
-    /// Starts the binary on `db` and waits for its "serving" log line, which names the port.
-    async fn start(db: &Path) -> ServeProcess {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_reasonable"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--db"])
-            .arg(db)
-            .args(["--shutdown-grace-s", "5"])
-            .env_remove("REASONABLE_ADDR")
-            .env_remove("REASONABLE_DB")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .kill_on_drop(true)
-            .spawn()
-            .unwrap();
-        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-        let addr = tokio::time::timeout(Duration::from_secs(30), async {
-            while let Some(line) = lines.next_line().await.unwrap() {
-                if let Some(rest) = line.split(" addr=").nth(1) {
-                    return rest.split_whitespace().next().unwrap().to_owned();
-                }
-            }
-            panic!("the server exited before it served");
-        })
-        .await
-        .expect("the server logs its address within 30 s");
-        // Keep draining the log so that the process never blocks on a full pipe.
-        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
-        ServeProcess {
-            child,
-            base: format!("http://{addr}"),
-        }
-    }
-
-    fn url(&self, path: &str) -> String {
-        format!("{}{path}", self.base)
-    }
-
-    fn signal(&self, name: &str) {
-        let pid = self.child.id().unwrap().to_string();
-        let status = std::process::Command::new("kill")
-            .args([&format!("-{name}"), &pid])
-            .status()
-            .unwrap();
-        assert!(status.success());
-    }
-
-    async fn wait(mut self) -> std::process::ExitStatus {
-        tokio::time::timeout(Duration::from_secs(20), self.child.wait())
-            .await
-            .expect("the server exits within 20 s")
-            .unwrap()
-    }
-}
 
 /// Starts the paper's run at real-time pace and reads its first `count` events.
 async fn start_paced_run(server: &ServeProcess, count: usize) -> (String, Vec<Sse>) {

@@ -82,6 +82,10 @@ impl TestServer {
     ) -> TestServer {
         let store = Store::open(location).unwrap();
         let (runtime, _) = Runtime::new(Arc::new(store), runtime).unwrap();
+        let mut server = server;
+        if let Some(token) = test_token() {
+            server.access.tokens = vec![token];
+        }
         let state = AppState::new(runtime, server).unwrap();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let base = format!("http://{}", listener.local_addr().unwrap());
@@ -120,9 +124,26 @@ impl TestServer {
     }
 }
 
+/// `REASONABLE_TEST_TOKEN`: the contract tests run against servers with this token, and
+/// their client sends it (`.ci/run` runs them so once more; the token's own tests are in
+/// `api_access.rs`).
+pub(crate) fn test_token() -> Option<String> {
+    std::env::var("REASONABLE_TEST_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty())
+}
+
 pub(crate) fn client() -> reqwest::Client {
+    let mut headers = reqwest::header::HeaderMap::new();
+    if let Some(token) = test_token() {
+        headers.insert(
+            reqwest::header::AUTHORIZATION,
+            format!("Bearer {token}").parse().unwrap(),
+        );
+    }
     reqwest::Client::builder()
         .timeout(Duration::from_secs(60))
+        .default_headers(headers)
         .build()
         .unwrap()
 }
@@ -240,4 +261,88 @@ pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     panic!("{run_url} did not end within 30 s");
+}
+
+/// A `reasonable serve` process on a free port.
+pub(crate) struct ServeProcess {
+    child: tokio::process::Child,
+    pub base: String,
+}
+
+impl ServeProcess {
+    /// Starts the binary on `db` and waits for its "serving" log line, which names the port.
+    pub(crate) async fn start(db: &Path) -> ServeProcess {
+        ServeProcess::start_with(db, &[]).await
+    }
+
+    /// The same, with more arguments (limits, tokens, ...).
+    pub(crate) async fn start_with(db: &Path, args: &[&str]) -> ServeProcess {
+        use tokio::io::{AsyncBufReadExt, BufReader};
+        let mut child = tokio::process::Command::new(env!("CARGO_BIN_EXE_reasonable"))
+            .args(["serve", "--addr", "127.0.0.1:0", "--db"])
+            .arg(db)
+            .args(["--shutdown-grace-s", "5"])
+            .args(args)
+            .env_remove("REASONABLE_ADDR")
+            .env_remove("REASONABLE_DB")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .kill_on_drop(true)
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let addr = tokio::time::timeout(Duration::from_secs(30), async {
+            while let Some(line) = lines.next_line().await.unwrap() {
+                if let Some(rest) = line.split(" addr=").nth(1) {
+                    return rest.split_whitespace().next().unwrap().to_owned();
+                }
+                eprintln!("serve: {line}");
+            }
+            panic!("the server exited before it served");
+        })
+        .await
+        .expect("the server logs its address within 30 s");
+        // Keep draining the log so that the process never blocks on a full pipe.
+        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
+        ServeProcess {
+            child,
+            base: format!("http://{addr}"),
+        }
+    }
+
+    pub(crate) fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    pub(crate) fn signal(&self, name: &str) {
+        let pid = self.child.id().unwrap().to_string();
+        let status = std::process::Command::new("kill")
+            .args([&format!("-{name}"), &pid])
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+
+    /// The process's memory, from `/proc/<pid>/status`: (resident now, peak resident), KiB.
+    pub(crate) fn memory_kib(&self) -> (u64, u64) {
+        let pid = self.child.id().unwrap();
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+        let field = |name: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(name))
+                .and_then(|v| v.split_whitespace().next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        };
+        (field("VmRSS:"), field("VmHWM:"))
+    }
+
+    pub(crate) async fn wait(mut self) -> std::process::ExitStatus {
+        tokio::time::timeout(Duration::from_secs(20), self.child.wait())
+            .await
+            .expect("the server exits within 20 s")
+            .unwrap()
+    }
 }

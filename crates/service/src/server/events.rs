@@ -82,7 +82,17 @@ pub(super) async fn run_events(
     ApiQuery(params): ApiQuery<EventsParams>,
     headers: HeaderMap,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
-    let mut after = last_event_id(&headers)?.or(params.after).unwrap_or(0);
+    let header = last_event_id(&headers)?;
+    if let Some(bad) = [header, params.after]
+        .into_iter()
+        .flatten()
+        .find(|a| *a > MAX_ID)
+    {
+        return Err(ApiError::malformed(format!(
+            "an event id is 0 ..= {MAX_ID}, not {bad}"
+        )));
+    }
+    let mut after = header.or(params.after).unwrap_or(0);
     if after > MAX_ID {
         return Err(ApiError::malformed(format!(
             "an event id is 0 ..= {MAX_ID}, not {after}"

@@ -94,6 +94,10 @@ pub(super) struct Db {
     reserve: Option<PathBuf>,
     /// The reserve file was given back to the disk (a write failed for want of space).
     reserve_released: AtomicBool,
+    /// A write failed for want of space: new runs and their events are refused at once
+    /// (the space left, and the reserve, are kept for the ends of failing runs) until
+    /// [`Db::restore_reserve`] finds room again.
+    full: AtomicBool,
 }
 
 fn db_err(e: rusqlite::Error) -> StoreError {
@@ -200,6 +204,7 @@ impl Db {
             max_pages,
             page_size,
             reserve_released: AtomicBool::new(false),
+            full: AtomicBool::new(false),
             reserve,
         };
         db.set_max_pages(max_pages)?;
@@ -278,11 +283,40 @@ impl Db {
     pub(super) fn restore_reserve(&self) {
         if let Some(path) = &self.reserve
             && self.reserve_released.load(Ordering::SeqCst)
-            && write_reserve(path, self.settings.reserve_bytes).is_ok()
         {
+            if write_reserve(path, self.settings.reserve_bytes).is_err() {
+                return;
+            }
             self.reserve_released.store(false, Ordering::SeqCst);
             tracing::info!(path = %path.display(), "the disk reserve is back");
         }
+        if self.full.load(Ordering::SeqCst)
+            && self
+                .usage()
+                .is_ok_and(|u| u.used_bytes + self.margin() <= u.max_db_bytes)
+        {
+            self.full.store(false, Ordering::SeqCst);
+            tracing::info!("the database has room again: runs are accepted");
+        }
+    }
+
+    /// Room a new run needs below the limit.
+    fn margin(&self) -> u64 {
+        (self.settings.max_db_bytes / 100).max(1 << 20)
+    }
+
+    /// Refuses at once while full (see `full`); notes a write that failed for want of space.
+    fn guarded<T>(&self, write: impl FnOnce() -> Result<T, StoreError>) -> Result<T, StoreError> {
+        if self.full.load(Ordering::SeqCst) {
+            return Err(StoreError::Full(
+                "the disk or the database was full at the last write; waiting for room".into(),
+            ));
+        }
+        let result = write();
+        if matches!(result, Err(StoreError::Full(_))) {
+            self.full.store(true, Ordering::SeqCst);
+        }
+        result
     }
 
     /// Runs `write` with the reserve: first as is; if the database is full, with the pages
@@ -366,8 +400,12 @@ impl Db {
     pub(super) fn create_run(&self, run: &NewRun) -> Result<RunId, StoreError> {
         // A new run needs room for its log: refuse it near the limit rather than start it
         // only to fail at its first batch.
+        self.guarded(|| self.create_run_unguarded(run))
+    }
+
+    fn create_run_unguarded(&self, run: &NewRun) -> Result<RunId, StoreError> {
         let usage = self.usage()?;
-        let margin = (self.settings.max_db_bytes / 100).max(1 << 20);
+        let margin = self.margin();
         if usage.used_bytes.saturating_add(margin) > usage.max_db_bytes {
             return Err(StoreError::Full(format!(
                 "{} of {} bytes (`--max-db-bytes`) are in use",
@@ -413,7 +451,8 @@ impl Db {
         end: &Event,
         progress: Progress,
     ) -> Result<(), StoreError> {
-        self.with_reserve(|| self.append(id, &[end], progress))
+        // Past the guard: the space left and the reserve are kept for exactly this.
+        self.with_reserve(|| self.append_unguarded(id, &[end], progress))
     }
 
     pub(super) fn delete_run(&self, id: RunId) -> Result<Option<bool>, StoreError> {
@@ -443,6 +482,7 @@ impl Db {
         })?;
         if deleted == Some(true) {
             self.vacuum_some();
+            self.restore_reserve();
         }
         Ok(deleted)
     }
@@ -488,6 +528,15 @@ impl Db {
     }
 
     pub(super) fn append(
+        &self,
+        id: RunId,
+        events: &[&Event],
+        progress: Progress,
+    ) -> Result<(), StoreError> {
+        self.guarded(|| self.append_unguarded(id, events, progress))
+    }
+
+    fn append_unguarded(
         &self,
         id: RunId,
         events: &[&Event],

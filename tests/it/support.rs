@@ -83,7 +83,7 @@ impl TestServer {
         let store = Store::open(location).unwrap();
         let (runtime, _) = Runtime::new(Arc::new(store), runtime).unwrap();
         let mut server = server;
-        if let Some(token) = test_token() {
+        if let Some(token) = test_token().filter(|_| server.access.tokens.is_empty()) {
             server.access.tokens = vec![token];
         }
         let state = AppState::new(runtime, server).unwrap();

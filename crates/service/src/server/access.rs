@@ -127,13 +127,39 @@ fn bearer(headers: &HeaderMap) -> Option<&str> {
     scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
 }
 
-fn cookie_token(headers: &HeaderMap) -> Option<&str> {
+/// The dashboard's cookie, percent-decoded (the dashboard encodes it: a token may hold
+/// characters a cookie cannot, such as `;` or a space).
+fn cookie_token(headers: &HeaderMap) -> Option<String> {
     headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
         .find_map(|c| c.trim().strip_prefix("reasonable_token="))
+        .and_then(percent_decoded)
+}
+
+/// `%XX` sequences decoded; `None` when they do not make UTF-8 (no token matches then).
+fn percent_decoded(text: &str) -> Option<String> {
+    let bytes = text.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = bytes
+            .get(i + 1..i + 3)
+            .and_then(|h| std::str::from_utf8(h).ok());
+        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
+            (b'%', Some(b)) => {
+                out.push(b);
+                i += 3;
+            }
+            (b, _) => {
+                out.push(b);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 /// The request's head within bounds.
@@ -231,7 +257,8 @@ fn check_token(req: &Request, s: &AccessSettings) -> Result<(), ApiError> {
         return Ok(());
     }
     let headers = req.headers();
-    let presented = bearer(headers).or_else(|| if write { None } else { cookie_token(headers) });
+    let cookie = if write { None } else { cookie_token(headers) };
+    let presented = bearer(headers).or(cookie.as_deref());
     if s.token_ok(presented) {
         return Ok(());
     }
@@ -282,6 +309,7 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use axum::http::HeaderValue;
 
     #[test]
     fn hosts_match_by_name_without_the_port() {
@@ -321,5 +349,16 @@ mod tests {
         assert!(s.token_ok(Some("xyz")));
         assert!(!s.token_ok(Some("xy")));
         assert!(!s.token_ok(None));
+    }
+
+    #[test]
+    fn the_cookie_is_percent_decoded_as_the_dashboard_encodes_it() {
+        let mut headers = HeaderMap::new();
+        headers.insert(
+            header::COOKIE,
+            HeaderValue::from_static("a=1; reasonable_token=ab%3Bc%20d%2B%2F%zz%4"),
+        );
+        assert_eq!(cookie_token(&headers).as_deref(), Some("ab;c d+/%zz%4"));
+        assert_eq!(percent_decoded("%ff"), None);
     }
 }

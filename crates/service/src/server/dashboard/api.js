@@ -34,14 +34,43 @@ async function problemOf(response, request) {
   });
 }
 
+const TOKEN_KEY = "reasonable_token";
+
+/** The bearer token the user entered (servers with `--token-file`), or "". */
+export function token() {
+  try {
+    return localStorage.getItem(TOKEN_KEY) || "";
+  } catch (_) {
+    return "";
+  }
+}
+
+/**
+ * Keeps the token for this server: sent as `Authorization: Bearer` by `api`, and as the
+ * cookie `reasonable_token` for the event streams (an EventSource cannot set headers; the
+ * server accepts the cookie for reads only).
+ */
+export function setToken(value) {
+  const t = (value || "").trim();
+  try {
+    if (t) localStorage.setItem(TOKEN_KEY, t); else localStorage.removeItem(TOKEN_KEY);
+  } catch (_) {
+    // Storage refused (private mode): the token lasts for this page only.
+  }
+  document.cookie = t
+    ? `${TOKEN_KEY}=${encodeURIComponent(t)}; path=/; SameSite=Strict`
+    : `${TOKEN_KEY}=; path=/; max-age=0; SameSite=Strict`;
+}
+
 /** JSON from `path` (GET unless `init` says otherwise); throws ApiProblem. */
 export async function api(path, init = {}) {
   const request = `${init.method || "GET"} ${path}`;
+  const auth = token() ? { Authorization: `Bearer ${token()}` } : {};
   let response;
   try {
     response = await fetch(path, {
       ...init,
-      headers: { Accept: "application/json", ...(init.headers || {}) },
+      headers: { Accept: "application/json", ...auth, ...(init.headers || {}) },
     });
   } catch (e) {
     throw new ApiProblem({

@@ -2,7 +2,7 @@
 // why (not), overlay two runs, export what is drawn. State lives here; chart.js, road.js and
 // views.js only draw, playback.js only keeps time, export.js only makes files.
 
-import { api, startRun, checkFiles, cancelRun, ApiProblem } from "./api.js";
+import { api, startRun, checkFiles, cancelRun, ApiProblem, token, setToken } from "./api.js";
 import { Chart, svg } from "./chart.js";
 import { RoadView } from "./road.js";
 import { Playback } from "./playback.js";
@@ -910,6 +910,21 @@ async function boot() {
     }
   }
   if (q.has("compare") && state.main) await compareRun(q.get("compare"));
+}
+
+// The token field (servers with `--token-file`): kept in this browser, sent with every
+// request. Set before boot so that its first requests and event streams carry it; a new
+// token reloads the list (under `--auth-reads` it was refused without one).
+{
+  const field = document.getElementById("token");
+  if (field) {
+    field.value = token();
+    setToken(field.value);
+    field.addEventListener("change", () => {
+      setToken(field.value);
+      loadRuns();
+    });
+  }
 }
 
 boot();

@@ -36,6 +36,7 @@ mod mpc_fallback;
 mod plan_astar;
 mod scenarios;
 mod serve_hardening;
+mod serve_load;
 mod serve_process;
 mod store_fixture;
 mod sweeps;

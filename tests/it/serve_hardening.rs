@@ -41,7 +41,7 @@ fn silent_reader(base: &str, path: &str) -> TcpStream {
         "GET {path} HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n"
     )
     .unwrap();
-    // The smallest receive buffer the kernel allows: the server's writes stall at once.
+    // Never read: once the socket buffers are full, the server's writes stall.
     s
 }
 

@@ -360,12 +360,13 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 /// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
 pub fn openapi_json() -> String {
     let mut doc = serde_json::to_value(openapi()).unwrap_or_default();
+    let requests = request_schemas(&doc);
     if let Some(schemas) = doc
         .pointer_mut("/components/schemas")
         .and_then(|s| s.as_object_mut())
     {
         for (name, schema) in schemas.iter_mut() {
-            if !REQUEST_SCHEMAS.contains(&name.as_str()) {
+            if !requests.contains(name) {
                 numbers_may_be_null(schema);
             }
         }
@@ -376,19 +377,41 @@ pub fn openapi_json() -> String {
     text
 }
 
-/// The schemas of request bodies; every other schema is of a response.
-const REQUEST_SCHEMAS: &[&str] = &[
-    "CheckForm",
-    "CheckRequest",
-    "CreateRunForm",
-    "CreateRunRequest",
-    "EgoSampleWire",
-    "EvaluateRequest",
-    "PaceWire",
-    "SourceFile",
-    "TrajectoryPointWire",
-    "VruSampleWire",
-];
+/// The schemas a request body refers to, directly or through other schemas: computed from
+/// the document, so that a new request schema is never made to accept `null`.
+fn request_schemas(doc: &serde_json::Value) -> std::collections::BTreeSet<String> {
+    fn refs(value: &serde_json::Value, out: &mut Vec<String>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                if let Some(r) = map.get("$ref").and_then(|r| r.as_str())
+                    && let Some(name) = r.strip_prefix("#/components/schemas/")
+                {
+                    out.push(name.to_owned());
+                }
+                map.values().for_each(|v| refs(v, out));
+            }
+            serde_json::Value::Array(items) => items.iter().for_each(|v| refs(v, out)),
+            _ => {}
+        }
+    }
+    let mut pending = Vec::new();
+    for item in doc["paths"]
+        .as_object()
+        .into_iter()
+        .flat_map(|p| p.values())
+    {
+        for op in item.as_object().into_iter().flat_map(|o| o.values()) {
+            refs(&op["requestBody"], &mut pending);
+        }
+    }
+    let mut found = std::collections::BTreeSet::new();
+    while let Some(name) = pending.pop() {
+        if found.insert(name.clone()) {
+            refs(&doc["components"]["schemas"][&name], &mut pending);
+        }
+    }
+    found
+}
 
 /// In a response, a number that is not finite (NaN, an infinity: e.g. the reference at a
 /// run's last step, a score before the first step, a signal of an extreme trajectory) is

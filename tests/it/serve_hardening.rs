@@ -94,10 +94,44 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .await
         .unwrap();
     problem(r, 422, Some("max_run_outputs")).await;
+    // 32 stakeholders bound to agents (`for each cyclist`) and 12 cyclists are 384 as
+    // evaluated: the outputs count each instance (each step event fits its limit).
+    let cyclist = read("stakeholders/cyclist.reasons");
+    let bound: Vec<Value> = (0..32)
+        .map(|i| {
+            let text = cyclist.replace("stakeholder cyclist ", &format!("stakeholder cyclist{i} "));
+            json!({ "name": format!("cyclist{i}.reasons"), "text": text })
+        })
+        .collect();
+    let cyclists: String = (0..12)
+        .map(|i| {
+            format!(
+                "[[agents]]\nid = \"c{i}\"\nkind = \"cyclist\"\nx_m = 2.0\ny_m = {}\n",
+                20 + 6 * i
+            )
+        })
+        .collect();
+    let r = http
+        .post(&runs)
+        .json(&json!({ "scenario": format!("{long}{cyclists}"), "stakeholders": bound }))
+        .send()
+        .await
+        .unwrap();
+    let body = problem(r, 422, Some("max_run_outputs")).await;
+    assert_eq!(body["limit"]["actual"], 6000 * 384, "{body}");
 
-    // The fattest run allowed: 32 stakeholders, 600 s (192 000 outputs).
-    let fat =
-        json!({ "scenario": "[time]\nlimit_s = 600\n[goal]\ny_m = 400\n", "stakeholders": most });
+    // The fattest run allowed: 32 stakeholders, 600 s (192 000 outputs), every step of it:
+    // parked cars block both lanes, so the car waits until the time limit.
+    let blocked = (1..=2)
+        .map(|i| {
+            format!(
+                "[[agents]]\nid = \"o{i}\"\nkind = \"obstacle\"\nmotion = \"static\"\n\
+                 x_m = {}\ny_m = 0.0\n",
+                if i == 1 { 2.0 } else { -2.0 }
+            )
+        })
+        .collect::<String>();
+    let fat = json!({ "scenario": format!("{long}{blocked}"), "stakeholders": most });
     let created: Value = http
         .post(&runs)
         .json(&fat)
@@ -140,6 +174,10 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
     let steps_s = started.elapsed().as_secs_f64();
     let page: Value = serde_json::from_slice(&body).unwrap();
     let count = page["count"].as_u64().unwrap();
+    assert_eq!(
+        count, 6001,
+        "every step of the 600 s run, the initial state included"
+    );
     assert_eq!(page["steps"].as_array().unwrap().len() as u64, count);
     assert!(
         body.len() as u64 <= count * 65_536,

@@ -244,9 +244,10 @@ pub(crate) fn assert_complete(events: &[Sse]) {
     assert_eq!(events.last().map(|e| e.event.as_str()), Some("end"));
 }
 
-/// Polls the run until it is no longer `running`.
+/// Polls the run until it is no longer `running` (for up to 2 min: the fattest run the
+/// hardening tests start takes about 10 s alone, longer beside other tests on 2 cores).
 pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde_json::Value {
-    for _ in 0..600 {
+    for _ in 0..2400 {
         let run: serde_json::Value = client
             .get(run_url)
             .send()
@@ -260,7 +261,7 @@ pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    panic!("{run_url} did not end within 30 s");
+    panic!("{run_url} did not end within 2 min");
 }
 
 /// A `reasonable serve` process on a free port.

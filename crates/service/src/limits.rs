@@ -5,7 +5,8 @@
 
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
-use reasonable_dsl::Program;
+use reasonable_dsl::{AgentRef, Program};
+use reasonable_supervisor::scenario::Scenario;
 
 /// The bounds on what a request may submit and a run may produce.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,6 +70,20 @@ impl LimitExceeded {
     pub fn flag(&self) -> String {
         format!("--{}", self.name.replace('_', "-"))
     }
+}
+
+/// `program` as evaluated in `scenario`: a stakeholder bound to agents (`for each cyclist`)
+/// is one instance per matching agent, so 32 bound stakeholders and 64 cyclists are 2048.
+pub fn as_evaluated(program: &Program, scenario: &Scenario) -> Program {
+    let agents: Vec<AgentRef> = scenario
+        .agents()
+        .iter()
+        .map(|a| AgentRef {
+            id: a.id.clone(),
+            kind: a.kind.as_str().to_owned(),
+        })
+        .collect();
+    program.with_agents(&agents)
 }
 
 fn count(n: usize) -> u64 {
@@ -158,7 +173,8 @@ impl Limits {
         Ok(())
     }
 
-    /// `steps` (at most) times the program's stakeholders.
+    /// `steps` (at most) times the program's stakeholders. Pass the program as evaluated
+    /// ([`as_evaluated`]): a bound stakeholder produces outputs once per matching agent.
     pub fn check_outputs(
         &self,
         steps: u64,
@@ -172,7 +188,7 @@ impl Limits {
                 self.max_run_outputs,
                 outputs,
                 format!(
-                    "{what} ({steps} x {} stakeholders)",
+                    "{what} ({steps} x {} stakeholders as evaluated)",
                     program.stakeholders().len()
                 ),
             ));

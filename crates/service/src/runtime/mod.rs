@@ -367,10 +367,11 @@ impl Runtime {
         if steps > max {
             return Err(StartError::TooLong { steps, max });
         }
+        let evaluated = crate::limits::as_evaluated(&spec.program, &spec.scenario);
         self.inner
             .settings
             .limits
-            .check_outputs(steps, &spec.program, "the run's outputs")?;
+            .check_outputs(steps, &evaluated, "the run's outputs")?;
         let Ok(permit) = self.inner.slots.clone().try_acquire_owned() else {
             return Err(StartError::AtCapacity {
                 running: self.inner.settings.max_runs,

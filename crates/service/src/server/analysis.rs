@@ -248,7 +248,8 @@ impl EvaluateInput {
         };
         limits.check_program(&program)?;
         let points = request.trajectory.len() as u64;
-        limits.check_outputs(points, &program, "the evaluation's outputs (points)")?;
+        let evaluated = crate::limits::as_evaluated(&program, &scenario);
+        limits.check_outputs(points, &evaluated, "the evaluation's outputs (points)")?;
         let agents = scenario.agents();
         let ids: Vec<&str> = agents.iter().map(|a| a.id.as_str()).collect();
         let points: Vec<TrajectoryPoint> = request

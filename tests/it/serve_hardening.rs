@@ -32,23 +32,48 @@ async fn problem(r: reqwest::Response, status: u16, limit: Option<&str>) -> Valu
     body
 }
 
-/// A client that opens a run's event stream and never reads it.
-fn silent_reader(base: &str, path: &str) -> TcpStream {
+/// A client that opens a run's event stream and never reads it, on a socket with the
+/// smallest receive buffer the kernel allows (else the kernel's own buffers, up to 32 MB on
+/// loopback here, would take a whole run's stream).
+async fn silent_reader(base: &str, path: &str) -> TcpStream {
     let addr = base.trim_start_matches("http://");
-    let mut s = TcpStream::connect(addr).unwrap();
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let s = socket.connect(addr.parse().unwrap()).await.unwrap();
+    let mut s = s.into_std().unwrap();
+    s.set_nonblocking(false).unwrap();
     write!(
         s,
-        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n"
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\
+         Connection: close\r\n\r\n"
     )
     .unwrap();
-    // Never read: once the socket buffers are full, the server's writes stall.
+    // `Connection: close`: the server closes the socket when it ends the stream.
     s
+}
+
+/// The id of the last whole event in a raw event-stream response (HTTP/1.1 chunks hold
+/// whole events, so their framing never splits one); 0 when there is none.
+fn last_complete_id(raw: &str) -> u64 {
+    let blocks: Vec<&str> = raw.split("\n\n").collect();
+    // Whatever follows the last blank line is not a whole event.
+    blocks[..blocks.len() - 1]
+        .iter()
+        .rev()
+        .find_map(|block| {
+            block
+                .lines()
+                .find_map(|l| l.strip_prefix("id: ").and_then(|v| v.trim().parse().ok()))
+        })
+        .unwrap_or(0)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn each_amplification_is_refused_or_bounded_within_300_mb() {
     let dir = tempfile::tempdir().unwrap();
-    let server = ServeProcess::start(&dir.path().join("runs.db")).await;
+    // Stalled event-stream readers are dropped after 2 s (30 by default).
+    let server =
+        ServeProcess::start_with(&dir.path().join("runs.db"), &["--sse-stall-s", "2"]).await;
     let http = client();
     let runs = server.url("/v1/runs");
 
@@ -147,9 +172,10 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
     let run = server.url(&format!("/v1/runs/{id}"));
 
     // 30 event-stream readers that never read, while the run goes on.
-    let silent: Vec<TcpStream> = (0..30)
-        .map(|_| silent_reader(&server.base, &format!("/v1/runs/{id}/events")))
-        .collect();
+    let mut silent = Vec::new();
+    for _ in 0..30 {
+        silent.push(silent_reader(&server.base, &format!("/v1/runs/{id}/events")).await);
+    }
     let started = Instant::now();
     let health = http.get(server.url("/healthz")).send().await.unwrap();
     assert_eq!(health.status(), 200);
@@ -231,6 +257,32 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         list.len()
     );
 
+    // A stalled reader was dropped (its connection ends, without the `end` event, though
+    // the run ended) and resumes from the last event it has: no gap, no duplicate. Three
+    // are read; the rest just go.
+    let total = ended["last_event_id"].as_u64().unwrap();
+    for (i, mut reader) in silent.drain(..3).enumerate() {
+        // A larger receive buffer now, or draining what the server had sent takes seconds.
+        tokio::net::TcpSocket::from_std_stream(reader.try_clone().unwrap())
+            .set_recv_buffer_size(4 << 20)
+            .unwrap();
+        reader
+            .set_read_timeout(Some(Duration::from_secs(20)))
+            .unwrap();
+        let mut raw = Vec::new();
+        reader
+            .read_to_end(&mut raw)
+            .expect("the server closes a stalled reader's connection");
+        let last = last_complete_id(&String::from_utf8_lossy(&raw));
+        assert!(
+            last < total,
+            "reader {i} got all {total} events: never stalled"
+        );
+        let rest = events(&http, &format!("{run}/events"), Some(last), None).await;
+        let ids: Vec<u64> = rest.iter().map(|e| e.id).collect();
+        assert_eq!(ids, ((last + 1)..=total).collect::<Vec<_>>(), "reader {i}");
+        assert_eq!(rest.last().unwrap().event, "end");
+    }
     drop(silent);
     let (rss, peak) = server.memory_kib();
     eprintln!(
@@ -327,6 +379,145 @@ async fn idle_sockets_half_sent_heads_and_stalled_bodies_lock_nobody_out() {
         many = many.header(format!("x-h{i}"), "1");
     }
     problem(many.send().await.unwrap(), 431, Some("max_headers")).await;
+    server.signal("TERM");
+    assert!(server.wait().await.success());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_are_bounded_streams_keep_alive_and_old_runs_are_deleted() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = ServeProcess::start_with(
+        &dir.path().join("runs.db"),
+        &[
+            "--max-connections",
+            "4",
+            "--sse-keep-alive-s",
+            "1",
+            "--retain-runs",
+            "2",
+        ],
+    )
+    .await;
+    let addr = server.base.trim_start_matches("http://").to_owned();
+    let http = client();
+
+    // Four idle sockets hold every connection: a newcomer is still served (the one idle
+    // the longest is closed to make room).
+    let idle: Vec<TcpStream> = (0..4).map(|_| TcpStream::connect(&addr).unwrap()).collect();
+    let health = get_json(&http, server.url("/healthz")).await;
+    assert_eq!(health["status"], "ok");
+    drop(idle);
+
+    // A run paced at 0.01 x real time: a step every 10 s, so its stream is quiet between
+    // events and carries keep-alive comments.
+    let slow: Value = http
+        .post(server.url("/v1/runs"))
+        .json(&json!({ "scenario": "", "pace": 0.01 }))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let slow_id = slow["id"].as_u64().unwrap_or_else(|| panic!("{slow}"));
+    let mut streams = Vec::new();
+    for _ in 0..4 {
+        let mut s = TcpStream::connect(&addr).unwrap();
+        write!(
+            s,
+            "GET /v1/runs/{slow_id}/events HTTP/1.1\r\nHost: {addr}\r\n\
+             Accept: text/event-stream\r\n\r\n"
+        )
+        .unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        // Its response has begun: the connection is held, in flight.
+        let mut head = [0u8; 12];
+        s.read_exact(&mut head).unwrap();
+        assert_eq!(&head, b"HTTP/1.1 200");
+        streams.push(s);
+    }
+    let mut seen = String::new();
+    let started = Instant::now();
+    let mut buf = [0u8; 65_536];
+    while !seen.contains("\n:") && started.elapsed() < Duration::from_secs(5) {
+        let n = streams[0].read(&mut buf).unwrap();
+        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
+    }
+    assert!(
+        seen.contains("\n:"),
+        "no keep-alive comment within 5 s: {seen}"
+    );
+
+    // Four streams in flight hold every connection and none is idle: the newcomer (a new
+    // client: no pooled connection) gets a 503 problem.
+    let r = client().get(server.url("/healthz")).send().await.unwrap();
+    assert_eq!(r.status(), 503);
+    let body = problem(r, 503, None).await;
+    assert_eq!(body["type"], "/docs#problem-too-many-connections", "{body}");
+    drop(streams);
+    // Their connections close; the server answers again.
+    let mut healthy = false;
+    for _ in 0..50 {
+        if http
+            .get(server.url("/healthz"))
+            .send()
+            .await
+            .is_ok_and(|r| r.status() == 200)
+        {
+            healthy = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(healthy, "the closed streams' connections were not released");
+    let r = http
+        .post(server.url(&format!("/v1/runs/{slow_id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+
+    // --retain-runs 2: after four more runs, only the newest two remain.
+    let mut ids = Vec::new();
+    for _ in 0..4 {
+        let created: Value = http
+            .post(server.url("/v1/runs"))
+            .json(&json!({ "scenario": "[time]\nlimit_s = 1\n" }))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let id = created["id"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{created}"));
+        crate::support::wait_ended(&http, &server.url(&format!("/v1/runs/{id}"))).await;
+        ids.push(id);
+    }
+    let mut listed = Vec::new();
+    for _ in 0..50 {
+        let list = get_json(&http, server.url("/v1/runs?limit=100")).await;
+        listed = list["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["id"].as_u64().unwrap())
+            .collect();
+        if listed.len() == 2 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(listed, [ids[3], ids[2]], "the newest two, newest first");
+    for old in [slow_id, ids[0], ids[1]] {
+        let r = http
+            .get(server.url(&format!("/v1/runs/{old}")))
+            .send()
+            .await
+            .unwrap();
+        problem(r, 404, None).await;
+    }
     server.signal("TERM");
     assert!(server.wait().await.success());
 }

@@ -194,14 +194,17 @@ async fn deliver(client: &Client, event: &Event, last: &mut u64) -> Next {
     let (sse, len) = sse_event(event);
     // An event larger than the whole budget takes all of it (and goes alone).
     let want = u32::try_from(len.min(client.budget_bytes)).unwrap_or(u32::MAX);
-    let permit = match tokio::time::timeout(
-        client.stall,
-        client.budget.clone().acquire_many_owned(want),
-    )
-    .await
-    {
-        Ok(Ok(permit)) => permit,
-        Ok(Err(_)) => return Next::Stop,
+    // The queue fills before the budget when events are small: the stall bounds the wait
+    // for both (it bounded the budget alone, and a silent reader of small events was held
+    // for ever).
+    let queued = tokio::time::timeout(client.stall, async {
+        let permit = client.budget.clone().acquire_many_owned(want).await.ok()?;
+        client.tx.send((sse, permit)).await.ok()
+    })
+    .await;
+    match queued {
+        Ok(Some(())) => {}
+        Ok(None) => return Next::Stop,
         Err(_) => {
             tracing::info!(
                 last_event_id = *last,
@@ -210,9 +213,6 @@ async fn deliver(client: &Client, event: &Event, last: &mut u64) -> Next {
             );
             return Next::Stop;
         }
-    };
-    if client.tx.send((sse, permit)).await.is_err() {
-        return Next::Stop;
     }
     *last = event.seq;
     if event.is_end() {

@@ -522,6 +522,52 @@ async fn connections_are_bounded_streams_keep_alive_and_old_runs_are_deleted() {
     assert!(server.wait().await.success());
 }
 
+/// The log lines of `reasonable serve ARGS` up to its "serving" line; the process is killed.
+async fn log_until_serving(db: &Path, args: &[&str]) -> Vec<String> {
+    use tokio::io::{AsyncBufReadExt, BufReader};
+    let mut child = tokio::process::Command::new(env!("CARGO_BIN_EXE_reasonable"))
+        .args(["serve", "--db"])
+        .arg(db)
+        .args(args)
+        .env_remove("REASONABLE_TOKEN_FILE")
+        .stderr(std::process::Stdio::piped())
+        .kill_on_drop(true)
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut log = Vec::new();
+    tokio::time::timeout(Duration::from_secs(30), async {
+        while let Some(line) = lines.next_line().await.unwrap() {
+            let serving = line.contains(" addr=");
+            log.push(line);
+            if serving {
+                return;
+            }
+        }
+        panic!("the server exited before it served: {log:?}");
+    })
+    .await
+    .expect("the server serves within 30 s");
+    log
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn beyond_loopback_without_tokens_the_server_warns_loudly() {
+    let dir = tempfile::tempdir().unwrap();
+    // A database each: a killed server's may still be held for a moment.
+    let db = |n: u32| dir.path().join(format!("runs{n}.db"));
+    let warned = |log: &[String]| log.iter().any(|l| l.contains("NO AUTHENTICATION"));
+    let open = log_until_serving(&db(1), &["--addr", "0.0.0.0:0"]).await;
+    assert!(warned(&open), "{open:?}");
+    let tokens = dir.path().join("tokens.txt");
+    std::fs::write(&tokens, "ops-token-0123456789abcdef\n").unwrap();
+    let tokens = tokens.to_str().unwrap();
+    let guarded = log_until_serving(&db(2), &["--addr", "0.0.0.0:0", "--token-file", tokens]).await;
+    assert!(!warned(&guarded), "{guarded:?}");
+    let loopback = log_until_serving(&db(3), &["--addr", "127.0.0.1:0"]).await;
+    assert!(!warned(&loopback), "{loopback:?}");
+}
+
 /// A tmpfs of `bytes` at `dir` (we are root in CI), or `None` where mounting is not allowed.
 fn mount_tmpfs(dir: &Path, bytes: u64) -> Option<TmpfsGuard> {
     let status = std::process::Command::new("mount")

@@ -671,8 +671,17 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             failed += 1;
         }
     }
-    let health = get_json(&http, server.url("/healthz")).await;
-    assert_eq!(health["runs_executing"], 0);
+    // A run's thread (its slot) ends just after its end is stored and published: give it
+    // a moment, no more.
+    let mut health = Value::Null;
+    for _ in 0..50 {
+        health = get_json(&http, server.url("/healthz")).await;
+        if health["runs_executing"] == 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(health["runs_executing"], 0, "{health}");
     eprintln!("full disk: {failed} run(s) failed, {refused} refused with 507");
     server.signal("TERM");
     let _ = server.wait().await;

@@ -2,12 +2,16 @@
 //! step of the run (signals, the three stakeholders, trigger, replan, reference, MPC,
 //! simulator), for the supervised and the baseline run. The authors' Python implementation
 //! takes 25.7 s (supervised) and 60.0 s (baseline) for the same runs on this kind of machine.
+//! `supervised_run_judged` is the supervised run under `[supervision.decision] policy =
+//! "reasons"`: one decision among six candidates, each rolled out over 10 s (target: the
+//! whole run under 150 ms; the decision's own time is the difference to `supervised_run`).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use reasonable_dsl::{Program, Vocabulary, compile};
 use reasonable_supervisor::Mode;
+use reasonable_supervisor::decision::DecisionPolicy;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::Episode;
 
@@ -18,7 +22,12 @@ fn program() -> Program {
 }
 
 fn run(program: &Program, mode: Mode) -> u64 {
-    let scenario = defaults::scenario().expect("the embedded scenario parses");
+    run_with(program, mode, DecisionPolicy::Paper)
+}
+
+fn run_with(program: &Program, mode: Mode, policy: DecisionPolicy) -> u64 {
+    let mut scenario = defaults::scenario().expect("the embedded scenario parses");
+    scenario.supervision.decision.policy = policy;
     let mut episode = Episode::new(scenario, Some(program.clone()), mode).expect("valid");
     let mut steps = 0;
     let summary = episode.run(|_| steps += 1).expect("the run ends");
@@ -32,6 +41,15 @@ fn closed_loop(c: &mut Criterion) {
     group.sample_size(20);
     group.bench_function("supervised_run", |b| {
         b.iter(|| black_box(run(&program, Mode::Supervised)))
+    });
+    group.bench_function("supervised_run_judged", |b| {
+        b.iter(|| {
+            black_box(run_with(
+                &program,
+                Mode::Supervised,
+                DecisionPolicy::Reasons,
+            ))
+        })
     });
     group.bench_function("baseline_run", |b| {
         b.iter(|| black_box(run(&program, Mode::Baseline)))

@@ -7,10 +7,10 @@
 // every second along the car's path, every replan marked where the car was, each agent's
 // trail, and every body labelled with its kind and id.
 //
-// Candidates (alternative manoeuvres judged by predicted reasons): a replan record may carry
-// `candidates: [{path: [[x_m, y_m], …], chosen: bool, label: string}]`; each is drawn as a
-// thin path (layer `candidate-<replan>-<i>`), the chosen one marked and labelled. Records
-// without the field draw none.
+// Candidates (alternative manoeuvres judged by predicted reasons): a replan record made under
+// the `reasons` decision policy carries `decision.candidates: [{name, path: [[x_m, y_m], …],
+// chosen: bool, …}]`; each is drawn as a thin path (layer `candidate-<replan>-<i>`), the
+// chosen one marked and labelled. Records whose `decision` is null draw none.
 
 import { svg, pathData } from "./chart.js";
 
@@ -186,8 +186,9 @@ export class RoadView {
         plans.append(line(first.old_path.map(([px, py]) => [py, px]), `planned initial ${run.key}`, `initial-path-${run.key}`, `${run.label}: the initial plan`));
       }
       for (const rp of run.replans) {
-        (rp.candidates || []).forEach((c, i) => {
+        ((rp.decision && rp.decision.candidates) || []).forEach((c, i) => {
           if (!c || !Array.isArray(c.path) || c.path.length === 0) return;
+          c = { ...c, label: c.label || c.name };
           const cls = `candidate ${c.chosen ? "chosen" : ""} ${run.key}`;
           plans.append(line(c.path.map(([px, py]) => [py, px]), cls, `candidate-${run.key}-${rp.index}-${i}`, `${run.label}: replan ${rp.index}, candidate ${c.label || i + 1}${c.chosen ? " (chosen)" : ""}`));
           if (c.chosen && c.label) {

@@ -5,6 +5,8 @@
 //! `supervised_run_judged` is the supervised run under `[supervision.decision] policy =
 //! "reasons"`: one decision among six candidates, each rolled out over 10 s (target: the
 //! whole run under 150 ms; the decision's own time is the difference to `supervised_run`).
+//! `baseline_run_ten_agents` adds nine pedestrians walking along the pavement, each measured
+//! and checked every step (target: at most twice `baseline_run`'s time per step).
 
 use std::hint::black_box;
 
@@ -14,6 +16,7 @@ use reasonable_supervisor::Mode;
 use reasonable_supervisor::decision::DecisionPolicy;
 use reasonable_supervisor::defaults;
 use reasonable_supervisor::episode::Episode;
+use reasonable_supervisor::scenario::Scenario;
 
 fn program() -> Program {
     compile(&defaults::stakeholder_sources(), &Vocabulary::standard())
@@ -35,6 +38,23 @@ fn run_with(program: &Program, mode: Mode, policy: DecisionPolicy) -> u64 {
     steps
 }
 
+/// The paper's scenario with nine more agents: pedestrians walking along the far pavement.
+fn ten_agents(program: &Program) -> u64 {
+    let mut toml = defaults::SCENARIO_TOML.to_owned();
+    for i in 0..9 {
+        toml.push_str(&format!(
+            "\n[[agents]]\nid = \"p{i}\"\nkind = \"pedestrian\"\nx_m = -5.5\ny_m = {}\n\
+             heading_deg = 90.0\nspeed_kmh = 4.0\n",
+            -20.0 + 5.0 * f64::from(i)
+        ));
+    }
+    let scenario = Scenario::parse("ten_agents", &toml).expect("the scenario parses");
+    let mut episode = Episode::new(scenario, Some(program.clone()), Mode::Baseline).expect("valid");
+    let mut steps = 0;
+    episode.run(|_| steps += 1).expect("the run ends");
+    steps
+}
+
 fn closed_loop(c: &mut Criterion) {
     let program = program();
     let mut group = c.benchmark_group("closed_loop");
@@ -53,6 +73,9 @@ fn closed_loop(c: &mut Criterion) {
     });
     group.bench_function("baseline_run", |b| {
         b.iter(|| black_box(run(&program, Mode::Baseline)))
+    });
+    group.bench_function("baseline_run_ten_agents", |b| {
+        b.iter(|| black_box(ten_agents(&program)))
     });
     group.finish();
 }

@@ -3,37 +3,12 @@
 //! docs/outputs.md every file, key and column a run writes, docs/dsl.md every signal.
 //! (The DSL's examples are checked by dsl_docs.rs, the HTTP examples by the API tests.)
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use reasonable_supervisor::scenario::Scenario;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn read(rel: &str) -> String {
-    std::fs::read_to_string(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
-}
-
-/// Fenced blocks as `(info string, first line number, body)`.
-fn fenced_blocks(text: &str) -> Vec<(String, usize, String)> {
-    let mut blocks = Vec::new();
-    let mut current: Option<(String, usize, String)> = None;
-    for (i, line) in text.lines().enumerate() {
-        let trimmed = line.trim_start();
-        match (&mut current, trimmed.strip_prefix("```")) {
-            (None, Some(info)) => current = Some((info.trim().to_owned(), i + 2, String::new())),
-            (Some(_), Some(_)) => blocks.extend(current.take()),
-            (Some((_, _, body)), None) => {
-                body.push_str(line);
-                body.push('\n');
-            }
-            (None, None) => {}
-        }
-    }
-    blocks
-}
+use crate::support::{fenced_blocks, read, repo};
 
 #[test]
 fn every_scenario_example_parses() {

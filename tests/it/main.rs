@@ -23,6 +23,7 @@ mod closed_loop;
 mod dashboard_browser;
 mod dashboard_page;
 mod decisions;
+mod deploy;
 mod docs_examples;
 mod dsl_cli;
 mod dsl_docs;

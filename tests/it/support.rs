@@ -56,7 +56,7 @@ pub(crate) fn repo() -> &'static Path {
 }
 
 pub(crate) fn read(path: &str) -> String {
-    std::fs::read_to_string(repo().join(path)).unwrap()
+    std::fs::read_to_string(repo().join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 pub(crate) struct TestServer {
@@ -346,4 +346,23 @@ impl ServeProcess {
             .expect("the server exits within 20 s")
             .unwrap()
     }
+}
+
+/// Fenced blocks as `(info string, first line number, body)`.
+pub(crate) fn fenced_blocks(text: &str) -> Vec<(String, usize, String)> {
+    let mut blocks = Vec::new();
+    let mut current: Option<(String, usize, String)> = None;
+    for (i, line) in text.lines().enumerate() {
+        let trimmed = line.trim_start();
+        match (&mut current, trimmed.strip_prefix("```")) {
+            (None, Some(info)) => current = Some((info.trim().to_owned(), i + 2, String::new())),
+            (Some(_), Some(_)) => blocks.extend(current.take()),
+            (Some((_, _, body)), None) => {
+                body.push_str(line);
+                body.push('\n');
+            }
+            (None, None) => {}
+        }
+    }
+    blocks
 }

@@ -109,7 +109,7 @@ const SWEEP: &str = "scenario = \"scenario.toml\"\nrepetitions = 2\n\
     [grid]\n\"driver.threshold\" = [0.6, 0.8]\n\"agents.c1.speed_kmh\" = [5, 9]\n";
 
 /// A sweep of 8 short runs: the paper's experiment with a 25 s time limit.
-fn sweep_dir() -> tempfile::TempDir {
+pub(crate) fn sweep_dir() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("tmp");
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scenario = std::fs::read_to_string(repo.join("scenarios/cyclist_overtake.toml"))
@@ -125,7 +125,7 @@ fn sweep_dir() -> tempfile::TempDir {
 }
 
 /// The CSV without its wall-time column, rows sorted: what two sweeps of one design share.
-fn content(csv: &str) -> Vec<String> {
+pub(crate) fn content(csv: &str) -> Vec<String> {
     let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
     let wall = header.iter().position(|h| *h == "wall_s").expect("wall_s");
     let mut rows: Vec<String> = csv

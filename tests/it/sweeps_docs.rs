@@ -3,30 +3,10 @@
 //! of results is the sweep's own.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Fenced blocks as `(info string, first line number, body)`.
-fn fenced_blocks(text: &str) -> Vec<(String, usize, String)> {
-    let mut blocks = Vec::new();
-    let mut current: Option<(String, usize, String)> = None;
-    for (i, line) in text.lines().enumerate() {
-        match (&mut current, line.trim_start().strip_prefix("```")) {
-            (None, Some(info)) => current = Some((info.trim().to_owned(), i + 2, String::new())),
-            (Some(_), Some(_)) => blocks.extend(current.take()),
-            (Some((_, _, body)), None) => {
-                body.push_str(line);
-                body.push('\n');
-            }
-            (None, None) => {}
-        }
-    }
-    blocks
-}
+use crate::support::{fenced_blocks, repo};
 
 /// `scenarios/`, `stakeholders/` and `sweeps/` in a fresh directory, as a newcomer's checkout.
 fn scratch_checkout() -> tempfile::TempDir {

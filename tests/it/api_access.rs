@@ -4,12 +4,12 @@
 //! rebinding). The contract tests themselves run with a token too: `.ci/run` sets
 //! `REASONABLE_TEST_TOKEN` for a second pass of `api_*`.
 
-use crate::support::{TestServer, read};
+use crate::support::{TestServer, problem, read};
 use reasonable_service::runtime::RuntimeSettings;
 use reasonable_service::server::{AccessSettings, ServerSettings};
 use reasonable_service::store::Location;
 use reqwest::multipart::{Form, Part};
-use serde_json::{Value, json};
+use serde_json::json;
 
 const TOKEN: &str = "test-token-0123456789abcdef";
 
@@ -32,14 +32,6 @@ async fn server(auth_reads: bool) -> TestServer {
 /// A client that sends no token (the support client may send the test token).
 fn bare() -> reqwest::Client {
     reqwest::Client::new()
-}
-
-async fn problem(r: reqwest::Response, status: u16, slug: &str) -> Value {
-    assert_eq!(r.status(), status, "{}", r.url());
-    assert_eq!(r.headers()["content-type"], "application/problem+json");
-    let body: Value = r.json().await.unwrap();
-    assert_eq!(body["type"], format!("/docs#problem-{slug}"), "{body}");
-    body
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

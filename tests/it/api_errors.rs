@@ -2,27 +2,12 @@
 //! (RFC 9457) with its `type`, `status`, `detail`, and the diagnostics or field errors where
 //! they apply.
 
-use crate::support::{TestServer, client, get_json, post_json, read};
+use crate::support::{TestServer, client, get_json, post_json, problem, read};
 use reasonable_service::runtime::RuntimeSettings;
 use reasonable_service::server::ServerSettings;
 use reasonable_service::store::Location;
 use reqwest::multipart::{Form, Part};
 use serde_json::{Value, json};
-
-/// Checks the problem document and returns it.
-async fn problem(response: reqwest::Response, status: u16, slug: &str) -> Value {
-    assert_eq!(response.status(), status, "{:?}", response.url().path());
-    assert_eq!(
-        response.headers()["content-type"],
-        "application/problem+json"
-    );
-    let body: Value = response.json().await.unwrap();
-    assert_eq!(body["type"], format!("/docs#problem-{slug}"), "{body}");
-    assert_eq!(body["status"], status);
-    assert!(!body["title"].as_str().unwrap().is_empty());
-    assert!(!body["detail"].as_str().unwrap().is_empty());
-    body
-}
 
 const DRIVER_WITH_A_TYPO: &str = "stakeholder driver \"the driver\" {\n    param d_th = 12 m\n    reason efficiency \"time efficiency\" =\n        if goal_distanse < d_th then 0.5 else 1\n    score = product(efficiency)\n}\n";
 

@@ -10,7 +10,7 @@ use std::net::TcpStream;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use crate::support::{ServeProcess, Sse, client, events, get_json, read};
+use crate::support::{ServeProcess, Sse, client, events, get_json, problem_document, read};
 use reqwest::multipart::{Form, Part};
 use serde_json::{Value, json};
 
@@ -21,10 +21,9 @@ fn driver(i: usize) -> Value {
     json!({ "name": format!("driver{i}.reasons"), "text": text })
 }
 
-async fn problem(r: reqwest::Response, status: u16, limit: Option<&str>) -> Value {
-    assert_eq!(r.status(), status, "{}", r.url());
-    assert_eq!(r.headers()["content-type"], "application/problem+json");
-    let body: Value = r.json().await.unwrap();
+/// A problem document; with `limit`, the refusal of that documented limit.
+async fn limit_problem(r: reqwest::Response, status: u16, limit: Option<&str>) -> Value {
+    let body = problem_document(r, status).await;
     if let Some(name) = limit {
         assert_eq!(body["limit"]["name"], name, "{body}");
         assert!(body["limit"]["value"].as_u64().is_some(), "{body}");
@@ -87,7 +86,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .send()
         .await
         .unwrap();
-    problem(r, 422, Some("max_stakeholders")).await;
+    limit_problem(r, 422, Some("max_stakeholders")).await;
     // ... or in one file.
     let one = (0..50_000)
         .map(|i| format!("stakeholder s{i} {{\n}}\n"))
@@ -98,7 +97,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .send()
         .await
         .unwrap();
-    problem(r, 422, Some("max_stakeholders")).await;
+    limit_problem(r, 422, Some("max_stakeholders")).await;
 
     // 1000 real stakeholders on a 600 s run: refused.
     let thousand: Vec<Value> = (0..1000).map(driver).collect();
@@ -109,7 +108,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .send()
         .await
         .unwrap();
-    problem(r, 422, Some("max_stakeholders")).await;
+    limit_problem(r, 422, Some("max_stakeholders")).await;
     // 32 (the most) on a 3600 s run: more outputs than allowed.
     let most: Vec<Value> = (0..32).map(driver).collect();
     let r = http
@@ -118,7 +117,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .send()
         .await
         .unwrap();
-    problem(r, 422, Some("max_run_outputs")).await;
+    limit_problem(r, 422, Some("max_run_outputs")).await;
     // 32 stakeholders bound to agents (`for each cyclist`) and 12 cyclists are 384 as
     // evaluated: the outputs count each instance (each step event fits its limit).
     let cyclist = read("stakeholders/cyclist.reasons");
@@ -142,7 +141,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         .send()
         .await
         .unwrap();
-    let body = problem(r, 422, Some("max_run_outputs")).await;
+    let body = limit_problem(r, 422, Some("max_run_outputs")).await;
     assert_eq!(body["limit"]["actual"], 6000 * 384, "{body}");
 
     // The fattest run allowed: 32 stakeholders, 600 s (192 000 outputs), every step of it:
@@ -223,7 +222,7 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
 
     // A 7 MiB file name: refused; names are sanitised and short in listings.
     let form = Form::new().part("scenario", Part::text("").file_name("a".repeat(7 << 20)));
-    problem(
+    limit_problem(
         http.post(&runs).multipart(form).send().await.unwrap(),
         422,
         Some("max_file_name_bytes"),
@@ -366,19 +365,19 @@ async fn idle_sockets_half_sent_heads_and_stalled_bodies_lock_nobody_out() {
     // Heads over the limits: 414 and 431, as problem documents.
     let long = format!("/v1/runs?status={}", "x".repeat(10_000));
     let r = http.get(server.url(&long)).send().await.unwrap();
-    problem(r, 414, Some("max_uri_bytes")).await;
+    limit_problem(r, 414, Some("max_uri_bytes")).await;
     let r = http
         .get(server.url("/healthz"))
         .header("x-big", "y".repeat(20_000))
         .send()
         .await
         .unwrap();
-    problem(r, 431, Some("max_header_bytes")).await;
+    limit_problem(r, 431, Some("max_header_bytes")).await;
     let mut many = http.get(server.url("/healthz"));
     for i in 0..80 {
         many = many.header(format!("x-h{i}"), "1");
     }
-    problem(many.send().await.unwrap(), 431, Some("max_headers")).await;
+    limit_problem(many.send().await.unwrap(), 431, Some("max_headers")).await;
     server.signal("TERM");
     assert!(server.wait().await.success());
 }
@@ -452,7 +451,7 @@ async fn connections_are_bounded_streams_keep_alive_and_old_runs_are_deleted() {
     // client: no pooled connection) gets a 503 problem.
     let r = client().get(server.url("/healthz")).send().await.unwrap();
     assert_eq!(r.status(), 503);
-    let body = problem(r, 503, None).await;
+    let body = limit_problem(r, 503, None).await;
     assert_eq!(body["type"], "/docs#problem-too-many-connections", "{body}");
     drop(streams);
     // Their connections close; the server answers again.
@@ -516,7 +515,7 @@ async fn connections_are_bounded_streams_keep_alive_and_old_runs_are_deleted() {
             .send()
             .await
             .unwrap();
-        problem(r, 404, None).await;
+        limit_problem(r, 404, None).await;
     }
     server.signal("TERM");
     assert!(server.wait().await.success());
@@ -625,7 +624,7 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             .await
             .unwrap();
         if r.status() == 507 {
-            problem(r, 507, None).await;
+            limit_problem(r, 507, None).await;
             refused += 1;
             if refused >= 3 {
                 break;

@@ -8,6 +8,7 @@ use futures::StreamExt;
 use reasonable_service::runtime::{Runtime, RuntimeSettings};
 use reasonable_service::server::{AppState, ServerSettings, serve};
 use reasonable_service::store::{Location, Store};
+use serde_json::Value;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
@@ -149,10 +150,7 @@ pub(crate) fn client() -> reqwest::Client {
 }
 
 /// GET `url`, its body as JSON (whatever the status: the caller asserts on the body).
-pub(crate) async fn get_json(
-    client: &reqwest::Client,
-    url: impl reqwest::IntoUrl,
-) -> serde_json::Value {
+pub(crate) async fn get_json(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> Value {
     client.get(url).send().await.unwrap().json().await.unwrap()
 }
 
@@ -160,8 +158,8 @@ pub(crate) async fn get_json(
 pub(crate) async fn post_json(
     client: &reqwest::Client,
     url: impl reqwest::IntoUrl,
-    body: &serde_json::Value,
-) -> serde_json::Value {
+    body: &Value,
+) -> Value {
     client
         .post(url)
         .json(body)
@@ -178,7 +176,7 @@ pub(crate) async fn post_json(
 pub(crate) struct Sse {
     pub id: u64,
     pub event: String,
-    pub data: serde_json::Value,
+    pub data: Value,
 }
 
 /// Reads a run's event stream: to its end, or until `max` events were read (then the
@@ -246,9 +244,9 @@ pub(crate) fn assert_complete(events: &[Sse]) {
 
 /// Polls the run until it is no longer `running` (for up to 2 min: the fattest run the
 /// hardening tests start takes about 10 s alone, longer beside other tests on 2 cores).
-pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> serde_json::Value {
+pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> Value {
     for _ in 0..2400 {
-        let run: serde_json::Value = client
+        let run: Value = client
             .get(run_url)
             .send()
             .await
@@ -365,4 +363,30 @@ pub(crate) fn fenced_blocks(text: &str) -> Vec<(String, usize, String)> {
         }
     }
     blocks
+}
+
+/// Checks that `response` is a problem document (RFC 9457, docs/api.md) with `status`, and
+/// returns it.
+pub(crate) async fn problem_document(response: reqwest::Response, status: u16) -> Value {
+    assert_eq!(response.status(), status, "{:?}", response.url().path());
+    assert_eq!(
+        response.headers()["content-type"],
+        "application/problem+json"
+    );
+    let body: Value = response.json().await.unwrap();
+    assert!(
+        body["type"].as_str().unwrap().starts_with("/docs#problem-"),
+        "{body}"
+    );
+    assert_eq!(body["status"], status);
+    assert!(!body["title"].as_str().unwrap().is_empty(), "{body}");
+    assert!(!body["detail"].as_str().unwrap().is_empty(), "{body}");
+    body
+}
+
+/// A problem document of the kind `/docs#problem-<slug>`.
+pub(crate) async fn problem(response: reqwest::Response, status: u16, slug: &str) -> Value {
+    let body = problem_document(response, status).await;
+    assert_eq!(body["type"], format!("/docs#problem-{slug}"), "{body}");
+    body
 }

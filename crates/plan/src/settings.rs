@@ -52,6 +52,12 @@ pub struct PlannerSettings {
     /// following stays possible). The body clearance of a pass is at least this. Default 0
     /// (the paper's planner); 1.5 is the passing distance many traffic codes set in towns.
     pub passing_clearance_m: f64,
+    /// How much tighter than the goal's heading tolerance a path must arrive, degrees: a path
+    /// that enters the goal region at the edge of the tolerance ends mid-turn, and the
+    /// tracker's last fraction of a degree then leaves the car stopped askew, outside the
+    /// tolerance, in the lane (docs/paper.md, "Choices"). Default 4 (the paper's goal
+    /// tolerance of 11.25° is planned to 7.25°).
+    pub goal_heading_margin_deg: f64,
 }
 
 impl Default for PlannerSettings {
@@ -69,6 +75,7 @@ impl Default for PlannerSettings {
             time_margin_s: 0.5,
             time_margin_per_s: 0.25,
             passing_clearance_m: 0.0,
+            goal_heading_margin_deg: 4.0,
         }
     }
 }
@@ -138,6 +145,12 @@ impl PlannerSettings {
         v.check_range("time_margin_s", self.time_margin_s, 0.0, 60.0);
         v.check_range("time_margin_per_s", self.time_margin_per_s, 0.0, 10.0);
         v.check_range("passing_clearance_m", self.passing_clearance_m, 0.0, 10.0);
+        v.check_range(
+            "goal_heading_margin_deg",
+            self.goal_heading_margin_deg,
+            0.0,
+            90.0,
+        );
         v.finish()
     }
 

@@ -328,6 +328,18 @@ impl Scenario {
             }
             (None, None) => {}
         }
+        if self.planner.goal_heading_margin_deg >= self.goal.heading_tolerance_deg {
+            v.push(
+                SettingError::new(
+                    "planner.goal_heading_margin_deg",
+                    format!(
+                        "{} leaves the planner no heading tolerance (the goal's is {})",
+                        self.planner.goal_heading_margin_deg, self.goal.heading_tolerance_deg
+                    ),
+                )
+                .with_allowed("less than goal.heading_tolerance_deg"),
+            );
+        }
         if self.ego.vehicle.reference_ahead_of_rear_axle_m != 0.0 {
             // The planner's paths, the collision model and the signals are all defined at the
             // rear axle (the paper's reference point).
@@ -389,11 +401,14 @@ impl Scenario {
         }
     }
 
+    /// The goal as the planner aims for it: the run's region, with the heading tolerance
+    /// tightened by `planner.goal_heading_margin_deg` (validated to leave some).
     pub fn goal_region(&self) -> GoalRegion {
+        let tolerance_deg = self.goal.heading_tolerance_deg - self.planner.goal_heading_margin_deg;
         GoalRegion {
             area: self.goal.region_bounds(),
             heading_rad: self.goal.pose().heading_rad,
-            heading_tolerance_rad: self.goal.heading_tolerance_rad(),
+            heading_tolerance_rad: tolerance_deg.max(0.0).to_radians(),
         }
     }
 }
@@ -458,6 +473,16 @@ mod tests {
         assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
         let goal = s.goal_region();
         assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+        // The planner aims 4 degrees inside the run's 11.25.
+        assert!((goal.heading_tolerance_rad - 7.25_f64.to_radians()).abs() < 1e-12);
+        let too_much = Scenario::parse("m.toml", "[planner]\ngoal_heading_margin_deg = 11.25\n");
+        let errors = too_much.expect_err("no tolerance left");
+        assert!(
+            errors
+                .iter()
+                .any(|e| e.message.contains("planner.goal_heading_margin_deg")),
+            "{errors:?}"
+        );
     }
 
     #[test]

@@ -293,15 +293,22 @@ fn every_scenario_file_runs_both_ways_without_a_collision() {
     }
 }
 
-/// The paper's experiment with the cyclist at `speed_kmh` and `[planner]` given `planner_line`.
-fn paper_with(speed_kmh: f64, planner_line: &str) -> Run {
+/// The paper's experiment with the cyclist at `speed_kmh` and the planner's goal margins.
+fn paper_with(speed_kmh: f64, heading_margin_deg: f64, margin_m: f64) -> Run {
     let text =
         std::fs::read_to_string(repo().join("scenarios/cyclist_overtake.toml")).expect("the file");
     let (head, tail) = text
         .rsplit_once("speed_kmh = 5.0")
         .expect("the cyclist's speed");
     let text = format!("{head}speed_kmh = {speed_kmh}{tail}")
-        .replace("goal_heading_margin_deg = 4.0", planner_line);
+        .replace(
+            "goal_heading_margin_deg = 0.0",
+            &format!("goal_heading_margin_deg = {heading_margin_deg}"),
+        )
+        .replace(
+            "goal_margin_m = 0.0",
+            &format!("goal_margin_m = {margin_m}"),
+        );
     run(
         "cyclist_overtake.toml",
         &text,
@@ -311,12 +318,12 @@ fn paper_with(speed_kmh: f64, planner_line: &str) -> Run {
 }
 
 #[test]
-fn after_the_pass_the_car_arrives_straight_and_nobody_runs_into_it() {
+fn with_goal_margins_the_car_arrives_straight_after_a_late_pass_and_nobody_runs_into_it() {
     // Sweeping the cyclist's speed found runs where the pass ended in the goal region with
     // the car turned 11.4 degrees from the lane (the tolerance is 11.25): it stopped there,
     // askew and short of the goal, and the cyclist rode into it.
     for speed_kmh in [5.5, 6.0, 6.5] {
-        let run = paper_with(speed_kmh, "goal_heading_margin_deg = 4.0");
+        let run = paper_with(speed_kmh, 4.0, 0.25);
         let what = format!("cyclist at {speed_kmh} km/h");
         assert!(run.summary.reached_goal, "{what}: {:?}", run.summary.end);
         // The paper's unjudged pass leaves 0.26 to 0.5 m here; a passing distance is the
@@ -329,8 +336,9 @@ fn after_the_pass_the_car_arrives_straight_and_nobody_runs_into_it() {
             last.ego.heading_rad.to_degrees()
         );
     }
-    // Without the margin (the paper's planner) the path ends at the edge of the tolerance.
-    let edge = paper_with(6.0, "goal_heading_margin_deg = 0.0");
+    // Without the margins (the paper's planner, the default) the path ends at the edge of the
+    // tolerance.
+    let edge = paper_with(6.0, 0.0, 0.0);
     assert_eq!(edge.summary.end, EndReason::Collision);
     let stopped = edge
         .steps

@@ -340,6 +340,19 @@ impl Scenario {
                 .with_allowed("less than goal.heading_tolerance_deg"),
             );
         }
+        let shortest_side_m = self.goal.region_width_m.min(self.goal.region_length_m);
+        if 2.0 * self.planner.goal_margin_m >= shortest_side_m {
+            v.push(
+                SettingError::new(
+                    "planner.goal_margin_m",
+                    format!(
+                        "{} m on each side leaves nothing of a goal region {} m across",
+                        self.planner.goal_margin_m, shortest_side_m
+                    ),
+                )
+                .with_allowed("less than half the goal region's width and length"),
+            );
+        }
         if self.ego.vehicle.reference_ahead_of_rear_axle_m != 0.0 {
             // The planner's paths, the collision model and the signals are all defined at the
             // rear axle (the paper's reference point).
@@ -401,12 +414,21 @@ impl Scenario {
         }
     }
 
-    /// The goal as the planner aims for it: the run's region, with the heading tolerance
-    /// tightened by `planner.goal_heading_margin_deg` (validated to leave some).
+    /// The goal as the planner aims for it: the run's region shrunk by
+    /// `planner.goal_margin_m` on every side, the heading tolerance tightened by
+    /// `planner.goal_heading_margin_deg` (both validated to leave some), so that the tracking
+    /// error at the end of a path still leaves the car inside the run's goal.
     pub fn goal_region(&self) -> GoalRegion {
         let tolerance_deg = self.goal.heading_tolerance_deg - self.planner.goal_heading_margin_deg;
+        let b = self.goal.region_bounds();
+        let m = self.planner.goal_margin_m;
         GoalRegion {
-            area: self.goal.region_bounds(),
+            area: Aabb {
+                min_x_m: b.min_x_m + m,
+                max_x_m: (b.max_x_m - m).max(b.min_x_m + m),
+                min_y_m: b.min_y_m + m,
+                max_y_m: (b.max_y_m - m).max(b.min_y_m + m),
+            },
             heading_rad: self.goal.pose().heading_rad,
             heading_tolerance_rad: tolerance_deg.max(0.0).to_radians(),
         }
@@ -473,6 +495,15 @@ mod tests {
         assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
         let goal = s.goal_region();
         assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+        assert_eq!(goal.heading_tolerance_rad, std::f64::consts::PI / 16.0);
+        let margins = Scenario::parse(
+            "m.toml",
+            "[planner]\ngoal_heading_margin_deg = 4.0\ngoal_margin_m = 0.25\n",
+        )
+        .expect("valid");
+        let goal = margins.goal_region();
+        assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.5, 23.5));
+        assert_eq!((goal.area.min_x_m, goal.area.max_x_m), (1.25, 2.75));
         // The planner aims 4 degrees inside the run's 11.25.
         assert!((goal.heading_tolerance_rad - 7.25_f64.to_radians()).abs() < 1e-12);
         let too_much = Scenario::parse("m.toml", "[planner]\ngoal_heading_margin_deg = 11.25\n");

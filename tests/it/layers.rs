@@ -39,7 +39,8 @@ const ALLOWED: &[(&str, &[&str], &[&str])] = &[
             "reasonable-plan",
             "reasonable-control",
         ],
-        &["serde", "toml"],
+        // rand: the seeded generator of stochastic runs (no OS entropy, no clock).
+        &["serde", "toml", "rand"],
     ),
     (
         "reasonable-format",

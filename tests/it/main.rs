@@ -33,6 +33,7 @@ mod figures;
 mod layers;
 mod mpc_closed_loop;
 mod mpc_fallback;
+mod noise;
 mod plan_astar;
 mod scenarios;
 mod serve_hardening;

@@ -333,3 +333,54 @@ fn a_sweep_with_invalid_points_runs_nothing() {
     assert!(err.contains("--> point 1 #2:1:11"), "{err}");
     assert!(!p.join("s/rows.jsonl").exists());
 }
+
+#[test]
+fn repetitions_of_a_stochastic_scenario_are_different_draws_recorded_by_seed() {
+    let dir = sweep_dir();
+    let p = dir.path();
+    let scenario = std::fs::read_to_string(p.join("scenario.toml")).expect("scenario");
+    std::fs::write(
+        p.join("scenario.toml"),
+        format!(
+            "{scenario}\n[noise]\nseed = 10\n[noise.perception]\nposition_m = 0.3\n\
+             [noise.motion]\nspeed_change_kmh = 2.0\nheading_jitter_deg = 5.0\n"
+        ),
+    )
+    .expect("write");
+    std::fs::write(
+        p.join("sweep.toml"),
+        "scenario = \"scenario.toml\"\nrepetitions = 3\n[grid]\n\"noise.seed\" = [10, 20]\n",
+    )
+    .expect("write");
+    ok(&reasonable(&["sweep", "sweep.toml", "--out", "s", "-q"], p));
+    let csv = std::fs::read_to_string(p.join("s/runs.csv")).expect("csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let cells: Vec<Vec<&str>> = lines[1..].iter().map(|l| l.split(',').collect()).collect();
+    let seeds: Vec<&str> = cells.iter().map(|c| c[col("noise_seed")]).collect();
+    // The point's `noise.seed` plus the repetition.
+    assert_eq!(seeds, ["10", "11", "12", "20", "21", "22"], "{csv}");
+    let clearances: std::collections::BTreeSet<&str> =
+        cells.iter().map(|c| c[col("min_clearance_m")]).collect();
+    assert_eq!(clearances.len(), 6, "six draws, six outcomes: {csv}");
+    // A deterministic sweep leaves the column empty.
+    let plain = sweep_dir();
+    std::fs::write(
+        plain.path().join("sweep.toml"),
+        "scenario = \"scenario.toml\"\n[grid]\n\"driver.threshold\" = [0.7]\n",
+    )
+    .expect("write");
+    ok(&reasonable(
+        &["sweep", "sweep.toml", "--out", "s", "-q"],
+        plain.path(),
+    ));
+    let csv = std::fs::read_to_string(plain.path().join("s/runs.csv")).expect("csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let row: Vec<&str> = csv.lines().nth(1).expect("a row").split(',').collect();
+    let at = header
+        .iter()
+        .position(|h| *h == "noise_seed")
+        .expect("noise_seed");
+    assert_eq!(row[at], "");
+}

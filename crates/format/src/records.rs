@@ -688,6 +688,10 @@ pub struct SummaryView {
     /// sweep's point, `overrides` of `POST /v1/runs`), in the order given; left out when none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub overrides: Vec<OverrideView>,
+    /// The seed of a stochastic run (the scenario's `[noise]`, after overrides); left out
+    /// when the run is deterministic.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_seed: Option<u64>,
 }
 
 /// One setting given outside the files: a scenario key or a stakeholder's `param` or
@@ -770,7 +774,15 @@ impl From<&Summary> for SummaryView {
                 })
                 .collect(),
             mpc_fallbacks: s.mpc_fallbacks,
-            overrides: Vec::new(),
+            overrides: s
+                .overrides
+                .iter()
+                .map(|(key, value)| OverrideView {
+                    key: key.clone(),
+                    value: value.clone(),
+                })
+                .collect(),
+            noise_seed: s.noise_seed,
         }
     }
 }

@@ -9,6 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::road::Road;
 use reasonable_base::geom::{Point, Pose, Vec2, kmh_to_mps};
 use reasonable_base::settings::{SettingError, Validator};
 
@@ -371,6 +372,11 @@ pub enum Motion {
     ConstantVelocity(AgentState),
     /// Through the knots, linearly between them, then standing at the last.
     Route(Vec<Knot>),
+    /// A constant velocity with random changes of speed and heading ([`Agent::wander`]):
+    /// the knots are where the agent truly goes (then on at the last piece's velocity); nobody
+    /// knows them in advance, so a prediction extrapolates the state seen now at constant
+    /// velocity, as for [`Motion::ConstantVelocity`].
+    Perturbed(Vec<Knot>),
 }
 
 impl Motion {
@@ -407,6 +413,19 @@ impl Motion {
                     }
                 }
             }
+            Motion::Perturbed(knots) => {
+                // Binary search: a long run has thousands of changes.
+                let i = knots
+                    .partition_point(|k| k.t_s <= t_s)
+                    .clamp(1, knots.len() - 1);
+                let (a, b) = (knots[i - 1], knots[i]);
+                let f = (t_s - a.t_s) / (b.t_s - a.t_s);
+                let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+                AgentState {
+                    pose: Pose::new(a.x_m + dx * f, a.y_m + dy * f, b.heading_rad),
+                    speed_mps: dx.hypot(dy) / (b.t_s - a.t_s),
+                }
+            }
         }
     }
 
@@ -415,7 +434,9 @@ impl Motion {
     /// planner needs to know the agent as moving boxes.
     pub fn pieces(&self, from_s: f64) -> Vec<(f64, f64, AgentState)> {
         match self {
-            Motion::ConstantVelocity(_) => vec![(from_s, f64::INFINITY, self.state_at(from_s))],
+            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => {
+                vec![(from_s, f64::INFINITY, self.state_at(from_s))]
+            }
             Motion::Route(knots) => {
                 let mut out = Vec::new();
                 let mut t = from_s;
@@ -428,6 +449,18 @@ impl Motion {
             }
         }
     }
+}
+
+/// The bounds of random changes of an agent's motion ([`Agent::wander`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wander {
+    /// Each change draws a speed uniformly within ± this of the declared one (never below
+    /// 0), m/s.
+    pub speed_change_mps: f64,
+    /// Each change draws a heading uniformly within ± this of the declared one, rad.
+    pub heading_jitter_rad: f64,
+    /// The time between changes is drawn uniformly from 0.5 to 1.5 times this, s.
+    pub mean_interval_s: f64,
 }
 
 /// A road user other than the ego.
@@ -451,9 +484,91 @@ impl Agent {
     /// used to place it); a route is read from its script.
     pub fn predicted(&self, now: &AgentState, now_s: f64, ahead_s: f64) -> AgentState {
         match &self.motion {
-            Motion::ConstantVelocity(_) => now.predicted(ahead_s),
+            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => now.predicted(ahead_s),
             Motion::Route(_) => self.motion.state_at(now_s + ahead_s),
         }
+    }
+
+    /// Gives a moving constant-velocity agent random changes of speed and heading from `t =
+    /// 0` to at least `until_s` (a [`Motion::Perturbed`]); any other agent is left as it is
+    /// (returns whether it changed). `uniform` draws numbers in [0, 1); three per change, so
+    /// that the draws of one change never shift those of the next.
+    ///
+    /// An agent heading along the road (±90°) whose body starts inside a lane keeps its body in
+    /// that lane: a heading that would take it out is mirrored about the declared one, or
+    /// else the declared heading is kept (which always stays in: every knot is checked with
+    /// the body upright as well). A crossing agent is not held to a lane.
+    pub fn wander(
+        &mut self,
+        changes: &Wander,
+        road: &Road,
+        until_s: f64,
+        mut uniform: impl FnMut() -> f64,
+    ) -> bool {
+        let Motion::ConstantVelocity(start) = self.motion else {
+            return false;
+        };
+        if start.speed_mps <= 0.0 {
+            return false;
+        }
+        let (w, l) = (self.width_m, self.length_m);
+        let inside = |lane: (f64, f64), pose: Pose| {
+            AgentState {
+                pose,
+                speed_mps: 0.0,
+            }
+            .corners(w, l)
+            .iter()
+            .all(|c| c.x >= lane.0 && c.x <= lane.1)
+        };
+        // Held to its lane only when the declared motion keeps to it: along the road.
+        let along_road = start.pose.heading_rad.cos().abs() < 1e-9;
+        let lane = match start.travel() {
+            Travel::Crossing => None,
+            _ if !along_road => None,
+            _ => road
+                .lane_x_m(road.lane_index(start.pose.x_m))
+                .filter(|&lane| inside(lane, start.pose)),
+        };
+        let h0 = start.pose.heading_rad;
+        let mut knots = vec![Knot {
+            t_s: 0.0,
+            x_m: start.pose.x_m,
+            y_m: start.pose.y_m,
+            heading_rad: h0,
+        }];
+        let (mut t_s, mut x_m, mut y_m) = (0.0, start.pose.x_m, start.pose.y_m);
+        while t_s <= until_s {
+            let dt_s = changes.mean_interval_s * (0.5 + uniform());
+            let speed_mps =
+                (start.speed_mps + changes.speed_change_mps * (2.0 * uniform() - 1.0)).max(0.0);
+            let offset_rad = changes.heading_jitter_rad * (2.0 * uniform() - 1.0);
+            let end = |h: f64| {
+                let d = speed_mps * dt_s;
+                (x_m + d * h.cos(), y_m + d * h.sin())
+            };
+            let fits = |h: f64| {
+                let Some(lane) = lane else { return true };
+                let (ex, ey) = end(h);
+                inside(lane, Pose::new(x_m, y_m, h))
+                    && inside(lane, Pose::new(ex, ey, h))
+                    && inside(lane, Pose::new(ex, ey, h0))
+            };
+            let heading_rad = [h0 + offset_rad, h0 - offset_rad]
+                .into_iter()
+                .find(|&h| fits(h))
+                .unwrap_or(h0);
+            t_s += dt_s;
+            (x_m, y_m) = end(heading_rad);
+            knots.push(Knot {
+                t_s,
+                x_m,
+                y_m,
+                heading_rad,
+            });
+        }
+        self.motion = Motion::Perturbed(knots);
+        true
     }
 
     pub fn corners(&self, state: &AgentState) -> [Point; 4] {
@@ -524,6 +639,63 @@ mod tests {
         assert_eq!((pieces[0].0, pieces[0].1), (1.0, 3.0));
         assert_eq!(pieces[0].2.speed_mps, 0.0);
         assert!((pieces[1].1 - 10.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_wandering_cyclist_keeps_to_its_speed_bounds_and_its_lane() {
+        let road = Road::new(crate::road::RoadSettings::default());
+        let mut a = AgentSettings::default().agent();
+        let changes = Wander {
+            speed_change_mps: 1.0,
+            heading_jitter_rad: 20_f64.to_radians(),
+            mean_interval_s: 1.0,
+        };
+        // Draws (interval, speed, heading) that always ask for the largest heading change to
+        // the left (0.999: about +20° from 90°, towards -x) and alternate the speed's
+        // extremes: the cyclist is pushed against its lane's edge all run long.
+        let mut i = 0_usize;
+        let draws = [0.5, 0.999, 0.999, 0.5, 0.0, 0.999];
+        assert!(a.wander(&changes, &road, 60.0, || {
+            i += 1;
+            draws[(i - 1) % draws.len()]
+        }));
+        let Motion::Perturbed(knots) = &a.motion else {
+            panic!("perturbed")
+        };
+        assert!(knots.last().expect("knots").t_s > 60.0);
+        let v0 = 5.0 / 3.6;
+        let mut mirrored = 0;
+        for step in 0..=600 {
+            let t = f64::from(step) * 0.1;
+            let s = a.state_at(t);
+            assert!(
+                (s.speed_mps - v0).abs() <= 1.0 + 1e-9,
+                "{} m/s at {t} s",
+                s.speed_mps
+            );
+            for c in a.corners(&s) {
+                assert!((0.0..=4.0).contains(&c.x), "corner at {} m at {t} s", c.x);
+            }
+            if s.pose.heading_rad < 89_f64.to_radians() {
+                mirrored += 1;
+            }
+            // Continuous: a tenth of a second later it is at most 0.1 s x 2.4 m/s away.
+            let later = a.state_at(t + 0.1);
+            let moved = (later.pose.x_m - s.pose.x_m).hypot(later.pose.y_m - s.pose.y_m);
+            assert!(moved <= 0.1 * (v0 + 1.0) + 1e-9, "{moved} m at {t} s");
+        }
+        assert!(mirrored > 0, "the edge turned the heading back");
+        // Nobody knows the changes in advance: a prediction goes on at constant velocity.
+        let now = a.state_at(10.0);
+        let ahead = a.predicted(&now, 10.0, 2.0);
+        assert_eq!(ahead, now.predicted(2.0));
+        // A standing or scripted agent is left alone.
+        let mut parked = AgentSettings {
+            speed_kmh: 0.0,
+            ..AgentSettings::default()
+        }
+        .agent();
+        assert!(!parked.wander(&changes, &road, 60.0, || 0.5));
     }
 
     #[test]

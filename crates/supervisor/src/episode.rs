@@ -3,6 +3,7 @@
 //! stakeholders and mode give the same records, bit for bit.
 
 use crate::decision::DecisionPolicy;
+use crate::noise::Perception;
 use crate::records::{
     AgentRecord, AgentSummary, EndReason, Explanation, NamedValues, PlannerChange, ReferenceRecord,
     ReplanBrief, ReplanRecord, ReplanStatus, SolverRecord, SolverStatus, StepRecord, StepTiming,
@@ -20,7 +21,7 @@ use reasonable_dsl::Program;
 use reasonable_plan::{
     CostWeights, Obstacle, Path, PlanOutcome, PlanRequest, PlanStatus, Planner, TimingModel,
 };
-use reasonable_sim::agent::{Motion, Travel};
+use reasonable_sim::agent::{AgentState, Motion, Travel};
 use reasonable_sim::vehicle::{BicycleModel, Input};
 use reasonable_sim::world::World;
 
@@ -103,6 +104,10 @@ pub struct Episode {
     rollout_mpc: Mpc,
     /// What the response under way predicted, under the `reasons` policy.
     watch: Option<decide::Watch>,
+    /// What the ego perceives of the agents, in a run with perception noise.
+    perception: Option<Perception>,
+    /// The overrides the scenario and stakeholders were made with, for the summary.
+    overrides: Vec<(String, String)>,
     stats: RunStats,
     ended: bool,
 }
@@ -155,13 +160,22 @@ impl Episode {
             scenario.following.clone(),
             model.limits().speed_max_mps(),
         )?;
+        let mut agents = scenario.agents();
+        if let Some(noise) = &scenario.noise {
+            // Drawn past the time limit, so that the last step has a true state too.
+            noise.apply_to_motion(&mut agents, &scenario.road(), scenario.time.limit_s + 1.0);
+        }
         let world = World::new(
             scenario.road(),
             model,
             scenario.ego.initial_state(),
-            scenario.agents(),
+            agents,
             dt_s,
         );
+        let perception = scenario
+            .noise
+            .as_ref()
+            .and_then(|n| n.perception(&world.agents));
         let weights = scenario.planner.weights;
         let map = scenario.planning_map();
         let standing = standing_obstacles(&world);
@@ -217,6 +231,8 @@ impl Episode {
             waiting_since_s: None,
             rollout_mpc,
             watch: None,
+            perception,
+            overrides: Vec::new(),
             stats: RunStats {
                 max_oncoming_intrusion_m: 0.0,
                 time_in_oncoming_lane_s: 0.0,
@@ -259,6 +275,37 @@ impl Episode {
         &self.path
     }
 
+    /// Records in the summary the `KEY=VALUE` overrides the run was made with (the episode
+    /// gets the scenario and stakeholders with them applied already).
+    pub fn record_overrides(&mut self, overrides: Vec<(String, String)>) {
+        self.overrides = overrides;
+    }
+
+    /// The agents as the ego last saw them, in a run with perception noise (the world holds
+    /// the true ones).
+    pub fn observed_agents(&self) -> Option<&[AgentState]> {
+        self.perception.as_ref().map(Perception::observed)
+    }
+
+    /// The world as the ego perceives it for this step's decisions, when it perceives with
+    /// noise; else the world stays the truth. Returns the signals it decides from.
+    fn perceive(&mut self, truth: Signals) -> Signals {
+        match &mut self.perception {
+            Some(p) => {
+                p.perceive(&mut self.world);
+                Signals::of(&self.world, &self.scenario.goal)
+            }
+            None => truth,
+        }
+    }
+
+    /// The true agents back in the world (before it steps and anything is recorded).
+    fn see_truth(&mut self) {
+        if let Some(p) = &mut self.perception {
+            p.restore(&mut self.world);
+        }
+    }
+
     /// Advances one control step. `None` once the run has ended.
     pub fn step(&mut self) -> Option<StepOutcome> {
         if self.ended {
@@ -266,9 +313,11 @@ impl Episode {
         }
         let t_s = self.world.time_s();
         let dt_s = self.world.dt_s;
+        // The summary's measures and the end are the truth's; the decisions, what is seen.
         let signals = Signals::of(&self.world, &self.scenario.goal);
         self.observe(&signals);
         let end = self.end_condition();
+        let signals = self.perceive(signals);
         self.recheck_response(t_s);
         let frame = self.signal_writer.write(&signals);
         let verdict = match (self.supervisor.as_mut(), end) {
@@ -279,6 +328,7 @@ impl Episode {
         let decision = verdict.decision();
 
         if let Some(end) = end {
+            self.see_truth();
             let record = self.record(&signals, decision, None, None);
             self.ended = true;
             let summary = self.summary(end, &record);
@@ -337,6 +387,7 @@ impl Episode {
             self.stats.mpc_fallbacks += 1;
         }
         let record_before_step = self.world.step;
+        self.see_truth();
         self.world.step(outcome.input);
         let mut record = self.record(&signals, decision, Some(&outcome), Some(&info));
         record.step = record_before_step;
@@ -753,6 +804,8 @@ impl Episode {
                 })
                 .collect(),
             mpc_fallbacks: self.stats.mpc_fallbacks,
+            noise_seed: self.scenario.noise.as_ref().map(|n| n.seed),
+            overrides: self.overrides.clone(),
         }
     }
 }
@@ -785,7 +838,7 @@ fn predicted_obstacles(world: &World) -> Vec<Obstacle> {
     for (i, agent) in world.agents.iter().enumerate() {
         let horizon_s = agent.prediction_horizon_s;
         match &agent.motion {
-            Motion::ConstantVelocity(_) => out.push(Obstacle::Moving {
+            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => out.push(Obstacle::Moving {
                 box_at_t0: bounding_box(&world.agent_corners(i)),
                 velocity_mps: world.agent_states[i].velocity_mps(),
                 from_s: 0.0,

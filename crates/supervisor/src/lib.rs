@@ -11,6 +11,7 @@ pub mod defaults;
 pub mod episode;
 pub mod explain;
 pub mod measure;
+pub mod noise;
 pub mod offline;
 pub mod overrides;
 mod reasons;

@@ -34,6 +34,7 @@ pub const SCENARIO_SECTIONS: &[&str] = &[
     "following",
     "mpc",
     "supervision",
+    "noise",
 ];
 
 /// One `KEY=VALUE`, with the source it is located in.
@@ -194,7 +195,13 @@ impl Scenario {
             Ok(t) => t,
             Err(_) => return Scenario::parse(file, text),
         };
-        let known = Table::try_from(&base).unwrap_or_default();
+        let mut known = Table::try_from(&base).unwrap_or_default();
+        // `[noise]` is optional: its keys are known (and an override of one turns it on).
+        if !known.contains_key("noise")
+            && let Ok(noise) = Table::try_from(crate::noise::NoiseSettings::default())
+        {
+            known.insert("noise".to_owned(), Value::Table(noise));
+        }
         let mut errors = Vec::new();
         // The dotted key of each override as validation names it (`agents[0].speed_kmh`).
         let mut applied: Vec<(String, &Override)> = Vec::new();
@@ -555,6 +562,53 @@ mod tests {
         assert!(s.planner.weights.traffic_rule.is_infinite());
         assert_eq!(s.supervision.policy.max_replans, 2);
         assert!((s.ego.heading_deg - 1.5_f64.to_degrees()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn noise_keys_turn_noise_on_and_are_checked_like_the_file() {
+        let s = Scenario::parse_with_overrides(
+            "s.toml",
+            "",
+            &[o("noise.seed=7"), o("noise.perception.position_m=20 cm")],
+        )
+        .expect("valid");
+        let noise = s.noise.expect("`[noise]` made by the overrides");
+        assert_eq!(noise.seed, 7);
+        assert!((noise.perception.position_m - 0.2).abs() < 1e-12);
+        assert_eq!(noise.motion, crate::noise::MotionNoise::default());
+        let errors = Scenario::parse_with_overrides(
+            "s.toml",
+            "",
+            &[
+                o("noise.motion.heading_jitter_deg=90"),
+                o("noise.sed=1"),
+                o("noise.seed=1.5"),
+                o("noise.perception.speed_kmh=3 m"),
+            ],
+        )
+        .expect_err("invalid");
+        let found: Vec<(&str, usize, &str)> = errors
+            .iter()
+            .map(|d| (d.code.as_str(), d.column, d.message.as_str()))
+            .collect();
+        assert_eq!(
+            found,
+            [
+                (CODE_SCHEMA, 1, "unknown scenario key `noise.sed`"),
+                (CODE_VALUE, 12, "`1.5` is not a whole number"),
+                (
+                    CODE_VALUE,
+                    28,
+                    "`m` is a length unit; `speed_kmh` is a speed"
+                ),
+                (
+                    CODE_RANGE,
+                    33,
+                    "`noise.motion.heading_jitter_deg`: 90 is out of range"
+                ),
+            ],
+            "{errors:#?}"
+        );
     }
 
     #[test]

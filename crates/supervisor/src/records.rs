@@ -386,6 +386,13 @@ pub struct Summary {
     pub agents: Vec<AgentSummary>,
     /// Steps whose MPC solve failed and used the fallback.
     pub mpc_fallbacks: u64,
+    /// The seed of a stochastic run (`[noise]`); `None`: deterministic.
+    #[serde(default)]
+    pub noise_seed: Option<u64>,
+    /// The `KEY=VALUE` settings the run was made with besides its files, in the order
+    /// given (set by whoever applied them: [`crate::episode::Episode::record_overrides`]).
+    #[serde(default)]
+    pub overrides: Vec<(String, String)>,
 }
 
 /// How close the ego came to one agent over the run. `None`: not measured (a record from

@@ -11,6 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::decision::DecisionSettings;
+use crate::noise::NoiseSettings;
 use crate::trigger::ReplanPolicy;
 use reasonable_base::geom::Aabb;
 use reasonable_base::settings::{SettingError, Validator};
@@ -221,6 +222,10 @@ pub struct Scenario {
     pub following: FollowingSettings,
     pub mpc: MpcSettings,
     pub supervision: SupervisionSettings,
+    /// Perception noise and random changes of the agents' motion, with their seed
+    /// (`[noise]`); left out: none, the run is deterministic as declared.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseSettings>,
 }
 
 /// Diagnostic codes of scenario files (the DSL uses `E0xxx`).
@@ -294,6 +299,9 @@ impl Scenario {
         section("mpc", self.mpc.validate());
         section("supervision.policy", self.supervision.policy.validate());
         section("supervision.decision", self.supervision.decision.validate());
+        if let Some(noise) = &self.noise {
+            section("noise", noise.validate());
+        }
         match (&self.agents, &self.vru) {
             (Some(_), Some(_)) => v.push(
                 SettingError::new("vru", "`[vru]` and `[[agents]]` are both given")

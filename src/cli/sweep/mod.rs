@@ -294,9 +294,14 @@ fn validate(inputs: &Inputs, runs: &[&RunSpec]) -> Result<(), String> {
 fn run_one(inputs: &Inputs, spec: &RunSpec) -> Result<Row, String> {
     let started = Instant::now();
     let overrides = spec.overrides();
-    let (scenario, program) = inputs
+    let (mut scenario, program) = inputs
         .prepare(&overrides, Malformed::default(), false)
         .map_err(|e| format!("run {}: {e}", spec.run))?;
+    // A stochastic scenario's repetitions are different draws: repetition `r` runs with
+    // `noise.seed` (the file's, or the point's override) + `r`.
+    if let Some(noise) = &mut scenario.noise {
+        noise.seed = noise.seed.saturating_add(spec.repetition);
+    }
     let mode = match spec.mode {
         ModeName::Supervised if scenario.supervision.enabled => Mode::Supervised,
         _ => Mode::Baseline,
@@ -320,6 +325,7 @@ fn run_one(inputs: &Inputs, spec: &RunSpec) -> Result<Row, String> {
         mode: spec.mode.as_str().to_owned(),
         repetition: spec.repetition,
         seed: spec.seed,
+        noise_seed: view.noise_seed,
         inputs: spec.inputs.clone(),
         end: end_name(view.end),
         reached_goal: view.reached_goal,

@@ -22,6 +22,10 @@ pub(crate) struct Row {
     pub mode: String,
     pub repetition: u64,
     pub seed: u64,
+    /// The `noise.seed` the run was made with (a stochastic scenario: the scenario's seed +
+    /// the repetition); `None`: a deterministic run.
+    #[serde(default)]
+    pub noise_seed: Option<u64>,
     /// The swept keys' values, in the design's key order.
     pub inputs: Vec<(String, InputValue)>,
     pub end: String,
@@ -77,6 +81,14 @@ impl Table {
             ("mode".to_owned(), text(&|r| Some(r.mode.clone()))),
             ("repetition".to_owned(), int(&|r| r.repetition)),
             ("seed".to_owned(), int(&|r| r.seed)),
+            (
+                "noise_seed".to_owned(),
+                Column::Int(
+                    rows.iter()
+                        .map(|r| r.noise_seed.and_then(|s| i64::try_from(s).ok()))
+                        .collect(),
+                ),
+            ),
         ];
         for key in keys {
             let values: Vec<Option<&InputValue>> = rows

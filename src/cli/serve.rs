@@ -51,6 +51,12 @@ pub(crate) struct Args {
     /// Bytes of one step event's JSON.
     #[arg(long, env = "REASONABLE_MAX_STEP_EVENT_BYTES", default_value_t = Limits::default().max_step_event_bytes)]
     pub max_step_event_bytes: usize,
+    /// Overrides (`KEY=VALUE`) of one run.
+    #[arg(long, env = "REASONABLE_MAX_OVERRIDES", default_value_t = Limits::default().max_overrides)]
+    pub max_overrides: usize,
+    /// Bytes of one override.
+    #[arg(long, env = "REASONABLE_MAX_OVERRIDE_BYTES", default_value_t = Limits::default().max_override_bytes)]
+    pub max_override_bytes: usize,
     /// The database's largest size, bytes (507 beyond).
     #[arg(long, env = "REASONABLE_MAX_DB_BYTES", default_value_t = StoreSettings::default().max_db_bytes)]
     pub max_db_bytes: u64,
@@ -199,6 +205,8 @@ async fn serve_until_signal(args: Args) -> Result<(), String> {
             max_file_name_bytes: args.max_file_name_bytes,
             max_run_outputs: args.max_run_outputs,
             max_step_event_bytes: args.max_step_event_bytes,
+            max_overrides: args.max_overrides,
+            max_override_bytes: args.max_override_bytes,
         },
         retain_runs: nonzero(args.retain_runs),
         retain_days: nonzero(args.retain_days),

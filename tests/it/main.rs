@@ -17,6 +17,7 @@ mod api_docs;
 mod api_errors;
 mod api_load;
 mod api_openapi;
+mod api_overrides;
 mod api_runs;
 mod cli_run;
 mod closed_loop;

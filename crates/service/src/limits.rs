@@ -27,6 +27,12 @@ pub struct Limits {
     /// Bytes of one step event's JSON (an SSE `step` event, a row of `/steps`). Default
     /// 64 KiB.
     pub max_step_event_bytes: usize,
+    /// Overrides (`KEY=VALUE`) of one run. Default 64: each is checked against the scenario
+    /// or the stakeholders, and more than a few dozen is a file, not an override.
+    pub max_overrides: usize,
+    /// Bytes of one override, `KEY=VALUE` as written. Default 256 (the longest key is well
+    /// under 100 bytes).
+    pub max_override_bytes: usize,
 }
 
 impl Default for Limits {
@@ -38,6 +44,8 @@ impl Default for Limits {
             max_file_name_bytes: 255,
             max_run_outputs: 250_000,
             max_step_event_bytes: 64 << 10,
+            max_overrides: 64,
+            max_override_bytes: 256,
         }
     }
 }
@@ -109,7 +117,35 @@ impl Limits {
             1024,
             1 << 30,
         );
+        v.check_count("max_overrides", self.max_overrides, 0, 10_000);
+        v.check_count("max_override_bytes", self.max_override_bytes, 16, 1 << 16);
         v.finish()
+    }
+
+    /// A run's overrides, before any is parsed: their number, and each one's length.
+    pub fn check_overrides<'a>(
+        &self,
+        overrides: impl ExactSizeIterator<Item = &'a str>,
+    ) -> Result<(), LimitExceeded> {
+        if overrides.len() > self.max_overrides {
+            return Err(LimitExceeded::new(
+                "max_overrides",
+                count(self.max_overrides),
+                count(overrides.len()),
+                "overrides",
+            ));
+        }
+        for (i, o) in overrides.enumerate() {
+            if o.len() > self.max_override_bytes {
+                return Err(LimitExceeded::new(
+                    "max_override_bytes",
+                    count(self.max_override_bytes),
+                    count(o.len()),
+                    format!("bytes of override {i}"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Before compiling: the number of files, and an upper bound of the stakeholder blocks
@@ -307,5 +343,28 @@ mod tests {
         let many = Source::new("m", "stakeholder x {}\n".repeat(65));
         assert!(limits.check_sources(&[many]).is_err());
         assert!(Limits::default().validate().is_ok());
+    }
+
+    #[test]
+    fn overrides_are_bounded_in_number_and_length() {
+        let limits = Limits {
+            max_overrides: 2,
+            max_override_bytes: 16,
+            ..Limits::default()
+        };
+        assert!(limits.check_overrides(["a=1", "b=2"].into_iter()).is_ok());
+        let err = limits
+            .check_overrides(["a=1", "b=2", "c=3"].into_iter())
+            .expect_err("three");
+        assert_eq!((err.name, err.value, err.actual), ("max_overrides", 2, 3));
+        let long = format!("time.limit_s={}", "1".repeat(4));
+        assert_eq!(long.len(), 17);
+        let err = limits
+            .check_overrides(["a=1", long.as_str()].into_iter())
+            .expect_err("too long");
+        assert_eq!(
+            (err.name, err.value, err.actual, err.what.as_str()),
+            ("max_override_bytes", 16, 17, "bytes of override 1")
+        );
     }
 }

@@ -184,6 +184,9 @@ pub struct RunSpec {
     pub program: Program,
     pub mode: Mode,
     pub pace: Pace,
+    /// The `KEY=VALUE` overrides `scenario` and `program` were made with (key, value), to
+    /// record with the run.
+    pub overrides: Vec<(String, String)>,
 }
 
 /// Why a run was not started.

@@ -80,6 +80,7 @@ pub(super) fn run(
         program,
         mode,
         pace,
+        overrides,
     } = spec;
     let dt_s = scenario.time.dt_s;
     let limit_s = scenario.time.limit_s;
@@ -91,6 +92,7 @@ pub(super) fn run(
             return;
         }
     };
+    episode.record_overrides(overrides.clone());
     let new_run = NewRun {
         created_ms: now_ms(),
         mode,
@@ -101,6 +103,7 @@ pub(super) fn run(
         default_stakeholders,
         stakeholders: episode.stakeholder_names(),
         sources: stakeholder_sources,
+        overrides,
         dt_s,
     };
     // The first step shows how large each step event will be: refuse the run before it is

@@ -17,6 +17,7 @@ fn spec(pace: Pace) -> RunSpec {
         program,
         mode: Mode::Supervised,
         pace,
+        overrides: Vec::new(),
     }
 }
 

@@ -273,8 +273,12 @@ async fn scene(
     // copy no longer parses (e.g. written by another version).
     let scene = app
         .compute(move || {
-            Scenario::parse(&sources.scenario_file, &sources.scenario_text)
-                .map(|scenario| Scene::new(id, &scenario, &sources))
+            Scenario::parse_with_overrides(
+                &sources.scenario_file,
+                &sources.scenario_text,
+                &super::runs::stored_overrides(&sources.overrides),
+            )
+            .map(|scenario| Scene::new(id, &scenario, &sources))
         })
         .await?
         .map_err(|d| {
@@ -319,6 +323,7 @@ mod tests {
             scenario_file: "scenario.toml".to_owned(),
             scenario_text: "# the paper's experiment\n\n".to_owned(),
             stakeholders: defaults::stakeholder_sources(),
+            overrides: Vec::new(),
         };
         let scene = Scene::new(7, &scenario, &sources);
         assert_eq!(scene.run, 7);

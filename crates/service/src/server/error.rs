@@ -73,6 +73,12 @@ problems! {
     INVALID_SCENARIO = ("invalid-scenario", UNPROCESSABLE_ENTITY, "The scenario is invalid",
         "The scenario file is not valid TOML, has an unknown key, or a value out of range; \
          `diagnostics` locates each problem (file, line, column) with a hint.");
+    INVALID_OVERRIDES = ("invalid-overrides", UNPROCESSABLE_ENTITY, "The overrides are invalid",
+        "An override of `POST /v1/runs` is not KEY=VALUE, names no scenario key or stakeholder \
+         `param`/`threshold`, has a value of the wrong type or unit, or is out of range; \
+         `diagnostics` lists every one, each located in its override (`overrides[2]`, line 1, \
+         the column of the key or the value) with a hint, as `reasonable run --set` prints \
+         them.");
     INVALID_STAKEHOLDERS = ("invalid-stakeholders", UNPROCESSABLE_ENTITY,
         "The stakeholder files have errors",
         "A stakeholder file does not compile; `diagnostics` lists every error and warning \
@@ -248,6 +254,19 @@ impl ApiError {
             INVALID_SCENARIO,
             format!(
                 "the scenario has {n} error{}",
+                if n == 1 { "" } else { "s" }
+            ),
+        )
+        .with_diagnostics(diagnostics, sources)
+    }
+
+    /// 422 with every problem of the overrides.
+    pub fn invalid_overrides(diagnostics: &[Diagnostic], sources: &[Source]) -> ApiError {
+        let n = diagnostics.len();
+        ApiError::new(
+            INVALID_OVERRIDES,
+            format!(
+                "{n} error{} in the overrides",
                 if n == 1 { "" } else { "s" }
             ),
         )

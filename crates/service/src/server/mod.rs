@@ -47,6 +47,7 @@ use crate::store::{RunId, RunRow, Store, StoreError};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_dsl::{Program, Vocabulary, compile};
 use reasonable_supervisor::defaults;
+use reasonable_supervisor::overrides::apply_to_program;
 
 /// The service's settings (the runtime has its own: [`crate::runtime::RuntimeSettings`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -245,13 +246,23 @@ impl AppState {
             .compute(move || {
                 let vocabulary = Vocabulary::standard();
                 let stored = compile(&sources.stakeholders, &vocabulary);
+                let overrides = runs::stored_overrides(&sources.overrides);
+                let with_overrides = |p: Program| {
+                    apply_to_program(&p, &overrides).map_err(|d| {
+                        ApiError::internal(format!(
+                            "the overrides stored with run {id} no longer apply: {}",
+                            d.first().map_or("no detail", |d| d.message.as_str())
+                        ))
+                    })
+                };
                 match stored.program {
-                    Some(p) => Ok(p),
+                    Some(p) => with_overrides(p),
                     None if defaults => compile(&defaults::stakeholder_sources(), &vocabulary)
                         .program
                         .ok_or_else(|| {
                             ApiError::internal("the embedded stakeholder files do not compile")
-                        }),
+                        })
+                        .and_then(with_overrides),
                     None => Err(ApiError::invalid_stakeholders(
                         &stored.diagnostics,
                         &sources.stakeholders,

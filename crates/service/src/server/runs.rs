@@ -23,8 +23,8 @@ use super::extract::{
     negotiate,
 };
 use super::wire::{
-    CreateRunForm, CreateRunRequest, PaceWire, RunCreated, RunPage, RunStatusWire, RunView,
-    StepPage,
+    CreateRunForm, CreateRunRequest, OverrideWire, PaceWire, RunCreated, RunPage, RunStatusWire,
+    RunView, StepPage,
 };
 use crate::limits::Limits;
 use crate::runtime::{CancelOutcome, Pace, RunSpec};
@@ -37,6 +37,7 @@ use reasonable_format::records::{ReplanView, StepView};
 use reasonable_format::table::steps_csv;
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::defaults;
+use reasonable_supervisor::overrides::{Override, apply_to_program};
 use reasonable_supervisor::scenario::Scenario;
 
 /// The largest id or event id a request may name (SQLite's integers are signed).
@@ -53,8 +54,24 @@ pub(super) struct RunInput {
     pub stakeholders: SourceFiles,
     pub mode: Option<Mode>,
     pub pace: Option<Pace>,
+    /// `KEY=VALUE` overrides as sent, in order (bounded by the limits before any is read).
+    pub overrides: Vec<String>,
     /// Fields with bad values.
     pub errors: Vec<SettingError>,
+}
+
+/// Diagnostics name an override by its place in the request.
+fn override_origin(i: usize) -> String {
+    format!("overrides[{i}]")
+}
+
+/// The overrides stored with a run, to rebuild its scenario and program as they ran.
+pub(super) fn stored_overrides(stored: &[(String, String)]) -> Vec<Override> {
+    stored
+        .iter()
+        .enumerate()
+        .map(|(i, (key, value))| Override::new(&override_origin(i), key, value))
+        .collect()
 }
 
 impl FromRequest<AppState> for RunInput {
@@ -92,7 +109,19 @@ pub(super) fn json_sources(
 
 impl RunInput {
     fn from_json(body: CreateRunRequest, limits: &Limits) -> Result<RunInput, ApiError> {
+        if body.overrides.len() > limits.max_overrides {
+            limits.check_overrides(body.overrides.iter().map(|_| ""))?;
+        }
+        let overrides = body
+            .overrides
+            .into_iter()
+            .map(|o| match o {
+                OverrideWire::Text(text) => text,
+                OverrideWire::Pair { key, value } => format!("{key}={}", value.text()),
+            })
+            .collect();
         let mut input = RunInput {
+            overrides,
             scenario: Some(Source::new(JSON_SCENARIO_NAME, body.scenario)),
             stakeholders: SourceFiles {
                 sources: json_sources(body.stakeholders, limits)?,
@@ -120,6 +149,10 @@ impl RunInput {
         let files = parts.iter().filter(|p| p.name == "stakeholders").count();
         if files > limits.max_stakeholders {
             limits.check_sources(&vec![Source::new("", ""); files])?;
+        }
+        let overrides = parts.iter().filter(|p| p.name == "overrides").count();
+        if overrides > limits.max_overrides {
+            limits.check_overrides((0..overrides).map(|_| ""))?;
         }
         for (i, part) in parts.iter().enumerate() {
             match part.name.as_str() {
@@ -158,12 +191,14 @@ impl RunInput {
                     Ok(p) => input.pace = Some(p),
                     Err(e) => input.errors.push(e),
                 },
+                // Counted above; each one's length is checked with the others' in `into_spec`.
+                "overrides" => input.overrides.push(part.text()?.to_owned()),
                 other => input.errors.push(
                     SettingError::new(
                         other.chars().take(64).collect::<String>(),
                         "unknown form field",
                     )
-                    .with_allowed("scenario, stakeholders, mode, pace"),
+                    .with_allowed("scenario, stakeholders, mode, pace, overrides"),
                 ),
             }
         }
@@ -191,6 +226,7 @@ impl RunInput {
         };
         let scenario = Scenario::parse(&scenario_source.name, &scenario_source.text)
             .map_err(|d| ApiError::invalid_scenario(&d, std::slice::from_ref(&scenario_source)))?;
+        limits.check_overrides(self.overrides.iter().map(String::as_str))?;
         let default_stakeholders = self.stakeholders.is_empty();
         let mut files = self.stakeholders;
         if default_stakeholders {
@@ -204,6 +240,8 @@ impl RunInput {
             Some(p) if files.is_ok(&compiled) => p,
             _ => return Err(ApiError::invalid_stakeholders(&diagnostics, &all_sources)),
         };
+        let (scenario, program, overrides) =
+            with_overrides(&scenario_source, scenario, program, &self.overrides)?;
         limits.check_program(&program)?;
         let warnings = diagnostics
             .iter()
@@ -224,8 +262,59 @@ impl RunInput {
             program,
             mode,
             pace: self.pace.unwrap_or(Pace::Max),
+            overrides,
         };
         Ok((spec, warnings))
+    }
+}
+
+/// A scenario and program with overrides applied, and the overrides as (key, value).
+type Applied = (Scenario, reasonable_dsl::Program, Vec<(String, String)>);
+
+/// The scenario and the program with the overrides applied, as `reasonable run --set` does:
+/// every problem of every override at once (422 `invalid-overrides`), each located in its
+/// override. Returns the overrides as (key, value) to record.
+fn with_overrides(
+    file: &Source,
+    scenario: Scenario,
+    program: reasonable_dsl::Program,
+    texts: &[String],
+) -> Result<Applied, ApiError> {
+    if texts.is_empty() {
+        return Ok((scenario, program, Vec::new()));
+    }
+    let mut errors: Vec<Diagnostic> = Vec::new();
+    let mut sources = Vec::with_capacity(texts.len());
+    let mut overrides = Vec::with_capacity(texts.len());
+    for (i, text) in texts.iter().enumerate() {
+        let origin = override_origin(i);
+        sources.push(Source::new(origin.clone(), text.clone()));
+        match Override::parse(&origin, text) {
+            Ok(o) => overrides.push(o),
+            Err(d) => errors.push(*d),
+        }
+    }
+    let scenario = Scenario::parse_with_overrides(&file.name, &file.text, &overrides)
+        .map_err(|d| errors.extend(d))
+        .ok();
+    let program = apply_to_program(&program, &overrides)
+        .map_err(|d| errors.extend(d))
+        .ok();
+    match (scenario, program) {
+        (Some(s), Some(p)) if errors.is_empty() => {
+            let recorded = overrides.into_iter().map(|o| (o.key, o.value)).collect();
+            Ok((s, p, recorded))
+        }
+        _ => {
+            // In the order of the request (a stable sort keeps each override's own order).
+            errors.sort_by_key(|d| {
+                d.file
+                    .strip_prefix("overrides[")
+                    .and_then(|r| r.trim_end_matches(']').parse::<usize>().ok())
+                    .unwrap_or(usize::MAX)
+            });
+            Err(ApiError::invalid_overrides(&errors, &sources))
+        }
     }
 }
 

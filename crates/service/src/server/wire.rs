@@ -47,6 +47,47 @@ pub(super) struct CreateRunRequest {
     /// Default: `"max"`.
     #[schema(value_type = Option<PaceWire>)]
     pub pace: Option<PaceWire>,
+    /// Settings besides the files, as `reasonable run --set` takes them: a scenario key
+    /// (`time.limit_s`, `agents.c1.speed_kmh`, `noise.seed`) or a stakeholder's `param` or
+    /// `threshold` (`driver.t_th`, `cyclist.threshold`), each `"KEY=VALUE"` or `{"key",
+    /// "value"}`, applied in order. At most `--max-overrides` of at most
+    /// `--max-override-bytes` each. Recorded in the summary.
+    #[serde(default)]
+    #[schema(example = json!(["driver.t_th=8s", {"key": "agents.c1.speed_kmh", "value": "12"}]))]
+    pub overrides: Vec<OverrideWire>,
+}
+
+/// One override: `"KEY=VALUE"`, or its key and value (a value may be a string, a number or
+/// a boolean; a number is in the key's unit, a string may carry a unit: `"3 m/s"`).
+#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub(super) enum OverrideWire {
+    Text(String),
+    Pair {
+        #[schema(example = "driver.t_th")]
+        key: String,
+        value: OverrideValue,
+    },
+}
+
+/// An override's value: text as `--set` takes it (`"8 s"`), a number or a boolean.
+#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub(super) enum OverrideValue {
+    Text(String),
+    Number(f64),
+    Bool(bool),
+}
+
+impl OverrideValue {
+    /// As `--set` would have it after the `=`.
+    pub(super) fn text(&self) -> String {
+        match self {
+            OverrideValue::Text(t) => t.clone(),
+            OverrideValue::Number(f) => f.to_string(),
+            OverrideValue::Bool(b) => b.to_string(),
+        }
+    }
 }
 
 /// Start a run (multipart form, as `curl -F`): the same fields as the JSON form, files as
@@ -68,6 +109,9 @@ pub(super) struct CreateRunForm {
     /// `max` or a real-time factor.
     #[schema(nullable = false)]
     pub pace: Option<String>,
+    /// One `KEY=VALUE` override; repeat the part for each (as `--set`).
+    #[schema(nullable = false)]
+    pub overrides: Option<Vec<String>>,
 }
 
 /// Check stakeholder files (JSON form).

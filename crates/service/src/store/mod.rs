@@ -155,6 +155,8 @@ pub struct NewRun {
     pub stakeholders: Vec<String>,
     /// The stakeholder files as submitted (name, text).
     pub sources: Vec<Source>,
+    /// The `KEY=VALUE` overrides applied to the scenario and the stakeholders, in order.
+    pub overrides: Vec<(String, String)>,
     /// The run's control step, s.
     pub dt_s: f64,
 }
@@ -192,6 +194,8 @@ pub struct RunSources {
     pub scenario_file: String,
     pub scenario_text: String,
     pub stakeholders: Vec<Source>,
+    /// The `KEY=VALUE` overrides the run was made with (key, value), in order.
+    pub overrides: Vec<(String, String)>,
 }
 
 /// The counters committed with a batch of events.

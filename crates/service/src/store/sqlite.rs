@@ -21,8 +21,8 @@ use reasonable_supervisor::records::{ReplanRecord, StepRecord};
 
 /// Bumped when the tables change; an older database is migrated at open, a newer one refused.
 /// 1: the first; 2: every stored record carries its encoding's version (`events.v`,
-/// `runs.summary_v`).
-const SCHEMA_VERSION: i64 = 2;
+/// `runs.summary_v`); 3: a run's overrides (`runs.overrides`, JSON `[[key, value], ...]`).
+const SCHEMA_VERSION: i64 = 3;
 
 /// The version of the record encoding this build writes: CBOR of the core records' serde
 /// form (`reasonable-supervisor::records`, `RunEnd`). A build reads every version up to its
@@ -53,7 +53,8 @@ CREATE TABLE IF NOT EXISTS runs (
     last_t_s REAL,
     summary BLOB,
     detail TEXT,
-    summary_v INTEGER
+    summary_v INTEGER,
+    overrides TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, id);
 CREATE TABLE IF NOT EXISTS sources (
@@ -414,12 +415,18 @@ impl Db {
         }
         let stakeholders =
             serde_json::to_string(&run.stakeholders).map_err(|e| corrupt("stakeholders", e))?;
+        // NULL when none: a run without overrides is stored as before.
+        let overrides = if run.overrides.is_empty() {
+            None
+        } else {
+            Some(serde_json::to_string(&run.overrides).map_err(|e| corrupt("overrides", e))?)
+        };
         let mut conn = lock(&self.writer);
         let tx = conn.transaction().map_err(db_err)?;
         tx.execute(
             "INSERT INTO runs (status, mode, pace, created_ms, updated_ms, scenario_name, \
-             scenario_file, scenario_text, default_stakeholders, stakeholders, dt_s) \
-             VALUES ('running', ?1, ?2, ?3, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+             scenario_file, scenario_text, default_stakeholders, stakeholders, dt_s, \
+             overrides) VALUES ('running', ?1, ?2, ?3, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
             params![
                 run.mode.as_str(),
                 run.pace,
@@ -430,6 +437,7 @@ impl Db {
                 run.default_stakeholders,
                 stakeholders,
                 run.dt_s,
+                overrides,
             ],
         )
         .map_err(db_err)?;
@@ -813,16 +821,20 @@ impl Db {
 
     pub(super) fn sources(&self, id: RunId) -> Result<Option<RunSources>, StoreError> {
         let conn = self.reader();
-        let head: Option<(String, String)> = conn
+        let head: Option<(String, String, Option<String>)> = conn
             .query_row(
-                "SELECT scenario_file, scenario_text FROM runs WHERE id = ?1",
+                "SELECT scenario_file, scenario_text, overrides FROM runs WHERE id = ?1",
                 [to_sql_id(id)],
-                |r| Ok((r.get(0)?, r.get(1)?)),
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
             )
             .optional()
             .map_err(db_err)?;
-        let Some((scenario_file, scenario_text)) = head else {
+        let Some((scenario_file, scenario_text, overrides)) = head else {
             return Ok(None);
+        };
+        let overrides = match overrides {
+            Some(json) => serde_json::from_str(&json).map_err(|e| corrupt("overrides", e))?,
+            None => Vec::new(),
         };
         let mut stmt = conn
             .prepare_cached("SELECT name, text FROM sources WHERE run_id = ?1 ORDER BY idx")
@@ -838,6 +850,7 @@ impl Db {
             scenario_file,
             scenario_text,
             stakeholders,
+            overrides,
         }))
     }
 }
@@ -1062,8 +1075,13 @@ fn migrate(conn: &Connection) -> Result<(), StoreError> {
                  ALTER TABLE events ADD COLUMN v INTEGER NOT NULL DEFAULT 1;
                  ALTER TABLE runs ADD COLUMN summary_v INTEGER;
                  UPDATE runs SET summary_v = 1 WHERE summary IS NOT NULL;
+                 ALTER TABLE runs ADD COLUMN overrides TEXT;
                  COMMIT;",
             )
+            .map_err(db_err)?,
+        // Runs before schema 3 had no overrides (NULL).
+        2 => conn
+            .execute_batch("ALTER TABLE runs ADD COLUMN overrides TEXT;")
             .map_err(db_err)?,
         _ => {
             return Err(StoreError::Schema(format!(

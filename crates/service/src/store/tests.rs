@@ -30,6 +30,7 @@ fn new_run(name: &str) -> NewRun {
         default_stakeholders: true,
         stakeholders: vec!["policymaker".into(), "cyclist".into(), "driver".into()],
         sources: defaults::stakeholder_sources(),
+        overrides: Vec::new(),
         dt_s: 0.1,
     }
 }

@@ -211,3 +211,51 @@ impl Perception {
         &self.states
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::scenario::{CODE_RANGE, CODE_SCHEMA, Scenario};
+
+    #[test]
+    fn noise_keys_are_checked_and_located_like_every_scenario_key() {
+        let s = Scenario::parse("n.toml", "[noise]\nseed = 3\n").expect("valid");
+        let noise = s.noise.expect("given");
+        assert_eq!((noise.seed, noise.motion.change_interval_s), (3, 2.0));
+        assert_eq!(noise.perception.position_m, 0.0);
+        assert_eq!(Scenario::parse("n.toml", "").expect("valid").noise, None);
+
+        let text = "[noise]\nseed = 9007199254740992\n[noise.perception]\nposition_m = -0.5\n\
+                    [noise.motion]\nheading_jitter_deg = 60\nchange_interval_s = 0\n";
+        let errors = Scenario::parse("n.toml", text).expect_err("invalid");
+        let found: Vec<(usize, usize, &str)> = errors
+            .iter()
+            .map(|d| (d.line, d.column, d.message.as_str()))
+            .collect();
+        assert_eq!(
+            found,
+            [
+                (2, 8, "`noise.seed`: 9007199254740992 is too large"),
+                (4, 14, "`noise.perception.position_m`: -0.5 is out of range"),
+                (
+                    6,
+                    22,
+                    "`noise.motion.heading_jitter_deg`: 60 is out of range"
+                ),
+                (7, 21, "`noise.motion.change_interval_s`: 0 is out of range"),
+            ],
+            "{errors:#?}"
+        );
+        assert!(errors.iter().all(|d| d.code == CODE_RANGE));
+        assert_eq!(errors[2].hint.as_deref(), Some("allowed: 0 ..= 45"));
+        let errors =
+            Scenario::parse("n.toml", "[noise]\nseed = -1\n").expect_err("a negative seed");
+        assert_eq!((errors[0].code.as_str(), errors[0].line), (CODE_SCHEMA, 2));
+        let errors =
+            Scenario::parse("n.toml", "[noise.motion]\njitter = 1\n").expect_err("unknown key");
+        assert!(
+            errors[0].message.contains("jitter"),
+            "{}",
+            errors[0].message
+        );
+    }
+}

@@ -61,6 +61,7 @@ fn every_operation_is_documented_with_its_errors() {
             }
         }
     }
-    // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes).
-    assert_eq!(operations, 15);
+    // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes);
+    // 16: `GET /v1/runs/{id}/figures/{file}`.
+    assert_eq!(operations, 16);
 }

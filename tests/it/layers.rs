@@ -10,7 +10,8 @@ use crate::support::repo;
 /// Each workspace crate, the workspace crates it may depend on, and the outside crates it
 /// may use. Below the service: numerics, the parser generator, serde and error derives, TOML
 /// for settings files, and (for the public format) JSON, CSV and the OpenAPI derive; no I/O,
-/// async runtime, clock or HTTP.
+/// async runtime, clock or HTTP. The figures draw SVG (plotters) and rasterise it (resvg),
+/// taking bytes in and giving bytes out: no I/O either.
 #[allow(clippy::type_complexity)]
 const ALLOWED: &[(&str, &[&str], &[&str])] = &[
     ("reasonable-base", &[], &["nalgebra", "serde", "strsim"]),
@@ -54,12 +55,18 @@ const ALLOWED: &[(&str, &[&str], &[&str])] = &[
         &["serde", "serde_json", "utoipa", "csv"],
     ),
     (
+        "reasonable-figures",
+        &["reasonable-format", "reasonable-supervisor"],
+        &["serde_json", "thiserror", "plotters", "resvg"],
+    ),
+    (
         "reasonable-service",
         &[
             "reasonable-base",
             "reasonable-dsl",
             "reasonable-supervisor",
             "reasonable-format",
+            "reasonable-figures",
         ],
         &[
             "serde",

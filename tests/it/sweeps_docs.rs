@@ -209,14 +209,58 @@ fn the_sweep_file_example_is_a_valid_sweep() {
 }
 
 #[test]
-fn the_figures_doc_runs_as_written() {
+fn the_figures_doc_runs_as_written_and_its_figure_is_what_the_command_draws_today() {
     let doc = std::fs::read_to_string(repo().join("docs/figures.md")).expect("docs/figures.md");
     let checkout = scratch_checkout();
     let ran = run_commands(&doc, "docs/figures.md", checkout.path());
-    assert_eq!(ran, 3, "two runs and the plot");
+    assert_eq!(ran, 5, "two runs and their plot, a sweep and its plot");
     for name in ["trajectory", "scores", "speed", "lateral"] {
         let svg = std::fs::read_to_string(checkout.path().join(format!("out/figures/{name}.svg")))
             .expect("the figure");
         roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{name}.svg: {e}"));
+        let png = std::fs::read(checkout.path().join(format!("out/figures/{name}.png")))
+            .expect("the PNG");
+        assert!(png.starts_with(b"\x89PNG"), "{name}.png");
     }
+    for metric in [
+        "time_to_goal_s",
+        "min_clearance_m",
+        "replanned",
+        "entered_oncoming",
+    ] {
+        let path = checkout
+            .path()
+            .join(format!("out/sweep-figures/heatmap-{metric}.svg"));
+        let svg = std::fs::read_to_string(&path).expect("the heat map");
+        let doc = roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{metric}: {e}"));
+        let texts: Vec<&str> = doc
+            .descendants()
+            .filter_map(|n| n.text())
+            .map(str::trim)
+            .collect();
+        for panel in ["baseline", "supervised"] {
+            assert!(
+                texts.contains(&panel),
+                "heatmap-{metric}.svg has no panel {panel}"
+            );
+        }
+    }
+    // The figure the README and this page show is what the documented command draws today
+    // (`BLESS=1` rewrites it when a change of the figures is intended).
+    let drawn = std::fs::read_to_string(checkout.path().join("out/figures/scores.svg"))
+        .expect("scores.svg");
+    let shown = repo().join("docs/img/paper-scores.svg");
+    if std::env::var_os("BLESS").is_some() {
+        std::fs::write(&shown, &drawn).expect("bless docs/img/paper-scores.svg");
+    }
+    let committed = std::fs::read_to_string(&shown).expect("docs/img/paper-scores.svg");
+    assert!(
+        committed == drawn,
+        "docs/img/paper-scores.svg is not what `reasonable plot` draws today (BLESS=1 rewrites it)"
+    );
+    let readme = std::fs::read_to_string(repo().join("README.md")).expect("README.md");
+    assert!(
+        readme.contains("](docs/img/paper-scores.svg)"),
+        "the README shows the figure"
+    );
 }

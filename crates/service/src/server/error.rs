@@ -60,6 +60,9 @@ problems! {
     RUN_ENDED = ("run-ended", CONFLICT, "The run has already ended",
         "A cancel of a run that is no longer running (there is nothing to stop; its records \
          are kept), or a delete of a run whose cancel has not been confirmed yet (retry).");
+    NO_STEPS_YET = ("no-steps-yet", CONFLICT, "The run has no step yet",
+        "A figure of a run that has recorded no step yet (it has only just started): there \
+         is nothing to draw. Retry in a moment; a run still going is drawn as far as it got.");
     PAYLOAD_TOO_LARGE = ("payload-too-large", PAYLOAD_TOO_LARGE, "The body is too large",
         "The request body exceeds the server's limit (`--max-body-bytes`); the detail gives \
          the limit. Stakeholder and scenario files are each limited to 1 MiB as well.");

@@ -19,6 +19,7 @@ mod docs;
 mod error;
 mod events;
 mod extract;
+mod figures;
 mod net;
 mod runs;
 mod wire;
@@ -323,6 +324,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(events::run_events))
         .routes(routes!(runs::run_replans))
         .routes(routes!(runs::run_replan))
+        .routes(routes!(figures::run_figure))
         .routes(routes!(analysis::explain_run))
         .routes(routes!(analysis::check_stakeholders))
         .routes(routes!(analysis::evaluate))

@@ -492,7 +492,7 @@ fn heatmap(svg: &mut String, grid: &Grid, x_name: &str, y_name: &str, label: &st
         .configure_mesh()
         .disable_mesh()
         .disable_x_axis()
-        .y_desc(label.to_owned())
+        .y_desc(label)
         .draw()?;
     const STEPS: usize = 64;
     chart.draw_series((0..STEPS).map(|k| {
@@ -524,7 +524,7 @@ fn lines(svg: &mut String, grid: &Grid, x_name: &str, y_name: Option<&str>, labe
     let (lo, hi) = grid.range();
     let pad = 0.1 * (hi - lo);
     let mut chart = ChartBuilder::on(&root)
-        .caption(label.to_owned(), ("sans-serif", 19))
+        .caption(label, ("sans-serif", 19))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
@@ -532,7 +532,7 @@ fn lines(svg: &mut String, grid: &Grid, x_name: &str, y_name: Option<&str>, labe
     chart
         .configure_mesh()
         .x_desc(key_label(x_name))
-        .y_desc(label.to_owned())
+        .y_desc(label)
         .draw()?;
     let y_unit = y_name
         .and_then(unit)

@@ -11,6 +11,8 @@ use reasonable_figures::{
     RoadView, Run, RunBuilder, RunFigure, SweepOptions, SweepTable, png_from_svg, run_figure_svg,
     sweep_figures,
 };
+use reasonable_supervisor::overrides::Override;
+use reasonable_supervisor::scenario::Scenario;
 use serde_json::Value;
 
 use crate::cli::run::Inputs;
@@ -90,8 +92,24 @@ fn plot(args: &Args) -> Result<Vec<String>, String> {
                 runs[1].label = format!("{} ({})", runs[1].label, other.display());
             }
         }
+        // The road the run was made on: the scenario with the overrides its summary records
+        // (`--set road.lane_width_m=...` moves the lanes).
         let inputs = Inputs::load(args.scenario.as_deref(), &[])?;
-        let road = RoadView::of(&inputs.scenario);
+        let overrides = recorded_overrides(&args.run)?;
+        let scenario = Scenario::parse_with_overrides(
+            &inputs.scenario_name,
+            &inputs.scenario_text,
+            &overrides,
+        )
+        .map_err(|d| {
+            format!(
+                "the overrides in `{}/summary.json` do not apply to `{}`: {}",
+                args.run.display(),
+                inputs.scenario_name,
+                d.first().map_or("no detail", |d| d.message.as_str())
+            )
+        })?;
+        let road = RoadView::of(&scenario);
         RunFigure::ALL
             .into_iter()
             .map(|f| Ok((f.name().to_owned(), run_figure_svg(f, &runs, &road)?)))
@@ -159,6 +177,27 @@ fn load_sweep(dir: &Path) -> Result<SweepTable, String> {
         rows,
         keys,
     })
+}
+
+/// The overrides a run's `summary.json` records (`"overrides": [{"key", "value"}]`).
+fn recorded_overrides(dir: &Path) -> Result<Vec<Override>, String> {
+    let summary: Value = serde_json::from_str(&read(dir, "summary.json")?)
+        .map_err(|e| format!("`{}/summary.json`: {e}", dir.display()))?;
+    summary["overrides"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+        .map(|(i, o)| {
+            let text = format!(
+                "{}={}",
+                o["key"].as_str().unwrap_or_default(),
+                o["value"].as_str().unwrap_or_default()
+            );
+            Override::parse(&format!("summary.json override #{}", i + 1), &text)
+                .map_err(|d| format!("`{}/summary.json`: {}", dir.display(), d.message))
+        })
+        .collect()
 }
 
 /// A run's records as the figures need them, from its directory.

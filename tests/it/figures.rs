@@ -457,3 +457,69 @@ async fn over_http_a_runs_figures_are_the_bytes_the_command_line_draws() {
     assert_eq!(response.status(), 400);
     server.stop().await;
 }
+
+#[test]
+fn a_run_made_with_a_road_override_is_drawn_on_its_own_road() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = dir.path();
+    // The same road twice: by an override recorded in the summary, and by the file.
+    let paper =
+        std::fs::read_to_string(crate::support::repo().join("scenarios/cyclist_overtake.toml"))
+            .expect("the paper's scenario");
+    let wide = paper.replace("lane_width_m = 4.0", "lane_width_m = 4.5");
+    assert_ne!(wide, paper);
+    // As in a checkout: the scenario names its stakeholder files `../stakeholders/*`.
+    std::fs::create_dir_all(p.join("scenarios")).expect("mkdir");
+    std::fs::create_dir_all(p.join("stakeholders")).expect("mkdir");
+    for who in ["policymaker", "cyclist", "driver"] {
+        let file = format!("stakeholders/{who}.reasons");
+        std::fs::copy(crate::support::repo().join(&file), p.join(&file)).expect("copy");
+    }
+    std::fs::write(p.join("scenarios/wide.toml"), wide).expect("write");
+    std::fs::write(p.join("scenarios/paper.toml"), &paper).expect("write");
+    let set = [
+        "run",
+        "scenarios/paper.toml",
+        "--quiet",
+        "--set",
+        "road.lane_width_m=4.5",
+        "--out",
+        "set",
+    ];
+    reasonable(&set, p);
+    reasonable(
+        &["run", "scenarios/wide.toml", "--quiet", "--out", "file"],
+        p,
+    );
+    reasonable(
+        &[
+            "plot",
+            "set",
+            "--scenario",
+            "scenarios/paper.toml",
+            "--out",
+            "set-fig",
+        ],
+        p,
+    );
+    reasonable(
+        &[
+            "plot",
+            "file",
+            "--scenario",
+            "scenarios/wide.toml",
+            "--out",
+            "file-fig",
+        ],
+        p,
+    );
+    for name in ["trajectory", "lateral"] {
+        let read =
+            |d: &str| std::fs::read_to_string(p.join(format!("{d}/{name}.svg"))).expect("svg");
+        // Drawn on the file's 4.0 m lanes, the lateral deviation would be 0.25 m off.
+        assert!(
+            read("set-fig") == read("file-fig"),
+            "{name}: the override's road is the file's"
+        );
+    }
+}

@@ -144,8 +144,13 @@ pub(super) async fn run_figure(
         .compute(move || {
             // The scenario was validated when the run was created; failing now means the
             // stored copy no longer parses (e.g. written by another version).
-            let scenario = Scenario::parse(&sources.scenario_file, &sources.scenario_text)
-                .map_err(|d| {
+            // With the run's overrides, so that a `road.*` override draws the road it ran on.
+            let scenario = Scenario::parse_with_overrides(
+                &sources.scenario_file,
+                &sources.scenario_text,
+                &super::runs::stored_overrides(&sources.overrides),
+            )
+            .map_err(|d| {
                     ApiError::internal(format!(
                         "the stored scenario of run {id} does not parse: {}",
                         d.first().map(|d| d.message.as_str()).unwrap_or("no detail")

@@ -5,12 +5,17 @@
 //! `supervised_run_judged` is the supervised run under `[supervision.decision] policy =
 //! "reasons"`: one decision among six candidates, each rolled out over 10 s (target: the
 //! whole run under 150 ms; the decision's own time is the difference to `supervised_run`).
+//! `decision/paper_trigger_9_candidates` is one decision alone: the paper's scenario under the
+//! `reasons` policy with two pass speeds (keep, follow_back, pass_paper and three clearances
+//! at 20 and 30 km/h: nine candidates, each predicted over 10 s), stepped to the step before
+//! the trigger outside the timing, then the one step that decides (its MPC step, about
+//! 0.2 ms, included; target: at most 20 ms, goal 5 ms).
 //! `baseline_run_ten_agents` adds nine pedestrians walking along the pavement, each measured
 //! and checked every step (target: at most twice `baseline_run`'s time per step).
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use reasonable_dsl::{Program, Vocabulary, compile};
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::decision::DecisionPolicy;
@@ -80,5 +85,52 @@ fn closed_loop(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, closed_loop);
+/// The paper's scenario judged by its reasons, with two pass speeds (nine candidates).
+fn judged_scenario() -> Scenario {
+    let mut scenario = defaults::scenario().expect("the embedded scenario parses");
+    scenario.supervision.decision.policy = DecisionPolicy::Reasons;
+    scenario.supervision.decision.pass_speeds_kmh = vec![20.0, 30.0];
+    scenario
+}
+
+/// An episode stepped to just before its first decision (at `trigger_step`).
+fn before_the_trigger(program: &Program, trigger_step: u64) -> Episode {
+    let mut episode =
+        Episode::new(judged_scenario(), Some(program.clone()), Mode::Supervised).expect("valid");
+    for _ in 0..trigger_step {
+        let outcome = episode.step().expect("not ended before the trigger");
+        assert!(outcome.replan.is_none(), "the trigger came early");
+    }
+    episode
+}
+
+fn decision(c: &mut Criterion) {
+    let program = program();
+    // Where the trigger fires, found once (the run is deterministic).
+    let mut episode =
+        Episode::new(judged_scenario(), Some(program.clone()), Mode::Supervised).expect("valid");
+    let (trigger_step, candidates) = std::iter::from_fn(|| episode.step())
+        .find_map(|o| {
+            let d = o.replan?.decision?;
+            Some((o.record.step, d.candidates.len()))
+        })
+        .expect("the run decides");
+    assert!(candidates >= 8, "{candidates} candidates");
+    let mut group = c.benchmark_group("decision");
+    group.sample_size(20);
+    group.bench_function("paper_trigger_9_candidates", |b| {
+        b.iter_batched(
+            || before_the_trigger(&program, trigger_step),
+            |mut episode| {
+                let outcome = episode.step().expect("the deciding step");
+                assert!(outcome.replan.is_some());
+                black_box(outcome)
+            },
+            BatchSize::PerIteration,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, closed_loop, decision);
 criterion_main!(benches);

@@ -317,7 +317,11 @@ fn golden_supervised() {
 fn a_planner_that_finds_nothing_is_recorded_and_the_old_path_kept() {
     // A budget too small for any search: the initial plan falls back to the straight path to
     // the goal, the replan fails and says so, and the car keeps following safely.
-    let run = run_with("[planner]\nmax_expansions = 3\n", Mode::Supervised);
+    // The paper's single response (the judged policy keeps the plan instead: its own test).
+    let run = run_with(
+        "[planner]\nmax_expansions = 3\n[supervision.decision]\npolicy = \"paper\"\n",
+        Mode::Supervised,
+    );
     let first = run.replans.first().expect("the trigger still fires");
     assert_eq!(first.reason.stakeholder, "driver");
     assert_eq!(

@@ -35,10 +35,7 @@ fn program_with(examples: &[&str], extra: &[(&str, &str)]) -> Program {
 /// A scenario file with the `reasons` decision policy added.
 fn with_reasons_policy(file: &str, more: &str) -> String {
     let text = std::fs::read_to_string(repo().join("scenarios").join(file)).expect("the file");
-    let text = text.replace(
-        "[supervision.decision]\npolicy = \"paper\"",
-        "[supervision.decision]\npolicy = \"reasons\"",
-    );
+    let text = text.replace("\npolicy = \"paper\"", "\npolicy = \"reasons\"");
     if text.contains("policy = \"reasons\"") {
         format!("{text}\n{more}")
     } else {
@@ -121,10 +118,12 @@ fn the_paper_run_judged_by_its_reasons_passes_wider_than_the_paper_and_explains_
             .sentence
             .contains("Not chosen: to keep the current plan (the driver's score would fall to")
     );
-    // What was predicted is what happened: the pass leaves at least a metre between bodies.
+    // What was predicted is what happened: the pass leaves at least a metre between bodies,
+    // within the tracking predictor's tolerance against the MPC (0.3 m; the unit tests of
+    // episode/decide.rs).
     let clearance = pass_clearance(&run, "c1").expect("a pass");
     assert!(clearance >= 1.0, "{clearance}");
-    assert!((clearance - c.least_clearance_m.get("c1").expect("predicted")).abs() < 0.05);
+    assert!((clearance - c.least_clearance_m.get("c1").expect("predicted")).abs() < 0.3);
 }
 
 #[test]

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use reasonable_supervisor::decision::DecisionPolicy;
 use reasonable_supervisor::scenario::Scenario;
 
 fn repo() -> PathBuf {
@@ -93,13 +94,16 @@ fn the_scenario_reference_names_every_key() {
     )
     .expect("parses");
     assert_eq!(committed.agents(), Scenario::default().agents());
+    // But for the decision policy: the paper's experiment names the paper's response.
+    let mut expected = Scenario::default();
+    expected.supervision.decision.policy = DecisionPolicy::Paper;
     assert_eq!(
         Scenario {
             scenario: Scenario::default().scenario,
             agents: None,
             ..committed
         },
-        Scenario::default()
+        expected
     );
 }
 
@@ -244,6 +248,7 @@ fn the_outputs_reference_names_every_file_key_and_column() {
             "terms.",
             "accumulators.",
             "signals.",
+            "least_clearance_m.",
         ]
         .iter()
         .any(|p| k.contains(p))

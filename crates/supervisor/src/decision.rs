@@ -23,11 +23,25 @@ use crate::supervisor::is_misaligned;
 #[serde(rename_all = "snake_case")]
 pub enum DecisionPolicy {
     /// The paper's single response: replan with the oncoming lane opened and the agents'
-    /// predicted motion as obstacles, adopted without further judgement.
-    #[default]
+    /// predicted motion as obstacles, adopted without further judgement (the paper's
+    /// experiment, `scenarios/cyclist_overtake.toml`, names it).
     Paper,
     /// Candidate responses, each predicted over `horizon_s` and judged by every stakeholder.
+    #[default]
     Reasons,
+}
+
+/// What rolls a candidate out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Predictor {
+    /// A pure-pursuit path tracker on the reference's speed profile
+    /// ([`reasonable_control::PathTracker`]), checked against the MPC's closed loop; about
+    /// a hundredth of the MPC's cost.
+    #[default]
+    Tracking,
+    /// The run's own closed loop: a second MPC, exact but about 10 ms per candidate.
+    Mpc,
 }
 
 /// How candidates that meet the floors are compared.
@@ -50,6 +64,8 @@ pub enum Objective {
 #[serde(deny_unknown_fields, default)]
 pub struct DecisionSettings {
     pub policy: DecisionPolicy,
+    /// What predicts each candidate's closed loop.
+    pub predictor: Predictor,
     /// How far ahead each candidate is rolled out, s.
     pub horizon_s: f64,
     /// The body clearances of the overtaking candidates, m: the agents' predicted boxes are
@@ -73,12 +89,16 @@ pub struct DecisionSettings {
     /// While a response is under way, a score this far below what the chosen candidate
     /// predicted for it makes a new decision.
     pub recheck_tolerance: f64,
+    /// A floor of comfort, off unless set: a candidate predicted to turn the car harder than
+    /// this, m/s² (`|v² tan δ / L|`), is chosen only if every candidate breaks a floor.
+    pub max_lateral_accel_mps2: Option<f64>,
 }
 
 impl Default for DecisionSettings {
     fn default() -> Self {
         Self {
-            policy: DecisionPolicy::Paper,
+            policy: DecisionPolicy::Reasons,
+            predictor: Predictor::Tracking,
             horizon_s: 10.0,
             pass_clearances_m: vec![1.0, 1.5, 2.0],
             pass_speeds_kmh: Vec::new(),
@@ -88,6 +108,7 @@ impl Default for DecisionSettings {
             weights: BTreeMap::new(),
             floors: BTreeMap::new(),
             recheck_tolerance: 0.05,
+            max_lateral_accel_mps2: None,
         }
     }
 }
@@ -112,6 +133,9 @@ impl DecisionSettings {
             v.check_range("floors", *f, 0.0, 1.0);
         }
         v.check_range("recheck_tolerance", self.recheck_tolerance, 0.0, 1.0);
+        if let Some(a) = self.max_lateral_accel_mps2 {
+            v.check_range("max_lateral_accel_mps2", a, 0.1, 100.0);
+        }
         v.finish()
     }
 }
@@ -142,6 +166,8 @@ pub(crate) struct Predicted {
     pub off_road: bool,
     /// How far the ego gets along the road over the horizon, m.
     pub progress_m: f64,
+    /// The largest lateral acceleration over the horizon, m/s².
+    pub max_lateral_accel_mps2: f64,
 }
 
 /// How one candidate fares under the rule.
@@ -160,8 +186,19 @@ pub(crate) struct Choice {
     pub judgements: Vec<Judgement>,
 }
 
-/// Margins are compared to this tolerance: closer is a tie.
-const TIE: f64 = 1e-6;
+/// The floor a candidate breaks by turning harder than `max_lateral_accel_mps2`.
+pub(crate) const LATERAL_ACCEL_FLOOR: &str = "lateral_accel";
+
+/// Margins are compared to this tolerance: closer is a tie, and the next-least margin
+/// decides. Predicted scores are good to about 0.02 against the MPC's closed loop (the
+/// tracking predictor's check); a difference of a hundredth in one stakeholder's margin is
+/// no reason to prefer a candidate that serves another stakeholder worse (with an always-
+/// late driver at 0.06, a 0.001 better driver margin chose a 0.6 m pass over a 1.6 m one).
+const TIE: f64 = 0.01;
+
+/// A candidate predicted worse than keeping the plan by more than this is never chosen over
+/// it (within the same floors), whatever the tie-breaks say.
+const WORSE_THAN_KEEP: f64 = 1e-9;
 
 /// Chooses among `candidates` (index `keep` is keeping the current plan; `None` for a
 /// candidate that could not be planned). The keep candidate wins every tie.
@@ -194,6 +231,11 @@ pub(crate) fn choose(
         if i == keep || candidates[i].is_none() {
             continue;
         }
+        if key(i) == key(keep)
+            && judgements[i].objective < judgements[keep].objective - WORSE_THAN_KEEP
+        {
+            continue;
+        }
         let better = match key(i).cmp(&key(chosen)) {
             std::cmp::Ordering::Less => true,
             std::cmp::Ordering::Greater => false,
@@ -221,6 +263,12 @@ fn judge(settings: &DecisionSettings, stakeholders: &[Judged], p: &Predicted) ->
     }
     if p.off_road {
         floors_broken.push("off_road".to_owned());
+    }
+    if settings
+        .max_lateral_accel_mps2
+        .is_some_and(|max| p.max_lateral_accel_mps2 > max)
+    {
+        floors_broken.push(LATERAL_ACCEL_FLOOR.to_owned());
     }
     for (s, least) in stakeholders.iter().zip(&p.least_score) {
         let floor = settings
@@ -359,6 +407,7 @@ mod tests {
             collision: false,
             off_road: false,
             progress_m,
+            max_lateral_accel_mps2: 1.0,
         })
     }
 
@@ -405,6 +454,33 @@ mod tests {
         );
         assert_eq!(c.chosen, 1);
         assert_eq!(c.judgements[2].floors_broken, ["no_plan"]);
+    }
+
+    #[test]
+    fn a_pass_harder_than_the_comfort_floor_loses_to_a_gentler_one() {
+        let s = DecisionSettings {
+            max_lateral_accel_mps2: Some(3.5),
+            ..DecisionSettings::default()
+        };
+        let keep = predicted([1.0, 1.0, 0.1], 20.0);
+        // The harsh pass serves everyone better, but turns at 7 m/s².
+        let harsh = predicted([0.9, 0.9, 0.9], 60.0).map(|p| Predicted {
+            max_lateral_accel_mps2: 7.0,
+            ..p
+        });
+        let gentle = predicted([0.8, 0.8, 0.8], 50.0).map(|p| Predicted {
+            max_lateral_accel_mps2: 2.0,
+            ..p
+        });
+        let c = choose(&s, &judged(), &[keep, harsh.clone(), gentle], 0);
+        assert_eq!(c.chosen, 2);
+        assert_eq!(c.judgements[1].floors_broken, [LATERAL_ACCEL_FLOOR]);
+        // When every candidate breaks the floor, the objective decides.
+        let keep = predicted([1.0, 1.0, 0.1], 20.0).map(|p| Predicted {
+            max_lateral_accel_mps2: 4.0,
+            ..p
+        });
+        assert_eq!(choose(&s, &judged(), &[keep, harsh], 0).chosen, 1);
     }
 
     #[test]

@@ -42,6 +42,7 @@ pub fn stakeholder_sources() -> Vec<Source> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::decision::DecisionPolicy;
     use reasonable_dsl::{Vocabulary, compile};
 
     #[test]
@@ -50,11 +51,19 @@ mod tests {
         // The file lists the agent that a file without `[[agents]]` gets (with its size
         // written out).
         assert_eq!(scenario.agents(), Scenario::default().agents());
-        let expected = Scenario {
+        let mut expected = Scenario {
             scenario: scenario.scenario.clone(),
             agents: scenario.agents.clone(),
             ..Scenario::default()
         };
+        // But for the decision policy: the paper's experiment keeps the paper's response
+        // (the default is `reasons`).
+        assert_eq!(
+            expected.supervision.decision.policy,
+            DecisionPolicy::Reasons
+        );
+        assert_eq!(scenario.supervision.decision.policy, DecisionPolicy::Paper);
+        expected.supervision.decision.policy = DecisionPolicy::Paper;
         assert_eq!(
             scenario, expected,
             "the committed scenario states the documented defaults"

@@ -2,17 +2,22 @@
 //! from a copy of the current state, and the adoption of the one the rule chooses
 //! ([`crate::decision`] holds the rule and its settings).
 //!
-//! A rollout runs the same closed loop the run does (the reference builder, the MPC, the
-//! simulator with the agents' declared motion) for `horizon_s`, and evaluates every
-//! stakeholder with the run's compiled program, its timers continuing from their current
-//! values. It does not replan, change lanes or refresh a plan after a wait: it predicts the
-//! candidate as it would be followed from now.
+//! A rollout runs the run's closed loop (the reference builder, the simulator with the
+//! agents' declared motion) for `horizon_s` with a predictor in the MPC's place: by default
+//! the cheap path tracker ([`PathTracker`], checked against the MPC's closed loop in the
+//! tests below), or with `predictor = "mpc"` a second MPC. It evaluates every stakeholder
+//! with the run's compiled program, its timers continuing from their current values. It
+//! does not replan, change lanes or refresh a plan after a wait: it predicts the candidate as
+//! it would be followed from now.
 
+use reasonable_control::PathTracker;
 use reasonable_control::reference::{AgentView, OncomingLanes, ReferenceBuilder};
 use reasonable_plan::{CostWeights, Obstacle, Path};
 
 use super::{Episode, PlanAttempt, extend_to_goal, predicted_obstacles, sample_path};
-use crate::decision::{self, Choice, DecisionSettings, Judged, Predicted};
+use crate::decision::{
+    self, Choice, DecisionSettings, Judged, LATERAL_ACCEL_FLOOR, Predicted, Predictor,
+};
 use crate::records::{
     CandidateRecord, DecisionRecord, Explanation, NamedValues, PlannerChange, PredictedScore,
     ReplanRecord, ReplanStatus,
@@ -39,6 +44,9 @@ struct Rollout {
     predicted: Predicted,
     least_clearance_m: Vec<f64>,
     max_oncoming_intrusion_m: f64,
+    /// The ego's predicted states, one per step (for the predictor's check).
+    #[cfg(test)]
+    trajectory: Vec<reasonable_sim::vehicle::VehicleState>,
 }
 
 /// What the chosen candidate predicted, to notice when the run departs from it.
@@ -252,9 +260,20 @@ impl Episode {
             }
         }
         let mut seen: Vec<Vec<[f64; 2]>> = Vec::new();
+        // One search per widening: the speeds of one clearance share its path (the planner
+        // times its obstacles with the scenario's speed profile, not the candidate's).
+        let mut searched: Vec<(f64, PlanAttempt)> = Vec::new();
         for (name, description, widen_m, speed) in passes {
-            let obstacles: Vec<Obstacle> = predicted.iter().map(|o| o.widened(widen_m)).collect();
-            let attempt = self.plan_from_here(replan_weights, &obstacles);
+            let attempt = match searched.iter().find(|(w, _)| *w == widen_m) {
+                Some((_, a)) => a.clone(),
+                None => {
+                    let obstacles: Vec<Obstacle> =
+                        predicted.iter().map(|o| o.widened(widen_m)).collect();
+                    let a = self.plan_from_here(replan_weights, &obstacles);
+                    searched.push((widen_m, a.clone()));
+                    a
+                }
+            };
             let mut profile = self.scenario.speed_profile.clone();
             if let Some(v) = speed {
                 profile.cruise_speed_kmh = v;
@@ -320,10 +339,12 @@ impl Episode {
         }
         let mut points = self.reference_points.clone();
         // As adopting it would: a new path starts the tracker cold (it tracked the old one).
-        if c.new_path {
-            self.rollout_mpc.reset();
-        } else {
-            self.rollout_mpc.continue_from(&self.mpc);
+        if settings.predictor == Predictor::Mpc {
+            if c.new_path {
+                self.rollout_mpc.reset();
+            } else {
+                self.rollout_mpc.continue_from(&self.mpc);
+            }
         }
         let mut evaluator = self.supervisor.as_ref().map(|s| s.evaluator().clone());
         let n_stakeholders = self
@@ -335,9 +356,14 @@ impl Episode {
         let mut least_score_t_s = vec![f64::NAN; n_stakeholders];
         let mut least_clearance_m = vec![f64::INFINITY; world.agents.len()];
         let mut max_intrusion = 0.0_f64;
+        let mut max_lateral_accel_mps2 = 0.0_f64;
         let (mut collision, mut off_road) = (false, false);
         let y0 = world.ego.y_m;
         let dt_s = world.dt_s;
+        let tracker = PathTracker::for_mpc(&self.scenario.mpc.weights, world.model.limits());
+        let wheelbase_m = world.model.geometry().wheelbase_m;
+        #[cfg(test)]
+        let mut trajectory = Vec::new();
         let steps = (settings.horizon_s / dt_s).round() as usize;
         let goal = &self.scenario.goal;
         for _ in 0..steps {
@@ -353,7 +379,7 @@ impl Episode {
                     planned_around: c.planned_around,
                 })
                 .collect();
-            reference.build(
+            let info = reference.build(
                 path,
                 &world.ego,
                 &world.model,
@@ -363,8 +389,24 @@ impl Episode {
                 &mut points,
             );
             drop(views);
-            let outcome = self.rollout_mpc.step(&world.ego, world.applied, &points);
-            world.step(outcome.input);
+            let input = match settings.predictor {
+                Predictor::Tracking => tracker.input(
+                    path,
+                    info.progress_m,
+                    &world.ego,
+                    wheelbase_m,
+                    &points,
+                    dt_s,
+                ),
+                Predictor::Mpc => {
+                    self.rollout_mpc
+                        .step(&world.ego, world.applied, &points)
+                        .input
+                }
+            };
+            world.step(input);
+            #[cfg(test)]
+            trajectory.push(world.ego);
             let signals = Signals::of(&world, goal);
             if let Some(ev) = evaluator.as_mut() {
                 let e = ev.step(writer.write(&signals), dt_s);
@@ -380,6 +422,8 @@ impl Episode {
                 *least = least.min(m.clearance);
             }
             max_intrusion = max_intrusion.max(-signals.ego.lateral_offset);
+            max_lateral_accel_mps2 =
+                max_lateral_accel_mps2.max(signals.ego.ego_lateral_accel.abs());
             off_road |= world.off_road();
             if world.collision() {
                 collision = true;
@@ -407,9 +451,12 @@ impl Episode {
                 collision,
                 off_road,
                 progress_m: world.ego.y_m - y0,
+                max_lateral_accel_mps2,
             },
             least_clearance_m,
             max_oncoming_intrusion_m: max_intrusion.max(0.0),
+            #[cfg(test)]
+            trajectory,
         }
     }
 
@@ -422,6 +469,7 @@ impl Episode {
         titles: &[String],
     ) -> Vec<CandidateRecord> {
         let chosen_description = candidates[choice.chosen].description.clone();
+        let max_lateral_accel_mps2 = self.scenario.supervision.decision.max_lateral_accel_mps2;
         candidates
             .iter()
             .zip(rollouts)
@@ -446,8 +494,25 @@ impl Episode {
                     Some(r) if r.predicted.off_road => {
                         "it is predicted to leave the road".to_owned()
                     }
-                    Some(_) if !j.floors_broken.is_empty() => {
-                        format!("it breaks the floor of {}", j.floors_broken.join(", "))
+                    Some(r) if !j.floors_broken.is_empty() => {
+                        let mut parts = Vec::new();
+                        if j.floors_broken.iter().any(|f| f == LATERAL_ACCEL_FLOOR) {
+                            parts.push(format!(
+                                "it would turn the car at {:.1} m/s², above the comfort floor of {} m/s²",
+                                r.predicted.max_lateral_accel_mps2,
+                                max_lateral_accel_mps2.unwrap_or(f64::INFINITY)
+                            ));
+                        }
+                        let others: Vec<&str> = j
+                            .floors_broken
+                            .iter()
+                            .map(String::as_str)
+                            .filter(|f| *f != LATERAL_ACCEL_FLOOR)
+                            .collect();
+                        if !others.is_empty() {
+                            parts.push(format!("it breaks the floor of {}", others.join(", ")));
+                        }
+                        parts.join("; ")
                     }
                     Some(r) => {
                         let worst = worst(stakeholders, &r.predicted);
@@ -564,5 +629,222 @@ fn choice_sentence(
         format!("{verb}: {quality}.")
     } else {
         format!("{verb}: {quality}. Not chosen: {}.", not_chosen.join("; "))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The tracking predictor against the MPC's closed loop, candidate by candidate, from the
+    //! state of every decision of the paper's and the oncoming-car scenario.
+
+    use super::*;
+    use crate::decision::DecisionPolicy;
+    use crate::scenario::Scenario;
+    use crate::supervisor::Mode;
+    use reasonable_base::text::Source;
+    use reasonable_dsl::{Program, Vocabulary, compile};
+
+    /// Tolerances of the tracking predictor against the MPC, per candidate over the 10 s
+    /// horizon: the largest distance between the two predicted rear-axle positions at the
+    /// same step, m; the least body clearance to each agent, m; each stakeholder's least
+    /// score. Measured (2026-12-20): positions within 0.86 m in the paper's scenario and
+    /// 2.77 m with the oncoming car (its widest pass after the car, along the road's far
+    /// edge, where the MPC brakes for the edge); clearances within 0.26 m; scores within
+    /// 0.024. The rule reads the clearances (through the stakeholders) and the scores.
+    const POSITION_TOLERANCE_M: f64 = 3.0;
+    const CLEARANCE_TOLERANCE_M: f64 = 0.3;
+    const SCORE_TOLERANCE: f64 = 0.03;
+
+    fn repo_file(path: &str) -> String {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        std::fs::read_to_string(root.join(path)).expect("a file of the repository")
+    }
+
+    fn program(examples: &[&str]) -> Program {
+        let mut sources = crate::defaults::stakeholder_sources();
+        for e in examples {
+            let path = format!("stakeholders/examples/{e}.reasons");
+            sources.push(Source::new(path.clone(), repo_file(&path)));
+        }
+        compile(&sources, &Vocabulary::standard())
+            .program
+            .expect("the stakeholders compile")
+    }
+
+    fn judged(file: &str) -> Scenario {
+        let mut scenario =
+            Scenario::parse(file, &repo_file(&format!("scenarios/{file}"))).expect("parses");
+        scenario.supervision.decision.policy = DecisionPolicy::Reasons;
+        scenario
+    }
+
+    /// The steps at which a run under the default predictor decides.
+    fn decision_steps(scenario: &Scenario, program: &Program) -> Vec<u64> {
+        let mut episode =
+            Episode::new(scenario.clone(), Some(program.clone()), Mode::Supervised).expect("valid");
+        let mut steps = Vec::new();
+        while let Some(o) = episode.step() {
+            if o.replan.as_ref().is_some_and(|r| r.decision.is_some()) {
+                steps.push(o.record.step);
+            }
+        }
+        steps
+    }
+
+    /// How far the tracking predictor is from the MPC for one candidate.
+    #[derive(Debug)]
+    struct Gap {
+        candidate: String,
+        position_m: f64,
+        clearance_m: f64,
+        score: f64,
+    }
+
+    /// From the state just before `step`'s decision: every candidate rolled out by both
+    /// predictors; the gaps and each predictor's choice.
+    fn compare(scenario: &Scenario, program: &Program, step: u64) -> (Vec<Gap>, Chosen) {
+        let mut episode =
+            Episode::new(scenario.clone(), Some(program.clone()), Mode::Supervised).expect("valid");
+        for _ in 0..step {
+            episode.step().expect("not ended");
+        }
+        let stakeholders: Vec<Judged> = episode
+            .supervisor
+            .as_ref()
+            .expect("supervised")
+            .program()
+            .stakeholders()
+            .iter()
+            .map(|s| Judged {
+                name: s.name.clone(),
+                threshold: s.threshold,
+            })
+            .collect();
+        let mut settings = scenario.supervision.decision.clone();
+        let candidates = episode.candidates(&settings);
+        let mut gaps = Vec::new();
+        let mut predicted = [Vec::new(), Vec::new()];
+        for c in &candidates {
+            let Some(path) = &c.path else {
+                predicted[0].push(None);
+                predicted[1].push(None);
+                continue;
+            };
+            settings.predictor = Predictor::Tracking;
+            let t = episode.rollout(c, path, &settings);
+            settings.predictor = Predictor::Mpc;
+            let m = episode.rollout(c, path, &settings);
+            assert_eq!(
+                t.predicted.collision, m.predicted.collision,
+                "step {step}, {}: collision",
+                c.name
+            );
+            // Leaving the road is not compared alone: passes skirt the far edge, where a few
+            // centimetres decide it; what it changes is the choice, checked below.
+            if t.predicted.off_road != m.predicted.off_road {
+                println!("step {step}, {}: off the road differs", c.name);
+            }
+            let position_m = t
+                .trajectory
+                .iter()
+                .zip(&m.trajectory)
+                .map(|(a, b)| (a.x_m - b.x_m).hypot(a.y_m - b.y_m))
+                .fold(0.0, f64::max);
+            let clearance_m = t
+                .least_clearance_m
+                .iter()
+                .zip(&m.least_clearance_m)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let score = t
+                .predicted
+                .least_score
+                .iter()
+                .zip(&m.predicted.least_score)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            gaps.push(Gap {
+                candidate: c.name.clone(),
+                position_m,
+                clearance_m,
+                score,
+            });
+            predicted[0].push(Some(t.predicted));
+            predicted[1].push(Some(m.predicted));
+        }
+        let by_tracking = decision::choose(&settings, &stakeholders, &predicted[0], 0);
+        let by_mpc = decision::choose(&settings, &stakeholders, &predicted[1], 0);
+        let judged_by_mpc = |i: usize| &by_mpc.judgements[i];
+        (
+            gaps,
+            Chosen {
+                tracking: candidates[by_tracking.chosen].name.clone(),
+                mpc: candidates[by_mpc.chosen].name.clone(),
+                floors_broken: judged_by_mpc(by_tracking.chosen).floors_broken.len(),
+                floors_broken_best: judged_by_mpc(by_mpc.chosen).floors_broken.len(),
+                objective: judged_by_mpc(by_tracking.chosen).objective,
+                objective_best: judged_by_mpc(by_mpc.chosen).objective,
+            },
+        )
+    }
+
+    /// The choice on each predictor's predictions, and how the tracking predictor's choice
+    /// fares on the MPC's.
+    #[derive(Debug)]
+    struct Chosen {
+        tracking: String,
+        mpc: String,
+        floors_broken: usize,
+        floors_broken_best: usize,
+        objective: f64,
+        objective_best: f64,
+    }
+
+    fn check(file: &str, program: &Program) {
+        let scenario = judged(file);
+        let steps = decision_steps(&scenario, program);
+        assert!(!steps.is_empty(), "{file} decides");
+        for step in steps {
+            let (gaps, chosen) = compare(&scenario, program, step);
+            assert!(gaps.len() >= 2, "{file}, step {step}: {gaps:?}");
+            for g in &gaps {
+                println!(
+                    "{file} step {step} {:<12} position {:.3} m, clearance {:.3} m, score {:.3}",
+                    g.candidate, g.position_m, g.clearance_m, g.score
+                );
+            }
+            for g in &gaps {
+                assert!(
+                    g.position_m <= POSITION_TOLERANCE_M,
+                    "{file}, step {step}: {g:?}"
+                );
+                assert!(
+                    g.clearance_m <= CLEARANCE_TOLERANCE_M,
+                    "{file}, step {step}: {g:?}"
+                );
+                assert!(g.score <= SCORE_TOLERANCE, "{file}, step {step}: {g:?}");
+            }
+            println!(
+                "{file} step {step} chosen: {} by the tracking predictor, {} by the MPC",
+                chosen.tracking, chosen.mpc
+            );
+            // What the tracking predictor chooses is, by the MPC's own prediction, as good
+            // as the MPC's choice to the score tolerance (a near tie may go either way).
+            assert!(
+                chosen.floors_broken <= chosen.floors_broken_best
+                    && chosen.objective >= chosen.objective_best - SCORE_TOLERANCE,
+                "{file}, step {step}: {chosen:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_tracking_predictor_follows_the_mpc_in_the_papers_scenario() {
+        check("cyclist_overtake.toml", &program(&[]));
+    }
+
+    #[test]
+    fn the_tracking_predictor_follows_the_mpc_with_an_oncoming_car() {
+        check("oncoming_car.toml", &program(&["oncoming_driver"]));
     }
 }

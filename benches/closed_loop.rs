@@ -3,8 +3,9 @@
 //! simulator), for the supervised and the baseline run. The authors' Python implementation
 //! takes 25.7 s (supervised) and 60.0 s (baseline) for the same runs on this kind of machine.
 //! `supervised_run_judged` is the supervised run under `[supervision.decision] policy =
-//! "reasons"`: one decision among six candidates, each rolled out over 10 s (target: the
-//! whole run under 150 ms; the decision's own time is the difference to `supervised_run`).
+//! "reasons"` (the default policy; the paper's experiment names `paper`): one decision among
+//! six candidates, each rolled out over 10 s by the tracking predictor (target: the whole run
+//! under 150 ms).
 //! `decision/paper_trigger_9_candidates` is one decision alone: the paper's scenario under the
 //! `reasons` policy with two pass speeds (keep, follow_back, pass_paper and three clearances
 //! at 20 and 30 km/h: nine candidates, each predicted over 10 s), stepped to the step before

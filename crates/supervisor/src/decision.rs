@@ -37,7 +37,7 @@ pub enum DecisionPolicy {
 pub enum Predictor {
     /// A pure-pursuit path tracker on the reference's speed profile
     /// ([`reasonable_control::PathTracker`]), checked against the MPC's closed loop; about
-    /// a hundredth of the MPC's cost.
+    /// a microsecond a step against the MPC's ~150 µs.
     #[default]
     Tracking,
     /// The run's own closed loop: a second MPC, exact but about 10 ms per candidate.

@@ -92,6 +92,12 @@ pub struct DecisionSettings {
     /// A floor of comfort, off unless set: a candidate predicted to turn the car harder than
     /// this, m/s² (`|v² tan δ / L|`), is chosen only if every candidate breaks a floor.
     pub max_lateral_accel_mps2: Option<f64>,
+    /// A candidate whose rolled-out body comes closer than this to the carriageway's edge,
+    /// m, counts as predicted to leave the road: a wide pass along the far edge that the
+    /// prediction keeps on the road by centimetres can leave it under the real tracker (it
+    /// did with perception noise). Not larger: the paper's own merge back into the lane
+    /// sweeps the body's corner to 0.2 m of the near edge.
+    pub road_edge_margin_m: f64,
 }
 
 impl Default for DecisionSettings {
@@ -109,6 +115,7 @@ impl Default for DecisionSettings {
             floors: BTreeMap::new(),
             recheck_tolerance: 0.05,
             max_lateral_accel_mps2: None,
+            road_edge_margin_m: 0.1,
         }
     }
 }
@@ -133,6 +140,7 @@ impl DecisionSettings {
             v.check_range("floors", *f, 0.0, 1.0);
         }
         v.check_range("recheck_tolerance", self.recheck_tolerance, 0.0, 1.0);
+        v.check_range("road_edge_margin_m", self.road_edge_margin_m, 0.0, 5.0);
         if let Some(a) = self.max_lateral_accel_mps2 {
             v.check_range("max_lateral_accel_mps2", a, 0.1, 100.0);
         }

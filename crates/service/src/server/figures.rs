@@ -151,11 +151,11 @@ pub(super) async fn run_figure(
                 &super::runs::stored_overrides(&sources.overrides),
             )
             .map_err(|d| {
-                    ApiError::internal(format!(
-                        "the stored scenario of run {id} does not parse: {}",
-                        d.first().map(|d| d.message.as_str()).unwrap_or("no detail")
-                    ))
-                })?;
+                ApiError::internal(format!(
+                    "the stored scenario of run {id} does not parse: {}",
+                    d.first().map(|d| d.message.as_str()).unwrap_or("no detail")
+                ))
+            })?;
             let svg = run_figure_svg(figure, &runs, &RoadView::of(&scenario))
                 .map_err(ApiError::internal)?;
             match format {

@@ -424,7 +424,11 @@ impl Episode {
             max_intrusion = max_intrusion.max(-signals.ego.lateral_offset);
             max_lateral_accel_mps2 =
                 max_lateral_accel_mps2.max(signals.ego.ego_lateral_accel.abs());
-            off_road |= world.off_road();
+            let (min_x_m, max_x_m) = world.road.drivable_x_m();
+            off_road |= world.ego_corners().iter().any(|c| {
+                c.x < min_x_m + settings.road_edge_margin_m
+                    || c.x > max_x_m - settings.road_edge_margin_m
+            });
             if world.collision() {
                 collision = true;
                 break;
@@ -492,7 +496,10 @@ impl Episode {
                     None => "the planner found no path for it".to_owned(),
                     Some(r) if r.predicted.collision => "it is predicted to collide".to_owned(),
                     Some(r) if r.predicted.off_road => {
-                        "it is predicted to leave the road".to_owned()
+                        format!(
+                            "it is predicted to leave the road, or to come within {} m of its edge",
+                            self.scenario.supervision.decision.road_edge_margin_m
+                        )
                     }
                     Some(r) if !j.floors_broken.is_empty() => {
                         let mut parts = Vec::new();

@@ -1,7 +1,7 @@
 //! Stochastic runs (`[noise]`): off by default and then today's bytes, the same seed the
 //! same bytes and another seed other ones, observations within their bound of the truth, the
-//! true motion within its bounds and on the road, and the paper's experiment under the paper
-//! policy across seeds.
+//! true motion within its bounds and on the road, and the paper's experiment under both
+//! policies across seeds.
 
 use crate::episodes::{paper_program, run};
 use reasonable_sim::agent::AgentState;
@@ -118,24 +118,26 @@ fn observations_stay_within_their_bound_and_the_true_motion_within_its_own() {
 /// A finding, not a hope: under the paper's policy the supervised paper run with noise
 /// neither collides nor leaves the road, across 20 seeds.
 #[test]
-fn the_paper_run_with_noise_never_collides_across_20_seeds() {
-    let mut goals = 0;
-    let mut least_clearance_m = f64::INFINITY;
-    for seed in 0..20 {
-        let r = run(
-            "noisy.toml",
-            &noisy(seed),
-            paper_program(),
-            Mode::Supervised,
+fn the_paper_run_with_noise_never_collides_across_20_seeds_under_either_policy() {
+    for policy in ["paper", "reasons"] {
+        let mut goals = 0;
+        let mut least_clearance_m = f64::INFINITY;
+        for seed in 0..20 {
+            let text = format!(
+                "{}[supervision.decision]\npolicy = \"{policy}\"\n",
+                noisy(seed)
+            );
+            let r = run("noisy.toml", &text, paper_program(), Mode::Supervised);
+            let s = &r.summary;
+            assert!(!s.collision, "{policy}, seed {seed}: {s:?}");
+            assert!(!s.off_road, "{policy}, seed {seed}: off road");
+            goals += usize::from(s.reached_goal);
+            least_clearance_m =
+                least_clearance_m.min(s.agents[0].min_clearance_m.expect("measured"));
+        }
+        eprintln!(
+            "noise, {policy} policy: 20 seeds, {goals} reached the goal, least body clearance {least_clearance_m:.3} m"
         );
-        let s = &r.summary;
-        assert!(!s.collision, "seed {seed}: {s:?}");
-        assert!(!s.off_road, "seed {seed}: off road");
-        goals += usize::from(s.reached_goal);
-        least_clearance_m = least_clearance_m.min(s.agents[0].min_clearance_m.expect("measured"));
+        assert!(least_clearance_m > 0.0);
     }
-    eprintln!(
-        "noise: 20 seeds, {goals} reached the goal, least body clearance {least_clearance_m:.3} m"
-    );
-    assert!(least_clearance_m > 0.0);
 }

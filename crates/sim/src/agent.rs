@@ -379,6 +379,17 @@ pub enum Motion {
     Perturbed(Vec<Knot>),
 }
 
+/// On the straight piece from knot `a` to knot `b` at `t_s` (extrapolated past `b`), at the
+/// piece's speed and heading.
+fn between(a: Knot, b: Knot, t_s: f64) -> AgentState {
+    let f = (t_s - a.t_s) / (b.t_s - a.t_s);
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    AgentState {
+        pose: Pose::new(a.x_m + dx * f, a.y_m + dy * f, b.heading_rad),
+        speed_mps: dx.hypot(dy) / (b.t_s - a.t_s),
+    }
+}
+
 impl Motion {
     /// Where the script puts the agent at `t_s` (≥ 0).
     pub fn state_at(&self, t_s: f64) -> AgentState {
@@ -395,15 +406,7 @@ impl Motion {
                             speed_mps: 0.0,
                         }
                     }
-                    Some(i) => {
-                        let (a, b) = (knots[i - 1], knots[i]);
-                        let f = (t_s - a.t_s) / (b.t_s - a.t_s);
-                        let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-                        AgentState {
-                            pose: Pose::new(a.x_m + dx * f, a.y_m + dy * f, b.heading_rad),
-                            speed_mps: dx.hypot(dy) / (b.t_s - a.t_s),
-                        }
-                    }
+                    Some(i) => between(knots[i - 1], knots[i], t_s),
                     None => {
                         let k = knots[knots.len() - 1];
                         AgentState {
@@ -418,13 +421,7 @@ impl Motion {
                 let i = knots
                     .partition_point(|k| k.t_s <= t_s)
                     .clamp(1, knots.len() - 1);
-                let (a, b) = (knots[i - 1], knots[i]);
-                let f = (t_s - a.t_s) / (b.t_s - a.t_s);
-                let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-                AgentState {
-                    pose: Pose::new(a.x_m + dx * f, a.y_m + dy * f, b.heading_rad),
-                    speed_mps: dx.hypot(dy) / (b.t_s - a.t_s),
-                }
+                between(knots[i - 1], knots[i], t_s)
             }
         }
     }

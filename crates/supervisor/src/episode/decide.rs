@@ -80,15 +80,7 @@ impl Episode {
         let Some(supervisor) = self.supervisor.as_ref() else {
             return self.replan(signals, reason);
         };
-        let stakeholders: Vec<Judged> = supervisor
-            .program()
-            .stakeholders()
-            .iter()
-            .map(|s| Judged {
-                name: s.name.clone(),
-                threshold: s.threshold,
-            })
-            .collect();
+        let stakeholders = judged(supervisor.program());
         let titles: Vec<String> = supervisor
             .program()
             .stakeholders()
@@ -575,6 +567,18 @@ impl Episode {
 }
 
 /// The stakeholder with the least margin to threshold in a prediction.
+/// The stakeholder instances a decision judges by, in the program's order.
+fn judged(program: &reasonable_dsl::Program) -> Vec<Judged> {
+    program
+        .stakeholders()
+        .iter()
+        .map(|s| Judged {
+            name: s.name.clone(),
+            threshold: s.threshold,
+        })
+        .collect()
+}
+
 fn worst(stakeholders: &[Judged], p: &Predicted) -> Option<usize> {
     (0..stakeholders.len()).min_by(|&a, &b| {
         let m = |i: usize| p.least_score[i] - stakeholders[i].threshold;
@@ -715,18 +719,8 @@ mod tests {
         for _ in 0..step {
             episode.step().expect("not ended");
         }
-        let stakeholders: Vec<Judged> = episode
-            .supervisor
-            .as_ref()
-            .expect("supervised")
-            .program()
-            .stakeholders()
-            .iter()
-            .map(|s| Judged {
-                name: s.name.clone(),
-                threshold: s.threshold,
-            })
-            .collect();
+        let stakeholders =
+            super::judged(episode.supervisor.as_ref().expect("supervised").program());
         let mut settings = scenario.supervision.decision.clone();
         let candidates = episode.candidates(&settings);
         let mut gaps = Vec::new();

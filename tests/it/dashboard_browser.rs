@@ -19,6 +19,9 @@ use std::time::{Duration, Instant};
 use crate::support::{TestServer, client, read, wait_ended};
 use serde_json::{Value, json};
 
+/// A scenario of every default but the paper's single response (the paper's experiment).
+const PAPER_POLICY: &str = "[supervision.decision]\npolicy = \"paper\"\n";
+
 /// One Chromium page load, at most.
 const LOAD_TIMEOUT: Duration = Duration::from_secs(30);
 /// The whole test, at most.
@@ -1052,7 +1055,8 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
         async move {
             let r = http
                 .post(url)
-                .json(&json!({"scenario": "", "mode": mode, "pace": pace}))
+                // The paper's response, whose holds (`held:disarmed`) the checks below read.
+                .json(&json!({"scenario": PAPER_POLICY, "mode": mode, "pace": pace}))
                 .send()
                 .await
                 .unwrap();

@@ -21,7 +21,7 @@ function colour(name) {
 }
 
 /** The supervisor's decisions that hold back a replan a score asks for (shaded). */
-const HELD = new Set(["held:disarmed", "held:too_soon", "held:max_replans"]);
+const HELD = new Set(["held:disarmed", "held:too_soon", "held:max_replans", "held:as_predicted"]);
 
 /** One run as the page knows it: its metadata, and the events received so far. */
 class RunData {

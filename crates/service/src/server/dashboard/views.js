@@ -240,6 +240,8 @@ export function decisionText(d) {
       return "held back, too soon: inside the minimum interval since the last replan";
     case "held:max_replans":
       return "held back, budget used: the run may not replan again";
+    case "held:as_predicted":
+      return "held back, as predicted: a score is below its threshold, but no lower than the chosen response predicted";
     case "held:supervision_off":
       return "not acted on: a baseline run records scores only";
     case "held:run_ended":

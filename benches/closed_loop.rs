@@ -3,9 +3,10 @@
 //! simulator), for the supervised and the baseline run. The authors' Python implementation
 //! takes 25.7 s (supervised) and 60.0 s (baseline) for the same runs on this kind of machine.
 //! `supervised_run_judged` is the supervised run under `[supervision.decision] policy =
-//! "reasons"` (the default policy; the paper's experiment names `paper`): one decision among
-//! six candidates, each rolled out over 10 s by the tracking predictor (target: the whole run
-//! under 150 ms).
+//! "reasons"` (the default policy; the paper's experiment names `paper`) with the default
+//! reference, which slows for bends (the paper's experiment keeps the paper's tracker): one
+//! decision among six candidates, each rolled out over 10 s by the tracking predictor
+//! (target: the whole run under 150 ms).
 //! `decision/paper_trigger_9_candidates` is one decision alone: the paper's scenario under the
 //! `reasons` policy with two pass speeds (keep, follow_back, pass_paper and three clearances
 //! at 20 and 30 km/h: nine candidates, each predicted over 10 s), stepped to the step before
@@ -17,6 +18,7 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use reasonable_control::reference::SpeedProfileSettings;
 use reasonable_dsl::{Program, Vocabulary, compile};
 use reasonable_supervisor::Mode;
 use reasonable_supervisor::decision::DecisionPolicy;
@@ -37,6 +39,9 @@ fn run(program: &Program, mode: Mode) -> u64 {
 fn run_with(program: &Program, mode: Mode, policy: DecisionPolicy) -> u64 {
     let mut scenario = defaults::scenario().expect("the embedded scenario parses");
     scenario.supervision.decision.policy = policy;
+    if policy == DecisionPolicy::Reasons {
+        judged_defaults(&mut scenario);
+    }
     let mut episode = Episode::new(scenario, Some(program.clone()), mode).expect("valid");
     let mut steps = 0;
     let summary = episode.run(|_| steps += 1).expect("the run ends");
@@ -86,10 +91,18 @@ fn closed_loop(c: &mut Criterion) {
     group.finish();
 }
 
+/// What a scenario that names neither has: the judged policy, and a reference that slows for
+/// bends (the paper's experiment keeps the paper's tracker, which does not).
+fn judged_defaults(scenario: &mut Scenario) {
+    scenario.supervision.decision.policy = DecisionPolicy::Reasons;
+    scenario.speed_profile.max_lateral_accel_mps2 =
+        SpeedProfileSettings::default().max_lateral_accel_mps2;
+}
+
 /// The paper's scenario judged by its reasons, with two pass speeds (nine candidates).
 fn judged_scenario() -> Scenario {
     let mut scenario = defaults::scenario().expect("the embedded scenario parses");
-    scenario.supervision.decision.policy = DecisionPolicy::Reasons;
+    judged_defaults(&mut scenario);
     scenario.supervision.decision.pass_speeds_kmh = vec![20.0, 30.0];
     scenario
 }

@@ -185,6 +185,95 @@ fn a_stakeholder_no_candidate_can_help_keeps_the_plan_and_says_so() {
     );
 }
 
+/// A pedestrian at the kerb who wants the car to stop for them: the longer it comes on
+/// towards them without stopping (while they are on its side of the road), the lower their
+/// score. Keeping the plan drives on past them; only stopping helps.
+const KERB: &str = "stakeholder kerb \"a pedestrian at the kerb\" for each pedestrian {\n\
+    threshold 0.9\n\
+    param k = 0.3 /s\n\
+    let approaching = ahead and lateral_clearance < 3 m and gap < 40 m and ego_speed > 0.5 m/s\n\
+    streak t_approach while approaching\n\
+    reason let_cross \"let me cross\" = decay(t_approach, above: 0.5 s, rate: k)\n\
+        explain \"the car came on towards them for {t_approach} without stopping\"\n\
+    score = product(let_cross)\n}\n";
+
+const KERB_SCENARIO: &str = "[scenario]\nname = \"kerb\"\n\
+    [time]\nlimit_s = 40.0\n\
+    [[agents]]\nid = \"p1\"\nkind = \"pedestrian\"\nx_m = 5.0\ny_m = 10.0\n\
+    heading_deg = 180.0\nmotion = \"route\"\n\
+    route = [{ x_m = 5.0, y_m = 10.0, t_s = 6.0 }, { x_m = -5.5, y_m = 10.0, speed_kmh = 5.0 }]\n";
+
+#[test]
+fn a_pedestrian_who_asks_the_car_to_stop_gets_the_wait_candidate_and_the_car_stops() {
+    let program = program_with(&[], &[("kerb.reasons", KERB)]);
+    let run = run("kerb", KERB_SCENARIO, program, Mode::Supervised);
+    let first = &run.replans[0];
+    assert_eq!(first.reason.stakeholder, "kerb[p1]");
+    let d = first.decision.as_ref().expect("a decision");
+    assert_eq!(d.chosen, "wait", "{}", d.sentence);
+    assert!(first.planner.adopted);
+    assert!(
+        d.sentence
+            .starts_with("Chose to stop on the current path as soon as it can, wait 5 s"),
+        "{}",
+        d.sentence
+    );
+    // Keeping the plan drives on towards them: predicted lower, and said so.
+    let keep = candidate(d, "keep");
+    let wait = candidate(d, "wait");
+    assert!(predicted_least(wait, "kerb[p1]") > predicted_least(keep, "kerb[p1]") + 0.05);
+    assert!(
+        keep.why_not
+            .as_deref()
+            .is_some_and(|w| w.starts_with("a pedestrian at the kerb p1's score would fall to")),
+        "{:?}",
+        keep.why_not
+    );
+    // And it is what happens: the car stops well before the pedestrian, within the 3 m/s²
+    // the profile plans (8.3 m/s comes to rest in 11.6 m), stays stopped for the 5 s, and
+    // reaches its goal once they have crossed (they wait at the kerb until 6 s).
+    let after: Vec<_> = run.steps.iter().filter(|r| r.t_s > first.t_s).collect();
+    let stopped: Vec<_> = after.iter().filter(|r| r.ego.speed_mps < 0.1).collect();
+    let stop = stopped.first().expect("the car stops");
+    assert!(
+        stop.ego.y_m < 10.0 - 4.0,
+        "stopped at y = {} m",
+        stop.ego.y_m
+    );
+    assert!(stop.ego.y_m - after[0].ego.y_m < 11.6 + 1.0);
+    let held_s = stopped
+        .windows(2)
+        .take_while(|w| w[1].step == w[0].step + 1)
+        .count() as f64
+        * 0.1;
+    assert!(held_s >= 4.9, "stopped for {held_s} s");
+    assert_eq!(run.summary.end, EndReason::Goal);
+}
+
+#[test]
+fn judged_passes_slow_for_their_bends_and_turn_gently() {
+    // The reference keeps v²|κ| at or under 3 m/s² (speed_profile.max_lateral_accel_mps2);
+    // the MPC's corrections on the merges add up to about 1 m/s² (measured 2.6 to 4.0).
+    // Before the limit these passes turned at 5.5 to 9 m/s². The paper's experiment keeps the
+    // paper's tracker (`inf`): here it runs with the default.
+    const MAX_LATERAL_ACCEL_MPS2: f64 = 4.5;
+    for (file, examples) in [
+        ("cyclist_overtake.toml", &[][..]),
+        ("fast_cyclist.toml", &[]),
+        ("two_cyclists.toml", &[]),
+        ("two_lanes.toml", &[]),
+        ("oncoming_car.toml", &["oncoming_driver"]),
+    ] {
+        let text = with_reasons_policy(file, "").replace("max_lateral_accel_mps2 = inf", "");
+        let run = run(file, &text, program_with(examples, &[]), Mode::Supervised);
+        assert_eq!(run.summary.end, EndReason::Goal, "{file}");
+        let c1 = pass_clearance(&run, "c1").expect("the car passes the cyclist");
+        assert!(c1 >= 1.0, "{file}: passed at {c1} m");
+        let lateral = run.summary.max_lateral_accel_mps2;
+        assert!(lateral <= MAX_LATERAL_ACCEL_MPS2, "{file}: {lateral} m/s²");
+    }
+}
+
 #[test]
 fn with_an_oncoming_car_the_judged_car_waits_then_passes_after_the_gap() {
     let text = with_reasons_policy("oncoming_car.toml", "");

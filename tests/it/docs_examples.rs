@@ -69,9 +69,11 @@ fn the_scenario_reference_names_every_key() {
     )
     .expect("parses");
     assert_eq!(committed.agents(), Scenario::default().agents());
-    // But for the decision policy: the paper's experiment names the paper's response.
+    // But for the decision policy and the bends: the paper's experiment names the paper's
+    // response and the paper's tracker, which keeps its speed through bends.
     let mut expected = Scenario::default();
     expected.supervision.decision.policy = DecisionPolicy::Paper;
+    expected.speed_profile.max_lateral_accel_mps2 = f64::INFINITY;
     assert_eq!(
         Scenario {
             scenario: Scenario::default().scenario,

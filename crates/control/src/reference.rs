@@ -3,7 +3,13 @@
 //!
 //! Each step the builder projects the ego onto the path and lays out `horizon` reference
 //! points with a speed profile that accelerates from the current speed towards the cruise
-//! speed and brakes to a stop at the path's end or at a *stop point*.
+//! speed and brakes to a stop at the path's end or at a *stop point*. It also slows for
+//! bends (`max_lateral_accel_mps2`): on a piece of the path of curvature
+//! κ the reference is at most √(a / |κ|), and it brakes for the bend beforehand at
+//! `decel_mps2`, so that a tracker that follows it turns at about `a` or less.
+//!
+//! A *hold* (the decision's `wait` candidate) brakes to a stop on the path as soon as the
+//! planned deceleration allows, stays stopped for a while, then lets the path go on as before.
 //!
 //! Collision avoidance while following (the paper: "when the ego vehicle approaches the
 //! cyclist and a potential collision risk arises, the controller ... reduc[es] the ego
@@ -45,6 +51,9 @@ pub struct SpeedProfileSettings {
     pub accel_mps2: f64,
     /// Deceleration the reference plans to stop at a stop point or the path's end, m/s².
     pub decel_mps2: f64,
+    /// The reference slows for bends so that `v² |κ|` stays at or under this, m/s²; `inf`:
+    /// it keeps the cruise speed through them, as the paper's tracker does.
+    pub max_lateral_accel_mps2: f64,
 }
 
 impl Default for SpeedProfileSettings {
@@ -53,6 +62,7 @@ impl Default for SpeedProfileSettings {
             cruise_speed_kmh: 30.0,
             accel_mps2: 1.5,
             decel_mps2: 3.0,
+            max_lateral_accel_mps2: 3.0,
         }
     }
 }
@@ -63,6 +73,14 @@ impl SpeedProfileSettings {
         v.check_range("cruise_speed_kmh", self.cruise_speed_kmh, 0.1, 200.0);
         v.check_range("accel_mps2", self.accel_mps2, 0.05, 20.0);
         v.check_range("decel_mps2", self.decel_mps2, 0.05, 20.0);
+        if self.max_lateral_accel_mps2 != f64::INFINITY {
+            v.check_range(
+                "max_lateral_accel_mps2",
+                self.max_lateral_accel_mps2,
+                0.1,
+                100.0,
+            );
+        }
         v.finish()
     }
 }
@@ -178,7 +196,20 @@ pub struct ReferenceBuilder {
     cruise_mps: f64,
     progress_hint_m: Option<f64>,
     latched_stop_m: Option<f64>,
+    hold: Option<Hold>,
 }
+
+/// A stop on the path for a while (see [`ReferenceBuilder::hold`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Hold {
+    /// Where it stops, m of arc length: fixed at the first step of the hold.
+    stop_at_m: Option<f64>,
+    /// How much longer it stays stopped once stopped, s.
+    remaining_s: f64,
+}
+
+/// Below this speed the ego counts as stopped for a hold, m/s.
+const HOLD_STOPPED_MPS: f64 = 0.1;
 
 impl ReferenceBuilder {
     /// `speed_max_mps` caps the cruise speed (the vehicle's limit).
@@ -201,13 +232,29 @@ impl ReferenceBuilder {
             cruise_mps,
             progress_hint_m: None,
             latched_stop_m: None,
+            hold: None,
         })
     }
 
-    /// Forgets progress and the stop latch (after a new path).
+    /// Forgets progress and the stop latch (after a new path); a hold stays.
     pub fn reset(&mut self) {
         self.progress_hint_m = None;
         self.latched_stop_m = None;
+    }
+
+    /// From the next step: brake to a stop on the path as soon as `decel_mps2` allows, stay
+    /// stopped for `wait_s` (counted from standstill, one `dt_s` per [`Self::build`]), then
+    /// go on. Nearer stops (a conflict, the path's end) still win.
+    pub fn hold(&mut self, wait_s: f64) {
+        self.hold = Some(Hold {
+            stop_at_m: None,
+            remaining_s: wait_s.max(0.0),
+        });
+    }
+
+    /// Whether a hold is under way.
+    pub fn holding(&self) -> bool {
+        self.hold.is_some()
     }
 
     /// Writes `out.len()` reference points (for predicted states 1..=N, `dt_s` apart).
@@ -248,13 +295,25 @@ impl ReferenceBuilder {
             }
             None => self.latched_stop_m = None,
         }
-        let stop_at_m = self
+        let mut stop_at_m = self
             .latched_stop_m
             .map_or(path_end_m, |s| s.min(path_end_m));
+        if let Some(hold) = &mut self.hold {
+            let at = *hold
+                .stop_at_m
+                .get_or_insert(s0 + v0 * v0 / (2.0 * self.profile.decel_mps2));
+            stop_at_m = stop_at_m.min(at);
+            if v0 < HOLD_STOPPED_MPS {
+                hold.remaining_s -= dt_s;
+            }
+            if hold.remaining_s <= 0.0 {
+                self.hold = None;
+            }
+        }
 
         let (mut s, mut v) = (s0, v0);
         for point in out.iter_mut() {
-            v = self.next_speed(v, stop_at_m - s, dt_s);
+            v = self.next_speed(path, s, v, stop_at_m, dt_s);
             s = if s < stop_at_m {
                 (s + v * dt_s).min(stop_at_m)
             } else {
@@ -282,13 +341,29 @@ impl ReferenceBuilder {
         }
     }
 
-    /// The profile's speed one step on: accelerate towards cruise, but no faster than allows
-    /// stopping within `room_m` at the planned deceleration.
-    fn next_speed(&self, v_mps: f64, room_m: f64, dt_s: f64) -> f64 {
-        let stoppable = (2.0 * self.profile.decel_mps2 * room_m.max(0.0)).sqrt();
-        (v_mps + self.profile.accel_mps2 * dt_s)
+    /// The profile's speed one step on from `s_m`: accelerate towards cruise, but no faster
+    /// than allows stopping by `stop_at_m`, or taking the bends ahead, at the planned
+    /// deceleration.
+    fn next_speed(&self, path: &Path, s_m: f64, v_mps: f64, stop_at_m: f64, dt_s: f64) -> f64 {
+        let decel = self.profile.decel_mps2;
+        let stoppable = (2.0 * decel * (stop_at_m - s_m).max(0.0)).sqrt();
+        let v = (v_mps + self.profile.accel_mps2 * dt_s)
             .min(self.cruise_mps)
-            .min(stoppable)
+            .min(stoppable);
+        let a = self.profile.max_lateral_accel_mps2;
+        if a.is_finite() {
+            // Where this speed is held: the step's end (the limit only falls towards a bend,
+            // so a slower speed, which ends the step nearer, keeps to it as well).
+            v.min(bend_speed_mps(
+                path,
+                s_m + v * dt_s,
+                a,
+                decel,
+                self.cruise_mps,
+            ))
+        } else {
+            v
+        }
     }
 
     /// The first time step of the nominal (uncut) profile at which the ego would be in
@@ -309,7 +384,7 @@ impl ReferenceBuilder {
         let path_end_m = path.length_m();
         let (mut s, mut v) = (s0_m, v0_mps);
         for k in 1..=steps {
-            v = self.next_speed(v, path_end_m - s, dt_s);
+            v = self.next_speed(path, s, v, path_end_m, dt_s);
             s = (s + v * dt_s).min(path_end_m);
             let t_ahead_s = k as f64 * dt_s;
             let p = path.sample_at(s);
@@ -373,7 +448,7 @@ impl ReferenceBuilder {
         let (mut s, mut v) = (s0_m, v0_mps);
         let mut entry_m = None;
         for k in 1..=steps {
-            v = self.next_speed(v, path_end_m - s, dt_s);
+            v = self.next_speed(path, s, v, path_end_m, dt_s);
             s = (s + v * dt_s).min(path_end_m);
             let p = path.sample_at(s);
             let state = VehicleState {
@@ -406,6 +481,31 @@ impl ReferenceBuilder {
         }
         None
     }
+}
+
+/// The highest speed at `s_m` from which every bend of `path` within braking reach (from
+/// `cruise_mps` at `decel_mps2`) can be entered at `v² |κ| <= max_lateral_accel_mps2`,
+/// m/s: `min over bends ahead of √(a/|κ| + 2 d · distance to the bend)`, the bend under the
+/// ego counting at distance 0.
+fn bend_speed_mps(
+    path: &Path,
+    s_m: f64,
+    max_lateral_accel_mps2: f64,
+    decel_mps2: f64,
+    cruise_mps: f64,
+) -> f64 {
+    let reach_m = cruise_mps * cruise_mps / (2.0 * decel_mps2);
+    let segments = path.segments();
+    let first = segments.partition_point(|seg| seg.start_s_m + seg.length_m <= s_m);
+    segments[first..]
+        .iter()
+        .take_while(|seg| seg.start_s_m <= s_m + reach_m)
+        .filter(|seg| seg.curvature_per_m.abs() > 1e-9)
+        .map(|seg| {
+            let ahead_m = (seg.start_s_m - s_m).max(0.0);
+            (max_lateral_accel_mps2 / seg.curvature_per_m.abs() + 2.0 * decel_mps2 * ahead_m).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// A body over the centre line by less than this is not "in the oncoming lane", m (the
@@ -667,6 +767,123 @@ mod tests {
             &mut out,
         );
         assert!(info.conflict_predicted);
+    }
+
+    /// Follows the reference perfectly for `steps`: each step the ego is where the first
+    /// reference point was. Returns (arc length, speed, curvature there) per step.
+    fn follow(
+        b: &mut ReferenceBuilder,
+        path: &Path,
+        speed_mps: f64,
+        steps: usize,
+    ) -> Vec<(f64, f64, f64)> {
+        let m = model();
+        let start = path.start();
+        let mut ego = VehicleState {
+            x_m: start.x_m,
+            y_m: start.y_m,
+            heading_rad: start.heading_rad,
+            speed_mps,
+        };
+        let mut out = zero();
+        let mut trace = Vec::new();
+        for _ in 0..steps {
+            let info = b.build(path, &ego, &m, &[], &oncoming(), DT_S, &mut out);
+            let p = path.sample_at(info.progress_m);
+            trace.push((info.progress_m, ego.speed_mps, p.curvature_per_m));
+            let r = out[0];
+            ego = VehicleState {
+                x_m: r.x_m,
+                y_m: r.y_m,
+                heading_rad: r.heading_rad,
+                speed_mps: r.speed_mps,
+            };
+        }
+        trace
+    }
+
+    /// 20 m straight, a bend of radius 10 m for 15 m, then 30 m straight.
+    fn bend() -> Path {
+        let start = reasonable_base::geom::Pose::new(2.0, -22.0, std::f64::consts::FRAC_PI_2);
+        Path::from_arcs(start, &[(0.0, 20.0), (0.1, 15.0), (0.0, 30.0)], 0.25).expect("a path")
+    }
+
+    #[test]
+    fn with_a_lateral_acceleration_limit_the_reference_slows_before_a_bend_and_not_on_straights() {
+        let path = bend();
+        let mut limited = ReferenceBuilder::new(
+            SpeedProfileSettings {
+                max_lateral_accel_mps2: 2.0,
+                ..SpeedProfileSettings::default()
+            },
+            FollowingSettings::default(),
+            30.0 / 3.6,
+        )
+        .expect("valid");
+        let trace = follow(&mut limited, &path, 30.0 / 3.6, 150);
+        // In the bend (κ = 0.1 /m): v ≤ √(2 / 0.1) = 4.47 m/s, so v² κ ≤ 2 m/s².
+        let in_bend: Vec<_> = trace.iter().filter(|t| t.2 > 0.05).collect();
+        assert!(!in_bend.is_empty());
+        for (s, v, k) in &in_bend {
+            assert!(v * v * k <= 2.0 + 1e-9, "at {s} m: {v} m/s");
+        }
+        // It brakes for it at the planned 3 m/s² (0.3 m/s a step; within 2 %, the limit being
+        // read at the end of each 0.1 s step) and gets back to 30 km/h on the straight after.
+        for w in trace.windows(2).filter(|w| w[1].0 < 20.0) {
+            assert!(w[0].1 - w[1].1 <= 1.02 * 3.0 * DT_S, "{w:?}");
+        }
+        assert!(
+            trace
+                .iter()
+                .any(|t| t.0 > 40.0 && (t.1 - 30.0 / 3.6).abs() < 1e-9)
+        );
+        // At 30 km/h on the first straight, until braking reach of the bend (8.33² - 4.47²)
+        // / (2 · 3) = 8.2 m before it.
+        assert!(
+            trace
+                .iter()
+                .filter(|t| t.0 < 20.0 - 8.3)
+                .all(|t| (t.1 - 30.0 / 3.6).abs() < 1e-9)
+        );
+        // With no limit it keeps the cruise speed through the bend: 6.9 m/s².
+        let mut free = ReferenceBuilder::new(
+            SpeedProfileSettings {
+                max_lateral_accel_mps2: f64::INFINITY,
+                ..SpeedProfileSettings::default()
+            },
+            FollowingSettings::default(),
+            30.0 / 3.6,
+        )
+        .expect("valid");
+        let trace = follow(&mut free, &path, 30.0 / 3.6, 100);
+        let worst = trace.iter().map(|t| t.1 * t.1 * t.2).fold(0.0, f64::max);
+        assert!(
+            (worst - (30.0_f64 / 3.6).powi(2) * 0.1).abs() < 1e-9,
+            "{worst}"
+        );
+    }
+
+    #[test]
+    fn a_hold_stops_as_soon_as_it_can_waits_then_goes_on() {
+        let path = lane();
+        let mut b = builder();
+        b.hold(2.0);
+        assert!(b.holding());
+        let trace = follow(&mut b, &path, 6.0, 100);
+        // It stops within 6² / (2 · 3) = 6 m of where the hold began.
+        let stopped: Vec<usize> = (0..trace.len()).filter(|&i| trace[i].1 < 1e-9).collect();
+        let first = stopped[0];
+        assert!(trace[first].0 <= 6.0 + 1e-6, "{:?}", trace[first]);
+        // It stays stopped 2 s (20 steps), then moves on and the hold is over.
+        let run = stopped.windows(2).take_while(|w| w[1] == w[0] + 1).count() + 1;
+        assert!((20..=22).contains(&run), "{run} steps stopped");
+        assert!(trace.last().expect("steps").1 > 1.0);
+        assert!(!b.holding());
+        // A reset (a new path) does not end it.
+        let mut b = builder();
+        b.hold(1.0);
+        b.reset();
+        assert!(b.holding());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The planner's output: a densely sampled reference path for the tracker, with arc length,
 //! heading and curvature at every point, interpolation and projection.
 
-use reasonable_base::geom::{Point, Vec2, angle_diff, wrap_angle};
+use reasonable_base::geom::{Point, Pose, Vec2, angle_diff, wrap_angle};
 
 /// One point of a path: the rear axle's position and heading, arc length from the path's
 /// start, and the curvature of the path just after the point.
@@ -119,6 +119,60 @@ impl Path {
             length_m: extra_m,
         });
         Self::from_parts(points, segments)
+    }
+
+    /// A path of constant-curvature pieces `(curvature_per_m, length_m)` from `start`, with
+    /// points at most `spacing_m` apart, on the exact arcs (what the planner's primitives
+    /// are; for tests and hand-made paths).
+    pub fn from_arcs(start: Pose, arcs: &[(f64, f64)], spacing_m: f64) -> Result<Self, PathError> {
+        if !(spacing_m.is_finite() && spacing_m > 0.0) {
+            return Err(PathError::BadSpacing(spacing_m));
+        }
+        let valid = |&(k, l): &(f64, f64)| k.is_finite() && l.is_finite() && l > 0.0;
+        if arcs.is_empty() || !arcs.iter().all(valid) {
+            return Err(PathError::DegenerateStraight);
+        }
+        let mut points = vec![PathPoint {
+            x_m: start.x_m,
+            y_m: start.y_m,
+            heading_rad: start.heading_rad,
+            s_m: 0.0,
+            curvature_per_m: arcs[0].0,
+        }];
+        let mut segments = Vec::with_capacity(arcs.len());
+        for &(k, length_m) in arcs {
+            let from = points[points.len() - 1];
+            segments.push(PathSegment {
+                steering_rad: 0.0,
+                curvature_per_m: k,
+                start_s_m: from.s_m,
+                length_m,
+            });
+            if let Some(last) = points.last_mut() {
+                last.curvature_per_m = k;
+            }
+            let n = ((length_m / spacing_m).ceil() as usize).max(1);
+            for j in 1..=n {
+                let d = length_m * j as f64 / n as f64;
+                let h = from.heading_rad + k * d;
+                let (dx, dy) = if k.abs() < 1e-12 {
+                    (d * from.heading_rad.cos(), d * from.heading_rad.sin())
+                } else {
+                    (
+                        (h.sin() - from.heading_rad.sin()) / k,
+                        (from.heading_rad.cos() - h.cos()) / k,
+                    )
+                };
+                points.push(PathPoint {
+                    x_m: from.x_m + dx,
+                    y_m: from.y_m + dy,
+                    heading_rad: wrap_angle(h),
+                    s_m: from.s_m + d,
+                    curvature_per_m: k,
+                });
+            }
+        }
+        Ok(Self::from_parts(points, segments))
     }
 
     /// A straight path from `from` to `to` with points at most `spacing_m` apart.
@@ -286,6 +340,32 @@ mod tests {
     use std::f64::consts::FRAC_PI_2;
 
     const QUARTER_SAMPLES: usize = 64;
+
+    #[test]
+    fn a_path_from_arcs_lies_on_the_arcs_and_keeps_their_curvature() {
+        // A straight 5 m along +y from the origin, then a quarter circle of radius 10 m to
+        // the left: it ends at (-10, 15) heading -x.
+        let start = Pose::new(0.0, 0.0, FRAC_PI_2);
+        let arcs = [(0.0, 5.0), (0.1, 10.0 * FRAC_PI_2)];
+        let path = Path::from_arcs(start, &arcs, 0.25).expect("a path");
+        let end = path.end();
+        assert!(
+            (end.x_m + 10.0).abs() < 1e-9 && (end.y_m - 15.0).abs() < 1e-9,
+            "{end:?}"
+        );
+        assert!((angle_diff(end.heading_rad, std::f64::consts::PI)).abs() < 1e-9);
+        assert!((path.length_m() - (5.0 + 10.0 * FRAC_PI_2)).abs() < 1e-9);
+        assert_eq!(path.segments().len(), 2);
+        assert_eq!(path.sample_at(2.0).curvature_per_m, 0.0);
+        assert_eq!(path.sample_at(6.0).curvature_per_m, 0.1);
+        for p in path.points().iter().filter(|p| p.s_m > 5.0) {
+            let r = (p.x_m + 10.0).hypot(p.y_m - 5.0);
+            assert!((r - 10.0).abs() < 1e-9, "{p:?}");
+        }
+        assert!(Path::from_arcs(start, &[], 0.25).is_err());
+        assert!(Path::from_arcs(start, &[(0.1, -1.0)], 0.25).is_err());
+        assert!(Path::from_arcs(start, &arcs, 0.0).is_err());
+    }
 
     /// A quarter circle of radius 10 m around the origin, from (10, 0) heading +y, sampled
     /// every π/128 rad of heading (0.245 m).

@@ -91,7 +91,8 @@ pub enum PlanStatus {
 /// The cost of a path, term by term, and the weighted total `J` of eq. 7.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CostBreakdown {
-    /// `J_length`, metres.
+    /// `J_length`, metres: the path's length, a bend counting at the time it takes when the
+    /// tracker slows for it (`TimingModel::bend_factor`; plain length without a limit).
     pub length_m: f64,
     /// `J_smoothness`, total |heading change|, radians.
     pub smoothness_rad: f64,
@@ -360,7 +361,7 @@ impl Planner {
             let ds = b.s_m - a.s_m;
             let sample = self.sample_terms(req, b.x_m, b.y_m, b.heading_rad, b.s_m, ds)?;
             terms = terms.plus(Terms {
-                length_m: ds,
+                length_m: ds * req.timing.bend_factor(a.curvature_per_m),
                 smoothness_rad: angle_diff(b.heading_rad, a.heading_rad).abs(),
                 ..sample
             });
@@ -584,6 +585,9 @@ impl Planner {
         let ds_m = prim.spacing_m();
         let mut terms = Terms::default();
         let goal = &req.goal;
+        // Length as time at the cruise speed: a bend the tracker slows for counts longer (at
+        // least its length, so the heuristic stays a lower bound).
+        let bend = req.timing.bend_factor(prim.curvature_per_m);
         for (j, ls) in prim.samples.iter().enumerate().skip(1) {
             let (x_m, y_m) = to_world(node, ls);
             let cos = node.cos * ls.cos - node.sin * ls.sin;
@@ -596,7 +600,7 @@ impl Planner {
                 && angle_diff(node.heading_rad + ls.heading_change_rad, goal.heading_rad).abs()
                     <= goal.heading_tolerance_rad
             {
-                terms.length_m = ls.s_m;
+                terms.length_m = ls.s_m * bend;
                 terms.smoothness_rad = ls.heading_change_rad.abs();
                 return Some(Edge {
                     end_sample: j,
@@ -606,7 +610,7 @@ impl Planner {
             }
         }
         let last = prim.samples.len() - 1;
-        terms.length_m = prim.samples[last].s_m;
+        terms.length_m = prim.samples[last].s_m * bend;
         terms.smoothness_rad = prim.samples[last].heading_change_rad.abs();
         Some(Edge {
             end_sample: last,

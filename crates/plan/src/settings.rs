@@ -281,7 +281,9 @@ mod weight_or_inf {
 
 /// Estimates when the ego reaches a point of the path, for checks against moving obstacles:
 /// from the start speed it accelerates (or decelerates) at `acceleration_mps2` to
-/// `cruise_speed_mps` and then holds it.
+/// `cruise_speed_mps` and then holds it. And how much slower a bend is: the tracker slows
+/// for bends to keep `v² |κ|` at or under `max_lateral_accel_mps2`, so the search counts a
+/// bend's length at the time it takes ([`TimingModel::bend_factor`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingModel {
@@ -289,6 +291,9 @@ pub struct TimingModel {
     pub acceleration_mps2: f64,
     /// Speed held once reached, m/s. Default 8.333 (30 km/h, the ego's speed limit).
     pub cruise_speed_mps: f64,
+    /// The lateral acceleration the tracker keeps to in bends, m/s²; default `inf` (it does
+    /// not slow for them, as in the paper).
+    pub max_lateral_accel_mps2: f64,
 }
 
 impl Default for TimingModel {
@@ -296,6 +301,7 @@ impl Default for TimingModel {
         Self {
             acceleration_mps2: 1.0,
             cruise_speed_mps: 30.0 / 3.6,
+            max_lateral_accel_mps2: f64::INFINITY,
         }
     }
 }
@@ -305,7 +311,27 @@ impl TimingModel {
         let mut v = Validator::new();
         v.check_range("acceleration_mps2", self.acceleration_mps2, 0.0, 20.0);
         v.check_range("cruise_speed_mps", self.cruise_speed_mps, 0.01, 100.0);
+        if self.max_lateral_accel_mps2 != f64::INFINITY {
+            v.check_range(
+                "max_lateral_accel_mps2",
+                self.max_lateral_accel_mps2,
+                0.1,
+                100.0,
+            );
+        }
         v.finish()
+    }
+
+    /// How many times longer a stretch of curvature `curvature_per_m` takes than at the
+    /// cruise speed: `max(1, v_cruise / √(a / |κ|))`; 1 with no limit. A search that
+    /// weighs length by it prefers the gentle arcs the car can take at speed to the sharp
+    /// ones it must slow for.
+    pub fn bend_factor(&self, curvature_per_m: f64) -> f64 {
+        let a = self.max_lateral_accel_mps2;
+        if !a.is_finite() || curvature_per_m == 0.0 {
+            return 1.0;
+        }
+        (self.cruise_speed_mps / (a / curvature_per_m.abs()).sqrt()).max(1.0)
     }
 
     /// Estimated time to cover `s_m` metres of path, seconds, starting at `start_speed_mps`
@@ -340,6 +366,22 @@ impl TimingModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bend_counts_at_the_time_it_takes_at_the_speed_it_allows() {
+        let m = TimingModel {
+            cruise_speed_mps: 30.0 / 3.6,
+            max_lateral_accel_mps2: 3.0,
+            ..TimingModel::default()
+        };
+        // Radius 10 m: √(3 · 10) = 5.48 m/s, so 8.33 / 5.48 = 1.52 times as long.
+        assert!((m.bend_factor(0.1) - (30.0 / 3.6) / 30.0_f64.sqrt()).abs() < 1e-12);
+        assert_eq!(m.bend_factor(-0.1), m.bend_factor(0.1));
+        // A bend of radius 30 m is taken at 9.5 m/s, above the cruise speed: no slower.
+        assert_eq!(m.bend_factor(1.0 / 30.0), 1.0);
+        assert_eq!(m.bend_factor(0.0), 1.0);
+        assert_eq!(TimingModel::default().bend_factor(0.15), 1.0);
+    }
 
     #[test]
     fn defaults_are_valid_and_match_the_paper() {
@@ -418,6 +460,7 @@ mod tests {
         let m = TimingModel {
             acceleration_mps2: 1.0,
             cruise_speed_mps: 5.0,
+            max_lateral_accel_mps2: f64::INFINITY,
         };
         // Accelerating from 1 m/s: s = t + t²/2; at t = 2 s, s = 4 m.
         assert!((m.time_at(1.0, 4.0) - 2.0).abs() < 1e-12);

@@ -76,6 +76,9 @@ pub struct DecisionSettings {
     /// The "follow further back" candidate keeps this much more room behind the agent
     /// ahead than `following.longitudinal_margin_m`, m.
     pub follow_gap_extra_m: f64,
+    /// The `wait` candidate stops on the current path as soon as it can and stays stopped
+    /// this long, s, then goes on with the plan; 0: no such candidate.
+    pub wait_s: f64,
     pub objective: Objective,
     /// For `lexicographic`: stakeholders by priority, a declared name (`cyclist`: every
     /// instance) or an instance (`cyclist[c1]`).
@@ -109,6 +112,7 @@ impl Default for DecisionSettings {
             pass_clearances_m: vec![1.0, 1.5, 2.0],
             pass_speeds_kmh: Vec::new(),
             follow_gap_extra_m: 6.0,
+            wait_s: 5.0,
             objective: Objective::Maximin,
             priority: Vec::new(),
             weights: BTreeMap::new(),
@@ -133,6 +137,7 @@ impl DecisionSettings {
             v.check_range("pass_speeds_kmh", *s, 1.0, 200.0);
         }
         v.check_range("follow_gap_extra_m", self.follow_gap_extra_m, 0.0, 50.0);
+        v.check_range("wait_s", self.wait_s, 0.0, 60.0);
         for w in self.weights.values() {
             v.check_range("weights", *w, 0.0, 1e6);
         }

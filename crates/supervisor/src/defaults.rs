@@ -56,14 +56,18 @@ mod tests {
             agents: scenario.agents.clone(),
             ..Scenario::default()
         };
-        // But for the decision policy: the paper's experiment keeps the paper's response
-        // (the default is `reasons`).
+        // But for the decision policy and the bends: the paper's experiment keeps the paper's
+        // response (the default is `reasons`) and the paper's tracker, which does not slow
+        // for bends (the default keeps to 3 m/s²).
         assert_eq!(
             expected.supervision.decision.policy,
             DecisionPolicy::Reasons
         );
         assert_eq!(scenario.supervision.decision.policy, DecisionPolicy::Paper);
         expected.supervision.decision.policy = DecisionPolicy::Paper;
+        assert_eq!(expected.speed_profile.max_lateral_accel_mps2, 3.0);
+        assert_eq!(scenario.speed_profile.max_lateral_accel_mps2, f64::INFINITY);
+        expected.speed_profile.max_lateral_accel_mps2 = f64::INFINITY;
         assert_eq!(
             scenario, expected,
             "the committed scenario states the documented defaults"

@@ -818,6 +818,7 @@ fn timing_model(scenario: &Scenario) -> TimingModel {
             scenario.speed_profile.cruise_speed_kmh,
         )
         .min(scenario.ego.limits.speed_max_mps()),
+        max_lateral_accel_mps2: scenario.speed_profile.max_lateral_accel_mps2,
     }
 }
 

@@ -13,6 +13,7 @@
 use reasonable_control::PathTracker;
 use reasonable_control::reference::{AgentView, OncomingLanes, ReferenceBuilder};
 use reasonable_plan::{CostWeights, Obstacle, Path};
+use reasonable_sim::agent::{AgentKind, Travel};
 
 use super::{Episode, PlanAttempt, extend_to_goal, predicted_obstacles, sample_path};
 use crate::decision::{
@@ -24,6 +25,9 @@ use crate::records::{
 };
 use crate::signals::{SignalWriter, Signals};
 
+/// The candidate that keeps the current plan (always the first).
+const KEEP: &str = "keep";
+
 /// One candidate response.
 struct Candidate {
     name: String,
@@ -34,8 +38,12 @@ struct Candidate {
     weights: CostWeights,
     /// The reference builder it is followed with (its speed profile and following gap).
     reference: ReferenceBuilder,
-    /// Whether it changes the path (not `keep` or `follow_back`).
+    /// Whether it changes the path (not `keep`, `follow_back` or `wait`).
     new_path: bool,
+    /// Whether its reference starts afresh (progress and stop latch forgotten) when it is
+    /// rolled out and adopted: a new path or a new speed profile; `keep` and `wait` go on
+    /// from the current one.
+    fresh_reference: bool,
     attempt: Option<PlanAttempt>,
 }
 
@@ -108,7 +116,7 @@ impl Episode {
         let chosen_name = chosen.name.clone();
 
         // Adopt.
-        let adopted = chosen.new_path || chosen.name == "follow_back";
+        let adopted = chosen.name != KEEP;
         if let Some(r) = &rollouts[choice.chosen] {
             self.watch = Some(Watch {
                 least_score: r.predicted.least_score.clone(),
@@ -148,7 +156,9 @@ impl Episode {
                 self.path_planned_around_agents = c.planned_around;
                 self.weights = c.weights;
                 self.reference = c.reference;
-                self.reference.reset();
+                if c.fresh_reference {
+                    self.reference.reset();
+                }
             }
         }
         if let Some(supervisor) = &mut self.supervisor {
@@ -189,13 +199,14 @@ impl Episode {
         let builder =
             |profile, following| ReferenceBuilder::new(profile, following, speed_max).ok();
         let mut out = vec![Candidate {
-            name: "keep".to_owned(),
+            name: KEEP.to_owned(),
             description: "keep the current plan".to_owned(),
             path: Some(self.path.clone()),
             planned_around: self.path_planned_around_agents,
             weights: self.weights,
             reference: self.reference.clone(),
             new_path: false,
+            fresh_reference: false,
             attempt: None,
         }];
         let mut following = self.scenario.following.clone();
@@ -212,6 +223,25 @@ impl Episode {
                 weights: self.weights,
                 reference,
                 new_path: false,
+                fresh_reference: true,
+                attempt: None,
+            });
+        }
+        if settings.wait_s > 0.0 && self.someone_to_wait_for() {
+            let mut reference = self.reference.clone();
+            reference.hold(settings.wait_s);
+            out.push(Candidate {
+                name: "wait".to_owned(),
+                description: format!(
+                    "stop on the current path as soon as it can, wait {} s, then go on with it",
+                    settings.wait_s
+                ),
+                path: Some(self.path.clone()),
+                planned_around: self.path_planned_around_agents,
+                weights: self.weights,
+                reference,
+                new_path: false,
+                fresh_reference: false,
                 attempt: None,
             });
         }
@@ -294,6 +324,7 @@ impl Episode {
                 weights: replan_weights,
                 reference,
                 new_path: true,
+                fresh_reference: true,
                 attempt: Some(attempt),
             });
         }
@@ -315,6 +346,7 @@ impl Episode {
                     weights: self.weights,
                     reference,
                     new_path: true,
+                    fresh_reference: true,
                     attempt: Some(attempt),
                 });
             }
@@ -322,11 +354,30 @@ impl Episode {
         out
     }
 
+    /// Whether anyone ahead is one a car stops and waits for: a pedestrian, or a road user
+    /// coming the other way or crossing. Behind a cyclist or a car riding the ego's way the
+    /// choice is to follow or pass; a stop there would only fall further behind (and the
+    /// paper's driver counts only time spent following closely, so it would cost them
+    /// nothing within the horizon).
+    fn someone_to_wait_for(&self) -> bool {
+        let ego = self.world.ego.pose();
+        self.world
+            .agents
+            .iter()
+            .zip(&self.world.agent_states)
+            .any(|(agent, state)| {
+                let ahead = (state.pose.position() - ego.position()).dot(&ego.forward()) > 0.0;
+                ahead
+                    && (agent.kind == AgentKind::Pedestrian
+                        || matches!(state.travel(), Travel::Oncoming | Travel::Crossing))
+            })
+    }
+
     /// Follows `path` from a copy of now for the horizon, evaluating every stakeholder.
     fn rollout(&mut self, c: &Candidate, path: &Path, settings: &DecisionSettings) -> Rollout {
         let mut world = self.world.clone();
         let mut reference = c.reference.clone();
-        if c.new_path || c.name == "follow_back" {
+        if c.fresh_reference {
             reference.reset();
         }
         let mut points = self.reference_points.clone();
@@ -600,7 +651,7 @@ fn choice_sentence(
     stakeholders: &[Judged],
 ) -> String {
     let chosen = &records[choice.chosen];
-    let verb = if chosen.name == "keep" {
+    let verb = if chosen.name == KEEP {
         "Kept the current plan".to_owned()
     } else {
         format!("Chose to {}", chosen.description)
@@ -658,11 +709,11 @@ mod tests {
     /// Tolerances of the tracking predictor against the MPC, per candidate over the 10 s
     /// horizon: the largest distance between the two predicted rear-axle positions at the
     /// same step, m; the least body clearance to each agent, m; each stakeholder's least
-    /// score. Measured (2026-12-20): positions within 0.86 m in the paper's scenario and
-    /// 2.77 m with the oncoming car (its widest pass after the car, along the road's far
-    /// edge, where the MPC brakes for the edge); clearances within 0.26 m; scores within
-    /// 0.024. The rule reads the clearances (through the stakeholders) and the scores.
-    const POSITION_TOLERANCE_M: f64 = 3.0;
+    /// score. Measured (2026-12-20, every decision of the three scenarios below): positions
+    /// within 0.86 m (2.77 m, for the widest pass with the oncoming car, before the
+    /// reference slowed for bends), clearances within 0.23 m, scores within 0.017. The rule
+    /// reads the clearances (through the stakeholders) and the scores.
+    const POSITION_TOLERANCE_M: f64 = 1.0;
     const CLEARANCE_TOLERANCE_M: f64 = 0.3;
     const SCORE_TOLERANCE: f64 = 0.03;
 
@@ -847,5 +898,11 @@ mod tests {
     #[test]
     fn the_tracking_predictor_follows_the_mpc_with_an_oncoming_car() {
         check("oncoming_car.toml", &program(&["oncoming_driver"]));
+    }
+
+    #[test]
+    fn the_tracking_predictor_follows_the_mpc_slowing_for_bends_past_two_cyclists() {
+        // The default reference (which slows for bends; the paper's experiment does not).
+        check("two_cyclists.toml", &program(&[]));
     }
 }

@@ -267,7 +267,8 @@ fn judged_passes_slow_for_their_bends_and_turn_gently() {
         let text = with_reasons_policy(file, "").replace("max_lateral_accel_mps2 = inf", "");
         let run = run(file, &text, program_with(examples, &[]), Mode::Supervised);
         assert_eq!(run.summary.end, EndReason::Goal, "{file}");
-        let c1 = pass_clearance(&run, "c1").expect("the car passes the cyclist");
+        let c1 = pass_clearance(&run, "c1")
+            .unwrap_or_else(|| panic!("{file}: the car passes the cyclist"));
         assert!(c1 >= 1.0, "{file}: passed at {c1} m");
         let lateral = run.summary.max_lateral_accel_mps2;
         assert!(lateral <= MAX_LATERAL_ACCEL_MPS2, "{file}: {lateral} m/s²");

@@ -74,6 +74,8 @@ fn the_scenario_reference_names_every_key() {
     let mut expected = Scenario::default();
     expected.supervision.decision.policy = DecisionPolicy::Paper;
     expected.speed_profile.max_lateral_accel_mps2 = f64::INFINITY;
+    expected.planner.goal_heading_margin_deg = 0.0;
+    expected.planner.goal_margin_m = 0.0;
     assert_eq!(
         Scenario {
             scenario: Scenario::default().scenario,

@@ -406,6 +406,10 @@ async fn connections_are_bounded_streams_keep_alive_and_old_runs_are_deleted() {
     let health = get_json(&http, server.url("/healthz")).await;
     assert_eq!(health["status"], "ok");
     drop(idle);
+    // A client of its own from here: the one above keeps its connection in its pool, and the
+    // server may close that one, idle now, to make room (seen under a loaded test run: the
+    // next request on it failed with an incomplete message).
+    let http = client();
 
     // A run paced at 0.01 x real time: a step every 10 s, so its stream is quiet between
     // events and carries keep-alive comments.

@@ -586,7 +586,9 @@ impl Planner {
         let mut terms = Terms::default();
         let goal = &req.goal;
         // Length as time at the cruise speed: a bend the tracker slows for counts longer (at
-        // least its length, so the heuristic stays a lower bound).
+        // least its length, so the heuristic stays a lower bound). Moving obstacles are still
+        // timed at the plain arc length: timed by the bends, the search learnt to weave in its
+        // lane to arrive later and stay behind a 20 km/h cyclist instead of passing it.
         let bend = req.timing.bend_factor(prim.curvature_per_m);
         for (j, ls) in prim.samples.iter().enumerate().skip(1) {
             let (x_m, y_m) = to_world(node, ls);

@@ -55,13 +55,13 @@ pub struct PlannerSettings {
     /// How much tighter than the goal's heading tolerance a path must arrive, degrees: a path
     /// that enters the goal region at the edge of the tolerance ends mid-turn, and the
     /// tracker's last fraction of a degree then leaves the car stopped askew, outside the
-    /// tolerance, in the lane (docs/paper.md, "Arriving at the goal"). Default 0, the paper's
-    /// planner: a margin makes the merge after a pass sharper, which the tracker can follow
-    /// worse.
+    /// tolerance, in the lane (docs/paper.md, "Arriving at the goal"). Default 4; the paper's
+    /// planner, 0, is what its experiment states (a margin makes the merge after a pass
+    /// sharper, which the paper's tracker, at full speed through the bend, follows worse).
     pub goal_heading_margin_deg: f64,
     /// How far inside the goal region's edges a path must arrive, metres, for the same
     /// reason: a path that ends on the region's edge leaves the car stopped a tracking error
-    /// outside it. Default 0, the paper's planner.
+    /// outside it. Default 0.25; 0 in the paper's experiment.
     pub goal_margin_m: f64,
 }
 
@@ -80,8 +80,8 @@ impl Default for PlannerSettings {
             time_margin_s: 0.5,
             time_margin_per_s: 0.25,
             passing_clearance_m: 0.0,
-            goal_heading_margin_deg: 0.0,
-            goal_margin_m: 0.0,
+            goal_heading_margin_deg: 4.0,
+            goal_margin_m: 0.25,
         }
     }
 }

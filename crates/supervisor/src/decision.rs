@@ -101,6 +101,11 @@ pub struct DecisionSettings {
     /// did with perception noise). Not larger: the paper's own merge back into the lane
     /// sweeps the body's corner to 0.2 m of the near edge.
     pub road_edge_margin_m: f64,
+    /// A candidate whose rolled-out body comes closer than this to an agent's body, m,
+    /// counts as predicted to collide: the tracking predictor is good to 0.3 m of clearance
+    /// (checked against the MPC), and with perception noise a pass predicted at 0.06 m was
+    /// chosen. The paper's own pass keeps 0.5 m.
+    pub collision_margin_m: f64,
 }
 
 impl Default for DecisionSettings {
@@ -120,6 +125,7 @@ impl Default for DecisionSettings {
             recheck_tolerance: 0.05,
             max_lateral_accel_mps2: None,
             road_edge_margin_m: 0.1,
+            collision_margin_m: 0.3,
         }
     }
 }
@@ -146,6 +152,7 @@ impl DecisionSettings {
         }
         v.check_range("recheck_tolerance", self.recheck_tolerance, 0.0, 1.0);
         v.check_range("road_edge_margin_m", self.road_edge_margin_m, 0.0, 5.0);
+        v.check_range("collision_margin_m", self.collision_margin_m, 0.0, 5.0);
         if let Some(a) = self.max_lateral_accel_mps2 {
             v.check_range("max_lateral_accel_mps2", a, 0.1, 100.0);
         }

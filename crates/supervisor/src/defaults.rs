@@ -68,6 +68,11 @@ mod tests {
         assert_eq!(expected.speed_profile.max_lateral_accel_mps2, 3.0);
         assert_eq!(scenario.speed_profile.max_lateral_accel_mps2, f64::INFINITY);
         expected.speed_profile.max_lateral_accel_mps2 = f64::INFINITY;
+        // And the paper's planner, which arrives at the goal's very edges.
+        assert_eq!(expected.planner.goal_heading_margin_deg, 4.0);
+        assert_eq!(expected.planner.goal_margin_m, 0.25);
+        expected.planner.goal_heading_margin_deg = 0.0;
+        expected.planner.goal_margin_m = 0.0;
         assert_eq!(
             scenario, expected,
             "the committed scenario states the documented defaults"

@@ -494,26 +494,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_empty_file_is_the_paper_experiment() {
+    fn an_empty_file_is_the_paper_experiment_with_its_defaults() {
         let s = Scenario::parse("empty.toml", "").expect("defaults are valid");
         assert_eq!(s, Scenario::default());
         assert_eq!(s.time.max_steps(), 600);
         let map = s.planning_map();
         assert_eq!((map.drivable_min_x_m, map.drivable_max_x_m), (-4.0, 4.0));
         assert_eq!(map.traffic_rule_regions[0].max_x_m, 0.0);
+        // The planner aims 0.25 m inside the goal region and 4 degrees inside the run's
+        // 11.25 (the defaults; the paper's experiment states 0 for both).
         let goal = s.goal_region();
-        assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
-        assert_eq!(goal.heading_tolerance_rad, std::f64::consts::PI / 16.0);
-        let margins = Scenario::parse(
-            "m.toml",
-            "[planner]\ngoal_heading_margin_deg = 4.0\ngoal_margin_m = 0.25\n",
-        )
-        .expect("valid");
-        let goal = margins.goal_region();
         assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.5, 23.5));
         assert_eq!((goal.area.min_x_m, goal.area.max_x_m), (1.25, 2.75));
-        // The planner aims 4 degrees inside the run's 11.25.
         assert!((goal.heading_tolerance_rad - 7.25_f64.to_radians()).abs() < 1e-12);
+        let paper = Scenario::parse(
+            "p.toml",
+            "[planner]\ngoal_heading_margin_deg = 0.0\ngoal_margin_m = 0.0\n",
+        )
+        .expect("valid");
+        let goal = paper.goal_region();
+        assert_eq!((goal.area.min_y_m, goal.area.max_y_m), (20.25, 23.75));
+        assert_eq!(goal.heading_tolerance_rad, std::f64::consts::PI / 16.0);
         let too_much = Scenario::parse("m.toml", "[planner]\ngoal_heading_margin_deg = 11.25\n");
         let errors = too_much.expect_err("no tolerance left");
         assert!(

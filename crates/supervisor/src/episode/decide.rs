@@ -476,6 +476,12 @@ impl Episode {
                 collision = true;
                 break;
             }
+            // Within the predictor's tolerance of contact is a predicted collision too; the
+            // rollout goes on, to predict the rest.
+            collision |= signals
+                .agents
+                .iter()
+                .any(|m| m.clearance < settings.collision_margin_m);
             if goal.contains(&world.ego.pose()) && world.ego.speed_mps.abs() <= goal.stop_speed_mps
             {
                 break;
@@ -537,7 +543,10 @@ impl Episode {
                 });
                 let why_not = (i != choice.chosen).then(|| match r {
                     None => "the planner found no path for it".to_owned(),
-                    Some(r) if r.predicted.collision => "it is predicted to collide".to_owned(),
+                    Some(r) if r.predicted.collision => format!(
+                        "it is predicted to collide, or to come within {} m of a road user",
+                        self.scenario.supervision.decision.collision_margin_m
+                    ),
                     Some(r) if r.predicted.off_road => {
                         format!(
                             "it is predicted to leave the road, or to come within {} m of its edge",

@@ -67,6 +67,13 @@ impl Validator {
         }
     }
 
+    /// `value` must be within `[min, max]`, or `+inf` (no limit).
+    pub fn check_range_or_inf(&mut self, key: &str, value: f64, min: f64, max: f64) {
+        if value != f64::INFINITY {
+            self.check_range(key, value, min, max);
+        }
+    }
+
     /// `value` must be finite and strictly positive.
     pub fn check_positive(&mut self, key: &str, value: f64) {
         if !value.is_finite() || value <= 0.0 {
@@ -115,6 +122,55 @@ impl Validator {
     }
 }
 
+/// Serde for a number that may be `+inf` (a forbidding weight, a limit that is off): JSON has
+/// no infinity, so `inf` is also accepted (and written) as the string `"inf"`; TOML's native
+/// `inf` float works as well. Use with `#[serde(with = "number_or_inf")]`.
+pub mod number_or_inf {
+    use serde::{Deserializer, Serializer, de};
+    use std::fmt;
+
+    pub fn serialize<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
+        if *value == f64::INFINITY {
+            serializer.serialize_str("inf")
+        } else {
+            serializer.serialize_f64(*value)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+        deserializer.deserialize_any(WeightVisitor)
+    }
+
+    struct WeightVisitor;
+
+    impl de::Visitor<'_> for WeightVisitor {
+        type Value = f64;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a number >= 0 or \"inf\"")
+        }
+
+        fn visit_f64<E: de::Error>(self, v: f64) -> Result<f64, E> {
+            Ok(v)
+        }
+
+        fn visit_i64<E: de::Error>(self, v: i64) -> Result<f64, E> {
+            Ok(v as f64)
+        }
+
+        fn visit_u64<E: de::Error>(self, v: u64) -> Result<f64, E> {
+            Ok(v as f64)
+        }
+
+        fn visit_str<E: de::Error>(self, v: &str) -> Result<f64, E> {
+            match v.trim().to_ascii_lowercase().as_str() {
+                "inf" | "+inf" | "infinity" | "+infinity" => Ok(f64::INFINITY),
+                _ => Err(E::invalid_value(de::Unexpected::Str(v), &self)),
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,5 +189,24 @@ mod tests {
             nested[0].to_string(),
             "`mpc.horizon_s`: 12 is out of range (allowed: 0 ..= 10)"
         );
+    }
+
+    #[test]
+    fn a_range_or_inf_takes_infinity_but_no_other_non_finite_number() {
+        let mut v = Validator::new();
+        v.check_range_or_inf("a", f64::INFINITY, 0.1, 100.0);
+        v.check_range_or_inf("b", 3.0, 0.1, 100.0);
+        assert!(v.finish().is_ok());
+        let mut v = Validator::new();
+        v.check_range_or_inf("c", f64::NAN, 0.1, 100.0);
+        v.check_range_or_inf("d", f64::NEG_INFINITY, 0.1, 100.0);
+        v.check_range_or_inf("e", 0.0, 0.1, 100.0);
+        let keys: Vec<_> = v
+            .finish()
+            .expect_err("three")
+            .into_iter()
+            .map(|e| e.key)
+            .collect();
+        assert_eq!(keys, ["c", "d", "e"]);
     }
 }

@@ -36,7 +36,7 @@ use crate::mpc::ReferencePoint;
 use reasonable_base::geom::{
     Aabb, Point, convex_polygons_distance, distance_to_convex_polygon, kmh_to_mps,
 };
-use reasonable_base::settings::{SettingError, Validator};
+use reasonable_base::settings::{SettingError, Validator, number_or_inf};
 use reasonable_plan::Path;
 use reasonable_sim::agent::{Agent, AgentState, Travel};
 use reasonable_sim::vehicle::{BicycleModel, VehicleState};
@@ -51,8 +51,10 @@ pub struct SpeedProfileSettings {
     pub accel_mps2: f64,
     /// Deceleration the reference plans to stop at a stop point or the path's end, m/s².
     pub decel_mps2: f64,
-    /// The reference slows for bends so that `v² |κ|` stays at or under this, m/s²; `inf`:
-    /// it keeps the cruise speed through them, as the paper's tracker does.
+    /// The reference slows for bends so that `v² |κ|` stays at or under this, m/s²; `inf`
+    /// (TOML `inf`, JSON `"inf"`): it keeps the cruise speed through them, as the paper's
+    /// tracker does.
+    #[serde(with = "number_or_inf")]
     pub max_lateral_accel_mps2: f64,
 }
 
@@ -73,14 +75,12 @@ impl SpeedProfileSettings {
         v.check_range("cruise_speed_kmh", self.cruise_speed_kmh, 0.1, 200.0);
         v.check_range("accel_mps2", self.accel_mps2, 0.05, 20.0);
         v.check_range("decel_mps2", self.decel_mps2, 0.05, 20.0);
-        if self.max_lateral_accel_mps2 != f64::INFINITY {
-            v.check_range(
-                "max_lateral_accel_mps2",
-                self.max_lateral_accel_mps2,
-                0.1,
-                100.0,
-            );
-        }
+        v.check_range_or_inf(
+            "max_lateral_accel_mps2",
+            self.max_lateral_accel_mps2,
+            0.1,
+            100.0,
+        );
         v.finish()
     }
 }

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use reasonable_base::settings::{SettingError, Validator};
+use reasonable_base::settings::{SettingError, Validator, number_or_inf};
 
 /// Settings of the A* motion-primitive planner. Every field has a documented default (the
 /// paper's experiment, docs/paper.md) and unit.
@@ -191,7 +191,7 @@ pub struct CostWeights {
     pub clearance: f64,
     /// w4, on `∫ intrusion depth ds` (square metres). `inf` (TOML `inf`, JSON `"inf"`) means
     /// the traffic-rule regions are forbidden: the search never enters them. Default `inf`.
-    #[serde(with = "weight_or_inf")]
+    #[serde(with = "number_or_inf")]
     pub traffic_rule: f64,
 }
 
@@ -231,54 +231,6 @@ impl CostWeights {
     }
 }
 
-/// Serde for a weight that may be `+inf`: JSON has no infinity, so `inf` is also accepted (and
-/// written) as the string `"inf"`; TOML's native `inf` float works as well.
-mod weight_or_inf {
-    use serde::{Deserializer, Serializer, de};
-    use std::fmt;
-
-    pub(super) fn serialize<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
-        if *value == f64::INFINITY {
-            serializer.serialize_str("inf")
-        } else {
-            serializer.serialize_f64(*value)
-        }
-    }
-
-    pub(super) fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-        deserializer.deserialize_any(WeightVisitor)
-    }
-
-    struct WeightVisitor;
-
-    impl de::Visitor<'_> for WeightVisitor {
-        type Value = f64;
-
-        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            f.write_str("a number >= 0 or \"inf\"")
-        }
-
-        fn visit_f64<E: de::Error>(self, v: f64) -> Result<f64, E> {
-            Ok(v)
-        }
-
-        fn visit_i64<E: de::Error>(self, v: i64) -> Result<f64, E> {
-            Ok(v as f64)
-        }
-
-        fn visit_u64<E: de::Error>(self, v: u64) -> Result<f64, E> {
-            Ok(v as f64)
-        }
-
-        fn visit_str<E: de::Error>(self, v: &str) -> Result<f64, E> {
-            match v.trim().to_ascii_lowercase().as_str() {
-                "inf" | "+inf" | "infinity" | "+infinity" => Ok(f64::INFINITY),
-                _ => Err(E::invalid_value(de::Unexpected::Str(v), &self)),
-            }
-        }
-    }
-}
-
 /// Estimates when the ego reaches a point of the path, for checks against moving obstacles:
 /// from the start speed it accelerates (or decelerates) at `acceleration_mps2` to
 /// `cruise_speed_mps` and then holds it. And how much slower a bend is: the tracker slows
@@ -293,6 +245,7 @@ pub struct TimingModel {
     pub cruise_speed_mps: f64,
     /// The lateral acceleration the tracker keeps to in bends, m/s²; default `inf` (it does
     /// not slow for them, as in the paper).
+    #[serde(with = "number_or_inf")]
     pub max_lateral_accel_mps2: f64,
 }
 
@@ -311,14 +264,12 @@ impl TimingModel {
         let mut v = Validator::new();
         v.check_range("acceleration_mps2", self.acceleration_mps2, 0.0, 20.0);
         v.check_range("cruise_speed_mps", self.cruise_speed_mps, 0.01, 100.0);
-        if self.max_lateral_accel_mps2 != f64::INFINITY {
-            v.check_range(
-                "max_lateral_accel_mps2",
-                self.max_lateral_accel_mps2,
-                0.1,
-                100.0,
-            );
-        }
+        v.check_range_or_inf(
+            "max_lateral_accel_mps2",
+            self.max_lateral_accel_mps2,
+            0.1,
+            100.0,
+        );
         v.finish()
     }
 
@@ -449,6 +400,12 @@ mod tests {
         assert!(json.contains(r#""traffic_rule":"inf""#), "{json}");
         let back: CostWeights = serde_json::from_str(&json).expect("round trip");
         assert_eq!(back, CostWeights::default());
+        // A limit that is off reads and writes the same way.
+        let timing: TimingModel =
+            serde_json::from_str(r#"{"max_lateral_accel_mps2": "inf"}"#).expect("json");
+        assert_eq!(timing, TimingModel::default());
+        let json = serde_json::to_string(&timing).expect("serialize");
+        assert!(json.contains(r#""max_lateral_accel_mps2":"inf""#), "{json}");
         let finite: CostWeights = toml::from_str("traffic_rule = 2").expect("integer weight");
         assert_eq!(finite.traffic_rule, 2.0);
         assert!(serde_json::from_str::<CostWeights>(r#"{"traffic_rule": "lots"}"#).is_err());

@@ -68,7 +68,10 @@ fn the_scenario_reference_names_every_key() {
         &read("scenarios/cyclist_overtake.toml"),
     )
     .expect("parses");
-    assert_eq!(committed.agents(), Scenario::default().agents());
+    assert_eq!(
+        committed.agent_settings(),
+        Scenario::default().agent_settings()
+    );
     // But for the decision policy and the bends: the paper's experiment names the paper's
     // response and the paper's tracker, which keeps its speed through bends.
     let mut expected = Scenario::default();

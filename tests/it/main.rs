@@ -11,6 +11,7 @@
 mod episodes;
 mod support;
 
+mod agents_that_step;
 mod api_access;
 mod api_analysis;
 mod api_docs;

@@ -632,7 +632,7 @@ mod tests {
         [AgentView {
             agent,
             road,
-            state: agent.state_at(0.0),
+            state: agent.initial_state(),
             now_s: 0.0,
             planned_around,
         }]

@@ -16,7 +16,7 @@ use reasonable_plan::{
     CostBreakdown, CostWeights, GoalRegion, Obstacle, Path, PlanOutcome, PlanRequest, PlanStatus,
     Planner, PlannerSettings, PlanningMap, TimingModel,
 };
-use reasonable_sim::agent::{Motion, Travel};
+use reasonable_sim::agent::Travel;
 use reasonable_sim::world::World;
 
 /// The driving stack's settings: the scenario's sections for the planner, the tracker and
@@ -419,7 +419,7 @@ impl Driver {
 /// for every plan.
 pub fn standing_obstacles(world: &World) -> Vec<Obstacle> {
     (0..world.agents.len())
-        .filter(|&i| matches!(world.agents[i].motion, Motion::ConstantVelocity(s) if s.speed_mps == 0.0))
+        .filter(|&i| world.agents[i].stands_still())
         .map(|i| Obstacle::Static(bounding_box(&world.agent_corners(i))))
         .collect()
 }
@@ -431,36 +431,27 @@ pub fn predicted_obstacles(world: &World) -> Vec<Obstacle> {
     let mut out = Vec::new();
     for (i, agent) in world.agents.iter().enumerate() {
         let horizon_s = agent.prediction_horizon_s;
-        match &agent.motion {
-            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => out.push(Obstacle::Moving {
-                box_at_t0: bounding_box(&world.agent_corners(i)),
-                velocity_mps: world.agent_states[i].velocity_mps(),
-                from_s: 0.0,
-                horizon_s,
-            }),
-            Motion::Route(_) => {
-                for (start_s, end_s, state) in agent.motion.pieces(now_s) {
-                    let (from_s, to_s) = (start_s - now_s, (end_s - now_s).min(horizon_s));
-                    if from_s > horizon_s {
-                        break;
-                    }
-                    let v = state.velocity_mps();
-                    let b = bounding_box(&agent.corners(&state));
-                    // The box the piece would have at the request's start, so that it is at `b`
-                    // at `from_s`.
-                    out.push(Obstacle::Moving {
-                        box_at_t0: Aabb {
-                            min_x_m: b.min_x_m - v.x * from_s,
-                            max_x_m: b.max_x_m - v.x * from_s,
-                            min_y_m: b.min_y_m - v.y * from_s,
-                            max_y_m: b.max_y_m - v.y * from_s,
-                        },
-                        velocity_mps: v,
-                        from_s,
-                        horizon_s: to_s,
-                    });
-                }
+        let now = &world.agent_states[i];
+        for (start_s, end_s, state) in agent.predicted_pieces(now, now_s) {
+            let (from_s, to_s) = (start_s - now_s, (end_s - now_s).min(horizon_s));
+            if from_s > horizon_s {
+                break;
             }
+            let v = state.velocity_mps();
+            let b = bounding_box(&agent.corners(&state));
+            // The box the piece would have at the request's start, so that it is at `b` at
+            // `from_s`.
+            out.push(Obstacle::Moving {
+                box_at_t0: Aabb {
+                    min_x_m: b.min_x_m - v.x * from_s,
+                    max_x_m: b.max_x_m - v.x * from_s,
+                    min_y_m: b.min_y_m - v.y * from_s,
+                    max_y_m: b.max_y_m - v.y * from_s,
+                },
+                velocity_mps: v,
+                from_s,
+                horizon_s: to_s,
+            });
         }
     }
     out

@@ -50,7 +50,10 @@ mod tests {
         let scenario = scenario().expect("the embedded scenario parses");
         // The file lists the agent that a file without `[[agents]]` gets (with its size
         // written out).
-        assert_eq!(scenario.agents(), Scenario::default().agents());
+        assert_eq!(
+            scenario.agent_settings(),
+            Scenario::default().agent_settings()
+        );
         let mut expected = Scenario {
             scenario: scenario.scenario.clone(),
             agents: scenario.agents.clone(),

@@ -19,7 +19,7 @@ use reasonable_drive::{
 };
 use reasonable_dsl::Program;
 use reasonable_plan::{CostBreakdown, Path};
-use reasonable_sim::agent::AgentState;
+use reasonable_sim::agent::{Agent, AgentState};
 use reasonable_sim::vehicle::{BicycleModel, Input};
 use reasonable_sim::world::World;
 use reasonable_supervisor::trigger::Decision;
@@ -112,11 +112,30 @@ impl Episode {
         stakeholders: Option<Program>,
         mode: Mode,
     ) -> Result<Self, Vec<SettingError>> {
+        let agents = scenario.agents();
+        Self::with_agents(scenario, stakeholders, mode, agents)
+    }
+
+    /// As [`Episode::new`], with these agents in place of the scenario's: road users whose
+    /// behaviour is not one of the scenario's scripts. Their ids must be unique.
+    pub fn with_agents(
+        scenario: Scenario,
+        stakeholders: Option<Program>,
+        mode: Mode,
+        mut agents: Vec<Agent>,
+    ) -> Result<Self, Vec<SettingError>> {
         scenario.validate()?;
+        let mut ids: Vec<&str> = agents.iter().map(|a| a.id.as_str()).collect();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(vec![SettingError::new(
+                "agents",
+                format!("the agent id `{}` is given twice", w[0]),
+            )]);
+        }
         let dt_s = scenario.time.dt_s;
         let model = BicycleModel::new(scenario.ego.vehicle.clone(), scenario.ego.limits.clone())?;
         let rollout_mpc = Mpc::new(&scenario.mpc, &model, dt_s)?;
-        let mut agents = scenario.agents();
         if let Some(noise) = &scenario.noise {
             // Drawn past the time limit, so that the last step has a true state too.
             noise.apply_to_motion(&mut agents, &scenario.road(), scenario.time.limit_s + 1.0);

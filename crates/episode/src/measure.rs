@@ -64,15 +64,6 @@ pub struct AgentMeasures {
     pub following: bool,
 }
 
-fn extent(corners: &[Point], along: impl Fn(&Point) -> f64) -> (f64, f64) {
-    corners
-        .iter()
-        .map(along)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        })
-}
-
 impl AgentMeasures {
     /// Measures the agent at `state` with body `corners` against the ego, on `road`.
     pub fn of(
@@ -81,26 +72,24 @@ impl AgentMeasures {
         corners: &[Point; 4],
         road: &Road,
     ) -> AgentMeasures {
-        // Along (s) and across (offset from the centre line) the road.
-        let along = |p: &Point| road.along_m(*p);
-        let across = |p: &Point| road.offset_from_centre_m(*p);
-        let (e_s0, e_s1) = extent(ego.corners, along);
-        let (e_d0, e_d1) = extent(ego.corners, across);
-        let (a_s0, a_s1) = extent(corners, along);
-        let (a_d0, a_d1) = extent(corners, across);
-        let ahead = a_s0 > e_s1;
-        let behind = a_s1 < e_s0;
+        // Along (s) and across (offset from the centre line) the road, as the simulator's
+        // agents see each other.
+        let e = road.span_of(ego.corners);
+        let a = road.span_of(corners);
+        let ahead = a.is_ahead_of(&e);
+        let behind = e.is_ahead_of(&a);
         let travel = state.travel_on(road);
-        let overlaps = |lo: f64, hi: f64| a_d1 >= lo && a_d0 <= hi;
-        let in_ego_lane = ego.lane_offsets_m.is_some_and(|(lo, hi)| overlaps(lo, hi));
+        let in_ego_lane = ego
+            .lane_offsets_m
+            .is_some_and(|(lo, hi)| a.overlaps_across(lo, hi));
         let half_width_m = road.half_width_m();
         let velocity = state.velocity_mps();
         AgentMeasures {
             clearance: convex_polygons_distance(ego.corners, corners),
-            lateral_clearance: (a_d0 - e_d1).max(e_d0 - a_d1).max(0.0),
-            gap: (a_s0 - e_s1).max(e_s0 - a_s1).max(0.0),
+            lateral_clearance: a.gap_across_m(&e),
+            gap: a.gap_along_m(&e),
             ref_distance: (state.pose.position() - ego.reference).norm(),
-            ref_gap: along(&state.pose.position()) - along(&ego.reference),
+            ref_gap: road.along_m(state.pose.position()) - road.along_m(ego.reference),
             relative_speed: (velocity - ego.velocity_mps).norm(),
             ttc: time_to_contact(
                 ego.corners,
@@ -117,7 +106,7 @@ impl AgentMeasures {
             same_direction: travel == Travel::WithTraffic,
             oncoming: travel == Travel::Oncoming,
             crossing: travel == Travel::Crossing,
-            on_road: overlaps(-half_width_m, half_width_m),
+            on_road: a.overlaps_across(-half_width_m, half_width_m),
             in_ego_lane,
             following: ahead && travel == Travel::WithTraffic && in_ego_lane,
         }
@@ -229,7 +218,7 @@ mod tests {
             ..AgentSettings::default()
         }
         .agent();
-        let state = car.state_at(0.0);
+        let state = car.initial_state();
         let ego = EgoBody {
             velocity_mps: Vec2::new(0.0, 10.0),
             ..ego

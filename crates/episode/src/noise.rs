@@ -8,13 +8,15 @@
 //! and the candidates' rollouts are computed from ([`Perception`]). True: the world that
 //! decides collisions, and the clearances, gaps and times to contact of the summary.
 
+use std::sync::Arc;
+
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use reasonable_base::geom::{Pose, kmh_to_mps};
 use reasonable_base::settings::{SettingError, Validator};
-use reasonable_sim::agent::{Agent, AgentState, Motion, Wander};
+use reasonable_sim::agent::{Agent, AgentState, Motion, Prediction, Wander};
 use reasonable_sim::road::Road;
 use reasonable_sim::world::World;
 
@@ -130,7 +132,7 @@ impl NoiseSettings {
             position_m: self.perception.position_m,
             speed_mps: kmh_to_mps(self.perception.speed_kmh),
             agents: agents.to_vec(),
-            states: agents.iter().map(|a| a.state_at(0.0)).collect(),
+            states: agents.iter().map(Agent::initial_state).collect(),
             in_world: false,
         })
     }
@@ -179,17 +181,10 @@ impl Perception {
             };
             self.states[i] = seen;
             let perceived = &mut self.agents[i];
-            if !matches!(perceived.motion, Motion::Route(_)) {
-                // A script from t = 0 that is where it is seen now, at the speed seen.
-                let v = seen.velocity_mps();
-                perceived.motion = Motion::ConstantVelocity(AgentState {
-                    pose: Pose::new(
-                        seen.pose.x_m - v.x * t_s,
-                        seen.pose.y_m - v.y * t_s,
-                        seen.pose.heading_rad,
-                    ),
-                    speed_mps: seen.speed_mps,
-                });
+            // Each agent keeps its prediction model: one predicted at constant velocity is
+            // predicted from where it is seen now, at the speed seen; a route is known.
+            if perceived.behaviour.prediction() == Prediction::ConstantVelocity {
+                perceived.behaviour = Arc::new(Motion::constant_velocity_seen(&seen, t_s));
             }
         }
         std::mem::swap(&mut world.agents, &mut self.agents);

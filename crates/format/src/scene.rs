@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use reasonable_episode::scenario::Scenario;
-use reasonable_sim::agent::{Agent, Motion};
+use reasonable_sim::agent::{Agent, Prediction};
 use reasonable_sim::road::Road;
 
 use crate::records::AgentKindView;
@@ -231,12 +231,9 @@ pub struct PredictionView {
 
 impl PredictionView {
     fn of(agent: &Agent) -> PredictionView {
-        let (model, route) = match &agent.motion {
-            // A perturbed agent is predicted at constant velocity: nobody knows its changes.
-            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => {
-                (PredictionModel::ConstantVelocity, Vec::new())
-            }
-            Motion::Route(knots) => (
+        let (model, route) = match agent.behaviour.prediction() {
+            Prediction::ConstantVelocity => (PredictionModel::ConstantVelocity, Vec::new()),
+            Prediction::Route(knots) => (
                 PredictionModel::Route,
                 knots
                     .iter()

@@ -1,15 +1,25 @@
 //! The other road users: cyclists, pedestrians, cars and static obstacles (a parked car, road
-//! works). Each is a box with an id and a kind, moving on a script known in closed form:
-//! constant velocity, a timed route of waypoints, or standing still. The world places every
-//! agent at any time from its script (no accumulated rounding), and a prediction over a
-//! horizon is the same function, so prediction and simulation agree.
+//! works). Each is a box with an id and a kind that moves by its [`Behaviour`]: once a step,
+//! from what it sees ([`Surroundings`]: the road, the ego and the other agents as they stand
+//! at the step's start), it says where it is at the step's end. What the ego's planner,
+//! follower and decision rollouts assume of it is its [`Prediction`], declared by the
+//! behaviour and not read from it: a behaviour that reacts to the car may be predicted at
+//! constant velocity, as a driver would.
+//!
+//! The scenario's scripts ([`Motion`]: constant velocity, a timed route of waypoints, standing
+//! still) are behaviours known in closed form. The world places a scripted agent from its
+//! script at the step's end time (no accumulated rounding), and a script's prediction is the
+//! same function, so for scripted agents prediction and simulation agree.
 //!
 //! An agent's reference point is the middle of its box's rear edge (a cyclist's rear wheel);
 //! the box extends `length_m` ahead of it along the heading.
 
+use std::fmt;
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
-use crate::road::Road;
+use crate::road::{Road, RoadSpan};
 use reasonable_base::geom::{Point, Pose, Vec2, kmh_to_mps};
 use reasonable_base::settings::{SettingError, Validator};
 
@@ -253,7 +263,7 @@ impl AgentSettings {
             kind: self.kind,
             width_m: self.width_m.unwrap_or(w),
             length_m: self.length_m.unwrap_or(l),
-            motion,
+            behaviour: Arc::new(motion),
             prediction_horizon_s: self.prediction_horizon_s,
         }
     }
@@ -292,12 +302,12 @@ impl AgentSettings {
     }
 }
 
-/// How an agent is headed relative to a straight road along +y (the ego's traffic).
+/// How an agent is headed relative to the road's direction where it is (the ego's traffic).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Travel {
-    /// Within 45° of +y: with the ego's traffic.
+    /// Within 45° of the road's direction: with the ego's traffic.
     WithTraffic,
-    /// Within 45° of -y.
+    /// Within 45° of the opposite direction.
     Oncoming,
     /// Across the road.
     Crossing,
@@ -395,32 +405,43 @@ fn between(a: Knot, b: Knot, t_s: f64) -> AgentState {
     }
 }
 
+/// Standing at knot `k`.
+fn standing_at(k: Knot) -> AgentState {
+    AgentState {
+        pose: Pose::new(k.x_m, k.y_m, k.heading_rad),
+        speed_mps: 0.0,
+    }
+}
+
+/// Where a timed route puts an agent at `t_s`: linearly between its knots, standing before
+/// the first and after the last.
+fn route_state_at(knots: &[Knot], t_s: f64) -> AgentState {
+    match knots.iter().position(|k| k.t_s > t_s) {
+        // Still at (or, for t before the start, before) the first knot.
+        Some(0) => standing_at(knots[0]),
+        Some(i) => between(knots[i - 1], knots[i], t_s),
+        None => standing_at(knots[knots.len() - 1]),
+    }
+}
+
+/// A route's straight pieces from `from_s` on (see [`Agent::predicted_pieces`]).
+fn route_pieces(knots: &[Knot], from_s: f64) -> Vec<(f64, f64, AgentState)> {
+    let mut out = Vec::new();
+    let mut t = from_s;
+    for k in knots.iter().filter(|k| k.t_s > from_s) {
+        out.push((t, k.t_s, route_state_at(knots, t)));
+        t = k.t_s;
+    }
+    out.push((t, f64::INFINITY, route_state_at(knots, t)));
+    out
+}
+
 impl Motion {
     /// Where the script puts the agent at `t_s` (≥ 0).
     pub fn state_at(&self, t_s: f64) -> AgentState {
         match self {
             Motion::ConstantVelocity(start) => start.predicted(t_s),
-            Motion::Route(knots) => {
-                let next = knots.iter().position(|k| k.t_s > t_s);
-                match next {
-                    // Still at (or, for t before the start, before) the first knot.
-                    Some(0) => {
-                        let k = knots[0];
-                        AgentState {
-                            pose: Pose::new(k.x_m, k.y_m, k.heading_rad),
-                            speed_mps: 0.0,
-                        }
-                    }
-                    Some(i) => between(knots[i - 1], knots[i], t_s),
-                    None => {
-                        let k = knots[knots.len() - 1];
-                        AgentState {
-                            pose: Pose::new(k.x_m, k.y_m, k.heading_rad),
-                            speed_mps: 0.0,
-                        }
-                    }
-                }
-            }
+            Motion::Route(knots) => route_state_at(knots, t_s),
             Motion::Perturbed(knots) => {
                 // Binary search: a long run has thousands of changes.
                 let i = knots
@@ -431,25 +452,150 @@ impl Motion {
         }
     }
 
-    /// The straight-line pieces of the script from `from_s` on, each `(t_start, t_end, the
-    /// state at t_start)`, moving at constant velocity (the last one open-ended). What the
-    /// planner needs to know the agent as moving boxes.
-    pub fn pieces(&self, from_s: f64) -> Vec<(f64, f64, AgentState)> {
-        match self {
-            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => {
-                vec![(from_s, f64::INFINITY, self.state_at(from_s))]
-            }
-            Motion::Route(knots) => {
-                let mut out = Vec::new();
-                let mut t = from_s;
-                for k in knots.iter().filter(|k| k.t_s > from_s) {
-                    out.push((t, k.t_s, self.state_at(t)));
-                    t = k.t_s;
+    /// The constant-velocity script that is at `seen` at `t_s`: what is known of an agent
+    /// predicted at constant velocity from one observation.
+    pub fn constant_velocity_seen(seen: &AgentState, t_s: f64) -> Motion {
+        let v = seen.velocity_mps();
+        Motion::ConstantVelocity(AgentState {
+            pose: Pose::new(
+                seen.pose.x_m - v.x * t_s,
+                seen.pose.y_m - v.y * t_s,
+                seen.pose.heading_rad,
+            ),
+            speed_mps: seen.speed_mps,
+        })
+    }
+}
+
+/// What an agent sees as it takes a step: the time, the road, and the ego and every agent as
+/// they stand at the step's start (all road users move at once).
+#[derive(Debug, Clone, Copy)]
+pub struct Surroundings<'a> {
+    /// The step's start and end, s.
+    pub t_s: f64,
+    pub next_t_s: f64,
+    pub road: &'a Road,
+    /// The ego's reference point (rear axle), heading and speed.
+    pub ego: AgentState,
+    /// The ego's body box.
+    pub ego_corners: [Point; 4],
+    /// Every agent, this one included, and where each is.
+    pub agents: &'a [Agent],
+    pub agent_states: &'a [AgentState],
+    /// This agent's index in `agents`.
+    pub me: usize,
+}
+
+/// Another road user an agent sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RoadUser {
+    Ego,
+    /// The agent at this index of the world's agents.
+    Agent(usize),
+}
+
+impl Surroundings<'_> {
+    /// Where this agent's body lies on the road.
+    pub fn my_span(&self) -> RoadSpan {
+        let me = &self.agents[self.me];
+        self.road.span_of(&me.corners(&self.agent_states[self.me]))
+    }
+
+    /// The nearest road user ahead of this agent in its lane (some of its body across the
+    /// lane this agent's reference point is in, wholly beyond this agent's body in its
+    /// direction of travel along the road), and the bumper-to-bumper gap, m.
+    pub fn nearest_ahead_in_lane(&self) -> Option<(RoadUser, f64)> {
+        self.nearest_in_lane(true)
+    }
+
+    /// The nearest road user behind this agent in its lane, and the gap, m.
+    pub fn nearest_behind_in_lane(&self) -> Option<(RoadUser, f64)> {
+        self.nearest_in_lane(false)
+    }
+
+    fn nearest_in_lane(&self, ahead: bool) -> Option<(RoadUser, f64)> {
+        let state = &self.agent_states[self.me];
+        let (lo_m, hi_m) = self
+            .road
+            .lane_offsets_m(self.road.lane_index(state.pose.position()))?;
+        let mine = self.my_span();
+        // Ahead in the road's direction, or against it for an agent that runs against it.
+        let forward = self
+            .road
+            .runs_with_traffic(state.pose.position(), state.pose.heading_rad)
+            == ahead;
+        let others = self
+            .agents
+            .iter()
+            .zip(self.agent_states)
+            .enumerate()
+            .filter(|&(i, _)| i != self.me)
+            .map(|(i, (agent, state))| {
+                (RoadUser::Agent(i), self.road.span_of(&agent.corners(state)))
+            });
+        std::iter::once((RoadUser::Ego, self.road.span_of(&self.ego_corners)))
+            .chain(others)
+            .filter(|(_, span)| span.overlaps_across(lo_m, hi_m))
+            .filter(|(_, span)| {
+                if forward {
+                    span.is_ahead_of(&mine)
+                } else {
+                    mine.is_ahead_of(span)
                 }
-                out.push((t, f64::INFINITY, self.state_at(t)));
-                out
-            }
+            })
+            .map(|(who, span)| (who, span.gap_along_m(&mine)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
+/// How the ego's planner, its follower (the reference builder) and its decision rollouts
+/// predict an agent: the prediction models they know.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Prediction<'a> {
+    /// On from the state seen now, at its speed and heading.
+    ConstantVelocity,
+    /// On a timed route known in advance (a pedestrian at a crossing, a scripted car).
+    Route(&'a [Knot]),
+}
+
+/// The simulator's contract with an agent: how it moves, one step at a time, and how others
+/// predict it.
+pub trait Behaviour: fmt::Debug + Send + Sync {
+    /// Where the agent is at the start of the run.
+    fn initial_state(&self) -> AgentState;
+
+    /// Where the agent is at `seen.next_t_s`, when it is at `now` at `seen.t_s`.
+    fn step(&self, now: &AgentState, seen: &Surroundings<'_>) -> AgentState;
+
+    /// How the ego predicts it.
+    fn prediction(&self) -> Prediction<'_>;
+
+    /// The script in closed form, when the behaviour is one: then the rollouts step the
+    /// script itself (it is its own prediction).
+    fn script(&self) -> Option<&Motion> {
+        None
+    }
+}
+
+impl Behaviour for Motion {
+    fn initial_state(&self) -> AgentState {
+        self.state_at(0.0)
+    }
+
+    fn step(&self, _now: &AgentState, seen: &Surroundings<'_>) -> AgentState {
+        self.state_at(seen.next_t_s)
+    }
+
+    fn prediction(&self) -> Prediction<'_> {
+        match self {
+            Motion::Route(knots) => Prediction::Route(knots),
+            // A perturbed agent is predicted at constant velocity: nobody knows its changes.
+            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => Prediction::ConstantVelocity,
         }
+    }
+
+    fn script(&self) -> Option<&Motion> {
+        Some(self)
     }
 }
 
@@ -466,28 +612,66 @@ pub struct Wander {
 }
 
 /// A road user other than the ego.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Agent {
     pub id: String,
     pub kind: AgentKind,
     pub width_m: f64,
     pub length_m: f64,
-    pub motion: Motion,
+    pub behaviour: Arc<dyn Behaviour>,
     pub prediction_horizon_s: f64,
 }
 
 impl Agent {
-    pub fn state_at(&self, t_s: f64) -> AgentState {
-        self.motion.state_at(t_s)
+    /// Where the agent is at the start of the run.
+    pub fn initial_state(&self) -> AgentState {
+        self.behaviour.initial_state()
     }
 
-    /// Where the agent will be `ahead_s` after `now_s`, when it is at `now` then. A
-    /// constant-velocity agent is extrapolated from `now` (the same arithmetic the world
-    /// used to place it); a route is read from its script.
+    /// The agent's script, when its behaviour is one.
+    pub fn script(&self) -> Option<&Motion> {
+        self.behaviour.script()
+    }
+
+    /// Stands still for the whole run (a parked car, road works; a cyclist declared at
+    /// rest): an obstacle for every plan. A behaviour that is not a script may always move.
+    pub fn stands_still(&self) -> bool {
+        matches!(self.script(), Some(Motion::ConstantVelocity(s)) if s.speed_mps == 0.0)
+    }
+
+    /// Where the ego predicts the agent `ahead_s` after `now_s`, when it is at `now` then.
+    /// At constant velocity it is extrapolated from `now` (the same arithmetic the world
+    /// uses to place a constant-velocity script); a route is read from its knots.
     pub fn predicted(&self, now: &AgentState, now_s: f64, ahead_s: f64) -> AgentState {
-        match &self.motion {
-            Motion::ConstantVelocity(_) | Motion::Perturbed(_) => now.predicted(ahead_s),
-            Motion::Route(_) => self.motion.state_at(now_s + ahead_s),
+        match self.behaviour.prediction() {
+            Prediction::ConstantVelocity => now.predicted(ahead_s),
+            Prediction::Route(knots) => route_state_at(knots, now_s + ahead_s),
+        }
+    }
+
+    /// The predicted motion from `now_s` (when the agent is at `now`) as straight pieces at
+    /// constant velocity, each `(t_start, t_end, the state at t_start)`, the last one
+    /// open-ended: what the planner needs to know the agent as moving boxes.
+    pub fn predicted_pieces(&self, now: &AgentState, now_s: f64) -> Vec<(f64, f64, AgentState)> {
+        match self.behaviour.prediction() {
+            Prediction::ConstantVelocity => vec![(now_s, f64::INFINITY, *now)],
+            Prediction::Route(knots) => route_pieces(knots, now_s),
+        }
+    }
+
+    /// The agent as the ego predicts it from `now` at `now_s`: a script is its own
+    /// prediction; any other behaviour becomes the script of its prediction model.
+    pub fn as_predicted(&self, now: &AgentState, now_s: f64) -> Agent {
+        if self.script().is_some() {
+            return self.clone();
+        }
+        let script = match self.behaviour.prediction() {
+            Prediction::ConstantVelocity => Motion::constant_velocity_seen(now, now_s),
+            Prediction::Route(knots) => Motion::Route(knots.to_vec()),
+        };
+        Agent {
+            behaviour: Arc::new(script),
+            ..self.clone()
         }
     }
 
@@ -507,7 +691,7 @@ impl Agent {
         until_s: f64,
         mut uniform: impl FnMut() -> f64,
     ) -> bool {
-        let Motion::ConstantVelocity(start) = self.motion else {
+        let Some(&Motion::ConstantVelocity(start)) = self.script() else {
             return false;
         };
         if start.speed_mps <= 0.0 {
@@ -576,7 +760,7 @@ impl Agent {
                 heading_rad,
             });
         }
-        self.motion = Motion::Perturbed(knots);
+        self.behaviour = Arc::new(Motion::Perturbed(knots));
         true
     }
 
@@ -589,13 +773,18 @@ impl Agent {
 mod tests {
     use super::*;
 
+    /// Where a scripted agent's script puts it at `t_s`.
+    fn at(agent: &Agent, t_s: f64) -> AgentState {
+        agent.script().expect("a script").state_at(t_s)
+    }
+
     #[test]
     fn the_default_agent_is_the_papers_cyclist_at_constant_velocity() {
         let a = AgentSettings::default().agent();
         assert_eq!((a.width_m, a.length_m), (0.45, 1.64));
-        let s = a.state_at(0.0);
+        let s = at(&a, 0.0);
         assert!((s.speed_mps - 1.388_888_9).abs() < 1e-6);
-        let later = a.state_at(7.0);
+        let later = at(&a, 7.0);
         assert!((later.pose.y_m - (-12.3 + 7.0 * 5.0 / 3.6)).abs() < 1e-9);
         assert!((later.pose.x_m - 2.0).abs() < 1e-9);
         let c = a.corners(&s);
@@ -634,16 +823,16 @@ mod tests {
         };
         assert_eq!(settings.validate(), Ok(()));
         let p = settings.agent();
-        assert_eq!(p.state_at(2.0).pose.x_m, 5.0);
-        assert_eq!(p.state_at(2.0).speed_mps, 0.0);
+        assert_eq!(at(&p, 2.0).pose.x_m, 5.0);
+        assert_eq!(at(&p, 2.0).speed_mps, 0.0);
         // 10 m at 5 km/h: 7.2 s after the wait.
-        let mid = p.state_at(3.0 + 3.6);
+        let mid = at(&p, 3.0 + 3.6);
         assert!((mid.pose.x_m - 0.0).abs() < 1e-9, "{mid:?}");
         assert!((mid.speed_mps - 5.0 / 3.6).abs() < 1e-12);
         assert!((mid.pose.heading_rad - std::f64::consts::PI).abs() < 1e-12);
-        let done = p.state_at(20.0);
+        let done = at(&p, 20.0);
         assert_eq!((done.pose.x_m, done.speed_mps), (-5.0, 0.0));
-        let pieces = p.motion.pieces(1.0);
+        let pieces = p.predicted_pieces(&at(&p, 1.0), 1.0);
         assert_eq!(pieces.len(), 3);
         assert_eq!((pieces[0].0, pieces[0].1), (1.0, 3.0));
         assert_eq!(pieces[0].2.speed_mps, 0.0);
@@ -668,7 +857,7 @@ mod tests {
             i += 1;
             draws[(i - 1) % draws.len()]
         }));
-        let Motion::Perturbed(knots) = &a.motion else {
+        let Some(Motion::Perturbed(knots)) = a.script() else {
             panic!("perturbed")
         };
         assert!(knots.last().expect("knots").t_s > 60.0);
@@ -676,7 +865,7 @@ mod tests {
         let mut mirrored = 0;
         for step in 0..=600 {
             let t = f64::from(step) * 0.1;
-            let s = a.state_at(t);
+            let s = at(&a, t);
             assert!(
                 (s.speed_mps - v0).abs() <= 1.0 + 1e-9,
                 "{} m/s at {t} s",
@@ -689,13 +878,13 @@ mod tests {
                 mirrored += 1;
             }
             // Continuous: a tenth of a second later it is at most 0.1 s x 2.4 m/s away.
-            let later = a.state_at(t + 0.1);
+            let later = at(&a, t + 0.1);
             let moved = (later.pose.x_m - s.pose.x_m).hypot(later.pose.y_m - s.pose.y_m);
             assert!(moved <= 0.1 * (v0 + 1.0) + 1e-9, "{moved} m at {t} s");
         }
         assert!(mirrored > 0, "the edge turned the heading back");
         // Nobody knows the changes in advance: a prediction goes on at constant velocity.
-        let now = a.state_at(10.0);
+        let now = at(&a, 10.0);
         let ahead = a.predicted(&now, 10.0, 2.0);
         assert_eq!(ahead, now.predicted(2.0));
         // A standing or scripted agent is left alone.

@@ -245,6 +245,64 @@ impl Road {
     }
 }
 
+/// Where a body lies on the road: the least and greatest arc length and offset from the
+/// centre line of its corners, m. What the measures (gap, lateral clearance, ahead, behind,
+/// in a lane) and the agents that keep their distance both need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadSpan {
+    pub s_min_m: f64,
+    pub s_max_m: f64,
+    pub d_min_m: f64,
+    pub d_max_m: f64,
+}
+
+fn extent(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    })
+}
+
+impl Road {
+    /// The span of a body with these corners.
+    pub fn span_of(&self, corners: &[Point]) -> RoadSpan {
+        let (s_min_m, s_max_m) = extent(corners.iter().map(|&p| self.along_m(p)));
+        let (d_min_m, d_max_m) = extent(corners.iter().map(|&p| self.offset_from_centre_m(p)));
+        RoadSpan {
+            s_min_m,
+            s_max_m,
+            d_min_m,
+            d_max_m,
+        }
+    }
+}
+
+impl RoadSpan {
+    /// Wholly ahead of `other` along the road.
+    pub fn is_ahead_of(&self, other: &RoadSpan) -> bool {
+        self.s_min_m > other.s_max_m
+    }
+
+    /// The bumper-to-bumper gap along the road (0 while the two overlap along it).
+    pub fn gap_along_m(&self, other: &RoadSpan) -> f64 {
+        (self.s_min_m - other.s_max_m)
+            .max(other.s_min_m - self.s_max_m)
+            .max(0.0)
+    }
+
+    /// The gap across the road between the lateral extents (0 while they overlap across it,
+    /// one behind the other in a lane).
+    pub fn gap_across_m(&self, other: &RoadSpan) -> f64 {
+        (self.d_min_m - other.d_max_m)
+            .max(other.d_min_m - self.d_max_m)
+            .max(0.0)
+    }
+
+    /// Some of the body lies between these offsets from the centre line (a lane's bounds).
+    pub fn overlaps_across(&self, lo_m: f64, hi_m: f64) -> bool {
+        self.d_max_m >= lo_m && self.d_min_m <= hi_m
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

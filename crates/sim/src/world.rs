@@ -1,11 +1,12 @@
 //! The simulated world: time, the ego on its kinematic bicycle, the other road users (the
 //! agents), the road, and the goal. [`World::step`] is deterministic: time is `step × dt`
-//! (no accumulated rounding), every agent is placed from its script in closed form, the ego
-//! is integrated by RK4.
+//! (no accumulated rounding), the ego is integrated by RK4, and every agent takes its step by
+//! its behaviour from the world as it stood at the step's start (a script places it in
+//! closed form).
 
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, AgentSettings, AgentState};
+use crate::agent::{Agent, AgentSettings, AgentState, Surroundings};
 use crate::road::Road;
 use crate::vehicle::{BicycleModel, Input, Saturation, VehicleLimits, VehicleState};
 use reasonable_base::body::VehicleGeometry;
@@ -177,7 +178,7 @@ impl World {
         agents: Vec<Agent>,
         dt_s: f64,
     ) -> Self {
-        let agent_states = agents.iter().map(|a| a.state_at(0.0)).collect();
+        let agent_states = agents.iter().map(Agent::initial_state).collect();
         Self {
             road,
             model,
@@ -204,14 +205,36 @@ impl World {
             self.oncoming_time_s += self.dt_s;
         }
         let (input, saturation) = self.model.saturate(wanted, self.applied, self.dt_s);
+        // Every road user moves at once: the agents see the ego as it was.
+        let ego_before = AgentState {
+            pose: self.ego.pose(),
+            speed_mps: self.ego.speed_mps,
+        };
+        let ego_corners = self.ego_corners();
+        let t_s = self.time_s();
         self.ego = self.model.step(&self.ego, input, self.dt_s);
         self.previous_applied = self.applied;
         self.applied = input;
         self.step += 1;
-        let t_s = self.time_s();
-        for (state, agent) in self.agent_states.iter_mut().zip(&self.agents) {
-            *state = agent.state_at(t_s);
-        }
+        let next_t_s = self.time_s();
+        let next: Vec<AgentState> = (0..self.agents.len())
+            .map(|me| {
+                let seen = Surroundings {
+                    t_s,
+                    next_t_s,
+                    road: &self.road,
+                    ego: ego_before,
+                    ego_corners,
+                    agents: &self.agents,
+                    agent_states: &self.agent_states,
+                    me,
+                };
+                self.agents[me]
+                    .behaviour
+                    .step(&self.agent_states[me], &seen)
+            })
+            .collect();
+        self.agent_states = next;
         saturation
     }
 
@@ -238,6 +261,21 @@ impl World {
     /// Some corner of the ego's body is off the carriageway.
     pub fn off_road(&self) -> bool {
         self.ego_corners().iter().any(|&c| self.road.is_off_road(c))
+    }
+
+    /// The world as the ego predicts it (for a decision's rollouts): every agent replaced by
+    /// its prediction model from where it is now (a script is its own).
+    pub fn as_predicted(&self) -> World {
+        let now_s = self.time_s();
+        World {
+            agents: self
+                .agents
+                .iter()
+                .zip(&self.agent_states)
+                .map(|(agent, state)| agent.as_predicted(state, now_s))
+                .collect(),
+            ..self.clone()
+        }
     }
 
     /// Some part of the ego's body is over the centre line.

@@ -366,7 +366,7 @@ impl Episode {
 
     /// Follows `path` from a copy of now for the horizon, evaluating every stakeholder.
     fn rollout(&mut self, c: &Candidate, path: &Path, settings: &DecisionSettings) -> Rollout {
-        let mut world = self.world.clone();
+        let mut world = self.world.as_predicted();
         let mut reference = c.reference.clone();
         if c.fresh_reference {
             reference.reset();

@@ -68,9 +68,10 @@ fn the_scenario_reference_names_every_key() {
         &read("scenarios/cyclist_overtake.toml"),
     )
     .expect("parses");
+    // Agents compare by what they are (their Debug form: sizes, script, horizon).
     assert_eq!(
-        committed.agent_settings(),
-        Scenario::default().agent_settings()
+        format!("{:?}", committed.agents()),
+        format!("{:?}", Scenario::default().agents())
     );
     // But for the decision policy and the bends: the paper's experiment names the paper's
     // response and the paper's tracker, which keeps its speed through bends.

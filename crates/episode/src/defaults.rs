@@ -50,9 +50,10 @@ mod tests {
         let scenario = scenario().expect("the embedded scenario parses");
         // The file lists the agent that a file without `[[agents]]` gets (with its size
         // written out).
+        // Agents compare by what they are (their Debug form: sizes, script, horizon).
         assert_eq!(
-            scenario.agent_settings(),
-            Scenario::default().agent_settings()
+            format!("{:?}", scenario.agents()),
+            format!("{:?}", Scenario::default().agents())
         );
         let mut expected = Scenario {
             scenario: scenario.scenario.clone(),

@@ -570,8 +570,7 @@ pub trait Behaviour: fmt::Debug + Send + Sync {
     /// How the ego predicts it.
     fn prediction(&self) -> Prediction<'_>;
 
-    /// The script in closed form, when the behaviour is one: then the rollouts step the
-    /// script itself (it is its own prediction).
+    /// The script in closed form, when the behaviour is one.
     fn script(&self) -> Option<&Motion> {
         None
     }
@@ -659,10 +658,14 @@ impl Agent {
         }
     }
 
-    /// The agent as the ego predicts it from `now` at `now_s`: a script is its own
-    /// prediction; any other behaviour becomes the script of its prediction model.
+    /// The agent as the ego predicts it from `now` at `now_s`: a constant-velocity script or
+    /// a route is its own prediction; any other behaviour (a reactive one, or random changes
+    /// nobody knows in advance) becomes the script of its prediction model.
     pub fn as_predicted(&self, now: &AgentState, now_s: f64) -> Agent {
-        if self.script().is_some() {
+        if matches!(
+            self.script(),
+            Some(Motion::ConstantVelocity(_) | Motion::Route(_))
+        ) {
             return self.clone();
         }
         let script = match self.behaviour.prediction() {

@@ -18,12 +18,14 @@
 //! - [`explain`]: "why (not)?" at a step, and the scoring of an external trajectory;
 //! - [`scene`]: a run's scene for drawing: the road as shapes, the bodies, the agents'
 //!   predictions, the goal;
-//! - [`table`]: the step records as CSV (`steps.csv`).
+//! - [`table`]: the step records as CSV (`steps.csv`);
+//! - [`sweep`]: a sweep's rows, one run's inputs and outcome each (`runs.jsonl`).
 
 pub mod diagnostics;
 pub mod explain;
 pub mod records;
 pub mod scene;
+pub mod sweep;
 pub mod table;
 
 /// The version of the public format. Bumped when a field is renamed or removed (adding a

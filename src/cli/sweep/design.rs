@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use reasonable_episode::overrides::Override;
+use reasonable_format::sweep::InputValue;
 use serde::{Deserialize, Serialize};
 
 /// The file as written.
@@ -84,38 +85,15 @@ struct Range {
     unit: String,
 }
 
-/// A swept value: what the run's override says and the table records.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub(crate) enum InputValue {
-    Number(f64),
-    Bool(bool),
-    Text(String),
-}
-
-impl InputValue {
-    fn from_toml(v: &toml::Value) -> Option<InputValue> {
-        Some(match v {
-            toml::Value::Float(f) => InputValue::Number(*f),
-            toml::Value::Integer(i) => InputValue::Number(*i as f64),
-            toml::Value::Boolean(b) => InputValue::Bool(*b),
-            toml::Value::String(s) => InputValue::Text(s.clone()),
-            _ => return None,
-        })
-    }
-
-    fn override_text(&self, unit: &str) -> String {
-        let text = match self {
-            InputValue::Number(f) => format!("{f}"),
-            InputValue::Bool(b) => b.to_string(),
-            InputValue::Text(s) => s.clone(),
-        };
-        if unit.is_empty() {
-            text
-        } else {
-            format!("{text} {unit}")
-        }
-    }
+/// A TOML value as a swept value (`None`: a table or an array).
+fn input_from_toml(v: &toml::Value) -> Option<InputValue> {
+    Some(match v {
+        toml::Value::Float(f) => InputValue::Number(*f),
+        toml::Value::Integer(i) => InputValue::Number(*i as f64),
+        toml::Value::Boolean(b) => InputValue::Bool(*b),
+        toml::Value::String(s) => InputValue::Text(s.clone()),
+        _ => return None,
+    })
 }
 
 /// One run of the sweep.
@@ -178,7 +156,7 @@ impl Design {
                 toml::Value::Array(a) => a.clone(),
                 one => vec![one.clone()],
             };
-            let parsed: Option<Vec<InputValue>> = list.iter().map(InputValue::from_toml).collect();
+            let parsed: Option<Vec<InputValue>> = list.iter().map(input_from_toml).collect();
             match parsed {
                 Some(p) if !p.is_empty() => {
                     keys.push(key.clone());
@@ -217,7 +195,7 @@ impl Design {
         let fixed: Vec<(String, String)> = file
             .set
             .iter()
-            .filter_map(|(k, v)| match InputValue::from_toml(v) {
+            .filter_map(|(k, v)| match input_from_toml(v) {
                 Some(i) => Some((k.clone(), i.override_text(""))),
                 None => {
                     errors.push(format!(

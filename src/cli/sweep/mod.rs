@@ -24,8 +24,9 @@ use crate::cli::run::{Inputs, Malformed};
 use design::{Design, ModeName, RunSpec};
 use reasonable_episode::episode::Episode;
 use reasonable_format::records::{EndReasonView, SummaryView};
+use reasonable_format::sweep::SweepRow as Row;
 use reasonable_supervisor::Mode;
-use table::{Row, Table};
+use table::Table;
 
 #[derive(Debug, clap::Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]

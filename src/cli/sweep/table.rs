@@ -10,43 +10,8 @@ use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int64Ty
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::Type;
-use serde::{Deserialize, Serialize};
 
-use super::design::InputValue;
-
-/// One run's inputs and outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub(crate) struct Row {
-    pub run: u64,
-    pub point: u64,
-    pub mode: String,
-    pub repetition: u64,
-    pub seed: u64,
-    /// The `noise.seed` the run was made with (a stochastic scenario: the scenario's seed +
-    /// the repetition); `None`: a deterministic run.
-    #[serde(default)]
-    pub noise_seed: Option<u64>,
-    /// The swept keys' values, in the design's key order.
-    pub inputs: Vec<(String, InputValue)>,
-    pub end: String,
-    pub reached_goal: bool,
-    pub time_to_goal_s: Option<f64>,
-    pub collision: bool,
-    pub off_road: bool,
-    pub simulated_s: f64,
-    pub replans: u64,
-    pub first_replan_stakeholder: Option<String>,
-    pub first_replan_t_s: Option<f64>,
-    /// Each stakeholder's least score (`None`: not a number).
-    pub min_score: Vec<(String, Option<f64>)>,
-    /// The least body clearance to any agent, m, and that agent.
-    pub min_clearance_m: Option<f64>,
-    pub min_clearance_agent: Option<String>,
-    pub max_oncoming_intrusion_m: f64,
-    /// Wall-clock seconds of the run (the only column that differs between two sweeps of the
-    /// same design).
-    pub wall_s: f64,
-}
+use reasonable_format::sweep::{InputValue, SweepRow as Row};
 
 /// A typed column; `None` is a missing value (empty in CSV, null in Parquet).
 #[derive(Debug, Clone, PartialEq)]

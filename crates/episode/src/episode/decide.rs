@@ -392,7 +392,8 @@ impl Episode {
         let mut max_intrusion = 0.0_f64;
         let mut max_lateral_accel_mps2 = 0.0_f64;
         let (mut collision, mut off_road) = (false, false);
-        let y0 = world.ego.y_m;
+        // Progress is along the road, from where the rollout starts.
+        let s0_m = world.road.along_m(world.ego.pose().position());
         let dt_s = world.dt_s;
         let tracker = PathTracker::for_mpc(&self.scenario.mpc.weights, world.model.limits());
         let wheelbase_m = world.model.geometry().wheelbase_m;
@@ -482,7 +483,7 @@ impl Episode {
                 least_score_t_s,
                 collision,
                 off_road,
-                progress_m: world.ego.y_m - y0,
+                progress_m: world.road.along_m(world.ego.pose().position()) - s0_m,
                 max_lateral_accel_mps2,
             },
             least_clearance_m,

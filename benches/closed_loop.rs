@@ -14,10 +14,13 @@
 //! 0.2 ms, included; target: at most 20 ms, goal 5 ms).
 //! `baseline_run_ten_agents` adds nine pedestrians walking along the pavement, each measured
 //! and checked every step (target: at most twice `baseline_run`'s time per step).
+//! `*_clarabel` are the paper's runs with the reference solver (`mpc.solver = "clarabel"`),
+//! the others use the default (the active set).
 
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use reasonable_control::MpcSolver;
 use reasonable_control::reference::SpeedProfileSettings;
 use reasonable_dsl::{Program, Vocabulary, compile};
 use reasonable_supervisor::Mode;
@@ -37,7 +40,12 @@ fn run(program: &Program, mode: Mode) -> u64 {
 }
 
 fn run_with(program: &Program, mode: Mode, policy: DecisionPolicy) -> u64 {
+    run_solved_by(program, mode, policy, MpcSolver::default())
+}
+
+fn run_solved_by(program: &Program, mode: Mode, policy: DecisionPolicy, solver: MpcSolver) -> u64 {
     let mut scenario = defaults::scenario().expect("the embedded scenario parses");
+    scenario.mpc.solver = solver;
     scenario.supervision.decision.policy = policy;
     if policy == DecisionPolicy::Reasons {
         judged_defaults(&mut scenario);
@@ -88,6 +96,21 @@ fn closed_loop(c: &mut Criterion) {
     group.bench_function("baseline_run_ten_agents", |b| {
         b.iter(|| black_box(ten_agents(&program)))
     });
+    for (name, mode) in [
+        ("supervised_run_clarabel", Mode::Supervised),
+        ("baseline_run_clarabel", Mode::Baseline),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                black_box(run_solved_by(
+                    &program,
+                    mode,
+                    DecisionPolicy::Paper,
+                    MpcSolver::Clarabel,
+                ))
+            })
+        });
+    }
     group.finish();
 }
 

@@ -1,15 +1,17 @@
 //! One MPC step in a realistic tracking situation: warm (linearised about the previous
-//! solution), in the middle of a 4 m lane change at 5 m/s, default settings (N = 13).
+//! solution), in the middle of a 4 m lane change at 5 m/s, default settings (N = 13), with
+//! the default solver (the active set: `mpc_step`, `mpc_step_rolling`) and the reference
+//! (Clarabel: `mpc_step_clarabel`, `mpc_step_rolling_clarabel`).
 //!
-//! Before measuring, the closed loop runs the lane change once and prints the median and
-//! maximum of Clarabel's own solve time and iteration count over its 140 steps.
+//! Before measuring, the closed loop runs the lane change once per solver and prints the
+//! median and maximum of the solver's own solve time and iteration count over its 140 steps.
 //! `mpc_step_rolling` measures the steps of that closed loop one after the other.
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use reasonable_base::body::VehicleGeometry;
-use reasonable_control::{Mpc, MpcSettings, ReferencePoint};
+use reasonable_control::{Mpc, MpcSettings, MpcSolver, ReferencePoint};
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleLimits, VehicleState};
 
 const DT_S: f64 = 0.1;
@@ -49,9 +51,18 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn bench_mpc_step(c: &mut Criterion) {
+    bench_solver(c, MpcSolver::ActiveSet, "");
+    bench_solver(c, MpcSolver::Clarabel, "_clarabel");
+}
+
+fn bench_solver(c: &mut Criterion, solver: MpcSolver, suffix: &str) {
     let model = BicycleModel::new(VehicleGeometry::default(), VehicleLimits::default())
         .expect("default vehicle");
-    let mut mpc = Mpc::new(&MpcSettings::default(), &model, DT_S).expect("default MPC");
+    let settings = MpcSettings {
+        solver,
+        ..MpcSettings::default()
+    };
+    let mut mpc = Mpc::new(&settings, &model, DT_S).expect("default MPC");
     let mut state = VehicleState {
         x_m: 2.0,
         y_m: -22.0,
@@ -78,7 +89,7 @@ fn bench_mpc_step(c: &mut Criterion) {
     let max_t = times.iter().copied().fold(0.0, f64::max);
     let max_i = iters.iter().copied().fold(0.0, f64::max);
     eprintln!(
-        "closed-loop lane change, 140 steps: Clarabel solve_time median {:.1} µs, max {:.1} µs; \
+        "closed-loop lane change, 140 steps, {solver:?}: solve time median {:.1} µs, max {:.1} µs; \
          iterations median {}, max {}",
         median(&mut times) * 1e6,
         max_t * 1e6,
@@ -89,7 +100,7 @@ fn bench_mpc_step(c: &mut Criterion) {
     let (state, applied, mut refs) = mid_run.expect("recorded");
     // Warm the MPC on this very situation (as it would be after the previous step).
     mpc.step(&state, applied, &refs);
-    c.bench_function("mpc_step", |b| {
+    c.bench_function(&format!("mpc_step{suffix}"), |b| {
         b.iter(|| mpc.step(black_box(&state), black_box(applied), black_box(&refs)))
     });
 
@@ -104,7 +115,7 @@ fn bench_mpc_step(c: &mut Criterion) {
     };
     let (mut s, mut u, mut k) = (start, Input::default(), 0usize);
     mpc.reset();
-    c.bench_function("mpc_step_rolling", |b| {
+    c.bench_function(&format!("mpc_step_rolling{suffix}"), |b| {
         b.iter(|| {
             if k == 140 {
                 (s, u, k) = (start, Input::default(), 0);

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use reasonable_control::MpcStatus;
+use reasonable_control::{MpcSolver, MpcStatus};
 use reasonable_format::records::{ReplanView, SummaryView};
 use reasonable_format::table::steps_csv;
 use reasonable_plan::PlanStatus;
@@ -20,6 +20,21 @@ use crate::episodes::{Run, agent_signal, paper_program, run, signal};
 /// The paper's experiment (the embedded scenario and stakeholders).
 fn paper_run(mode: Mode) -> Run {
     run_with(defaults::SCENARIO_TOML, mode)
+}
+
+/// The paper's scenario with the MPC's QP solved by `solver` (the file names the default,
+/// `active_set`).
+fn with_solver(solver: MpcSolver) -> String {
+    let line = "solver = \"active_set\"";
+    assert!(
+        defaults::SCENARIO_TOML.contains(line),
+        "the scenario names the solver"
+    );
+    let name = match solver {
+        MpcSolver::ActiveSet => "active_set",
+        MpcSolver::Clarabel => "clarabel",
+    };
+    defaults::SCENARIO_TOML.replace(line, &format!("solver = \"{name}\""))
 }
 
 /// A scenario (TOML) with the paper's stakeholders, run to its end.
@@ -303,14 +318,87 @@ fn golden_files(tag: &str, run: &Run) {
     golden(&format!("{tag}.steps.csv"), &steps_csv(&sampled));
 }
 
+/// `with_solver(Clarabel)` with Clarabel's tolerances tightened from 1e-8 to 1e-12.
+fn with_tight_clarabel() -> String {
+    let lines = "tol_gap = 1e-8\ntol_feas = 1e-8\n";
+    let toml = with_solver(MpcSolver::Clarabel);
+    assert!(toml.contains(lines), "the scenario states the tolerances");
+    toml.replace(lines, "tol_gap = 1e-12\ntol_feas = 1e-12\n")
+}
+
+/// The largest difference of position (m) and speed (m/s) between two runs' steps, which
+/// must be as many.
+fn largest_state_difference(a: &Run, b: &Run) -> f64 {
+    assert_eq!(a.steps.len(), b.steps.len(), "as many steps");
+    a.steps
+        .iter()
+        .zip(&b.steps)
+        .map(|(p, q)| {
+            assert_eq!(p.decision, q.decision, "the same decision at t = {}", p.t_s);
+            (p.ego.x_m - q.ego.x_m)
+                .abs()
+                .max((p.ego.y_m - q.ego.y_m).abs())
+                .max((p.ego.speed_mps - q.ego.speed_mps).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The active set (the default solver) against the reference, Clarabel, over both paper
+/// runs. Against Clarabel at tolerances of 1e-12 every step's position and speed agree to
+/// 1e-5 (measured: 3e-7 m, both runs): the two solve the same QP. Against Clarabel at its
+/// default 1e-8 (the goldens) the trajectories differ more, by up to 2 mm in the supervised
+/// run and, in the baseline's last stop-and-go (29-31 s, a stop point latched one step
+/// apart), by 0.5 m/s and 0.24 m; that is Clarabel's inexactness (it differs from itself at
+/// 1e-12 by as much), amplified by the stop-and-go's thresholds. The paper's numbers are
+/// the same under both: goal 32.3 s (baseline), replan at 11.7 s by the driver and goal
+/// 18.4 s (supervised), least body clearance and deepest intrusion into the oncoming lane
+/// within 0.01 m.
+#[test]
+fn the_active_set_runs_are_clarabels() {
+    for mode in [Mode::Baseline, Mode::Supervised] {
+        let fast = run_with(&with_solver(MpcSolver::ActiveSet), mode);
+        let tight = run_with(&with_tight_clarabel(), mode);
+        let difference = largest_state_difference(&fast, &tight);
+        assert!(difference < 1e-5, "{mode:?}: {difference}");
+
+        let reference = run_with(&with_solver(MpcSolver::Clarabel), mode);
+        let (a, b) = (&fast.summary, &reference.summary);
+        assert_eq!(a.end, b.end, "{mode:?}");
+        assert_eq!(a.time_to_goal_s, b.time_to_goal_s, "{mode:?}");
+        let expected_goal_s = if mode == Mode::Baseline { 32.3 } else { 18.4 };
+        assert!((a.time_to_goal_s.expect("the goal") - expected_goal_s).abs() < 1e-9);
+        assert_eq!(a.replans.len(), b.replans.len(), "{mode:?}");
+        for (p, q) in fast.replans.iter().zip(&reference.replans) {
+            assert_eq!(p.t_s, q.t_s);
+            assert_eq!(p.reason.stakeholder, q.reason.stakeholder);
+            assert_eq!(p.reason.sentence, q.reason.sentence);
+        }
+        let clearance = |s: &reasonable_supervisor::records::Summary| {
+            s.agents[0].min_clearance_m.expect("measured")
+        };
+        assert!((clearance(a) - clearance(b)).abs() < 0.01, "{mode:?}");
+        assert!((a.max_oncoming_intrusion_m - b.max_oncoming_intrusion_m).abs() < 0.01);
+        assert_eq!(a.mpc_fallbacks, 0);
+    }
+}
+
+/// The goldens are the paper's runs with the reference solver, Clarabel: they have not
+/// changed since before the active set (the default) existed. The active set's runs are
+/// compared with them below.
 #[test]
 fn golden_baseline() {
-    golden_files("baseline", &paper_run(Mode::Baseline));
+    golden_files(
+        "baseline",
+        &run_with(&with_solver(MpcSolver::Clarabel), Mode::Baseline),
+    );
 }
 
 #[test]
 fn golden_supervised() {
-    golden_files("supervised", &paper_run(Mode::Supervised));
+    golden_files(
+        "supervised",
+        &run_with(&with_solver(MpcSolver::Clarabel), Mode::Supervised),
+    );
 }
 
 #[test]
@@ -348,10 +436,11 @@ fn a_planner_that_finds_nothing_is_recorded_and_the_old_path_kept() {
     assert_eq!(s.max_oncoming_intrusion_m, 0.0);
 }
 
+/// One interior-point iteration never converges: Clarabel fails at every step.
 #[test]
 fn a_failing_solver_brakes_and_is_recorded_every_step() {
     let run = run_with(
-        "[time]\nlimit_s = 5.0\n[mpc]\nmax_iterations = 1\n",
+        "[time]\nlimit_s = 5.0\n[mpc]\nsolver = \"clarabel\"\nmax_iterations = 1\n",
         Mode::Baseline,
     );
     let s = &run.summary;
@@ -377,4 +466,40 @@ fn a_failing_solver_brakes_and_is_recorded_every_step() {
         "stopped: {}",
         last.ego.speed_mps
     );
+}
+
+/// The active set with room for no change of its active set: the steps whose unconstrained
+/// optimum is admissible solve, the others (the start, braking behind the cyclist) fail,
+/// and each failure is recorded and brakes; the run goes on.
+#[test]
+fn an_active_set_without_room_falls_back_where_a_bound_is_needed() {
+    let run = run_with(
+        "[time]\nlimit_s = 5.0\n[mpc]\nsolver = \"active_set\"\nmax_iterations = 1\n",
+        Mode::Baseline,
+    );
+    let s = &run.summary;
+    assert_eq!(s.end, EndReason::TimeLimit);
+    assert!(!s.collision);
+    let control = &run.steps[..run.steps.len() - 1];
+    let failed = control.iter().filter(|r| r.solver.fallback).count();
+    assert_eq!(s.mpc_fallbacks, failed as u64);
+    assert!(
+        failed > 0 && failed < control.len(),
+        "{failed} of {}",
+        control.len()
+    );
+    for r in control {
+        if r.solver.fallback {
+            assert_eq!(r.solver.status, SolverStatus::Mpc(MpcStatus::MaxIterations));
+            assert_eq!(r.solver.iterations, 1);
+            assert!(
+                r.input.accel_mps2 <= 0.0,
+                "the fallback brakes: {:?}",
+                r.input
+            );
+        } else {
+            assert_eq!(r.solver.status, SolverStatus::Mpc(MpcStatus::Solved));
+            assert!(r.solver.iterations <= 1);
+        }
+    }
 }

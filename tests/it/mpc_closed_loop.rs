@@ -11,7 +11,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::time::Instant;
 
 use reasonable_base::body::VehicleGeometry;
-use reasonable_control::{Mpc, MpcSettings, MpcStatus, ReferencePoint};
+use reasonable_control::{Mpc, MpcSettings, MpcSolver, MpcStatus, ReferencePoint};
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleLimits, VehicleState};
 
 const DT_S: f64 = 0.1;
@@ -103,9 +103,23 @@ struct Run {
 }
 
 fn closed_loop(path: &Path, start: VehicleState, speed_mps: f64, steps: usize) -> Run {
+    closed_loop_with(MpcSolver::default(), path, start, speed_mps, steps)
+}
+
+fn closed_loop_with(
+    solver: MpcSolver,
+    path: &Path,
+    start: VehicleState,
+    speed_mps: f64,
+    steps: usize,
+) -> Run {
     let model = model();
     let lim = model.limits().clone();
-    let mut mpc = Mpc::new(&MpcSettings::default(), &model, DT_S).unwrap();
+    let settings = MpcSettings {
+        solver,
+        ..MpcSettings::default()
+    };
+    let mut mpc = Mpc::new(&settings, &model, DT_S).unwrap();
     let mut state = start;
     let mut applied = Input::default();
     let mut run = Run {
@@ -120,7 +134,8 @@ fn closed_loop(path: &Path, start: VehicleState, speed_mps: f64, steps: usize) -
         let out = mpc.step(&state, applied, &reference);
         let wall_s = started.elapsed().as_secs_f64();
         assert_eq!(out.status, MpcStatus::Solved, "step {step}");
-        // Clarabel's solve time is this solve's, not an accumulation over the run.
+        // The solve time is this solve's, not an accumulation over the run (Clarabel's own
+        // timer needs resetting for that).
         assert!(
             out.solve_time_s > 0.0 && out.solve_time_s <= wall_s,
             "step {step}: solve time {} s, step took {wall_s} s",
@@ -290,21 +305,25 @@ fn stops_at_the_end_of_the_reference() {
     }
 }
 
-/// The whole loop is deterministic: same inputs, bit-identical trajectory.
+/// The whole loop is deterministic with either solver: same inputs, bit-identical
+/// trajectory. Iterations: Clarabel's interior point takes at most 20; the active set's
+/// cold start askew on the lane makes 25 changes, bounded here at 40.
 #[test]
 fn closed_loop_is_deterministic() {
     let path = straight(50.0);
-    let a = closed_loop(&path, state(2.3, -22.0, 1.5, 1.0), 3.0, 40);
-    let b = closed_loop(&path, state(2.3, -22.0, 1.5, 1.0), 3.0, 40);
-    for (sa, sb) in a.states.iter().zip(&b.states) {
-        assert_eq!(sa.x_m.to_bits(), sb.x_m.to_bits());
-        assert_eq!(sa.y_m.to_bits(), sb.y_m.to_bits());
-        assert_eq!(sa.heading_rad.to_bits(), sb.heading_rad.to_bits());
-        assert_eq!(sa.speed_mps.to_bits(), sb.speed_mps.to_bits());
+    for (solver, most) in [(MpcSolver::Clarabel, 20), (MpcSolver::ActiveSet, 40)] {
+        let a = closed_loop_with(solver, &path, state(2.3, -22.0, 1.5, 1.0), 3.0, 40);
+        let b = closed_loop_with(solver, &path, state(2.3, -22.0, 1.5, 1.0), 3.0, 40);
+        for (sa, sb) in a.states.iter().zip(&b.states) {
+            assert_eq!(sa.x_m.to_bits(), sb.x_m.to_bits());
+            assert_eq!(sa.y_m.to_bits(), sb.y_m.to_bits());
+            assert_eq!(sa.heading_rad.to_bits(), sb.heading_rad.to_bits());
+            assert_eq!(sa.speed_mps.to_bits(), sb.speed_mps.to_bits());
+        }
+        assert!(
+            a.max_solve_iterations <= most,
+            "{solver:?}: {} iterations",
+            a.max_solve_iterations
+        );
     }
-    assert!(
-        a.max_solve_iterations <= 20,
-        "{} iterations",
-        a.max_solve_iterations
-    );
 }

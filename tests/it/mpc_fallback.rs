@@ -4,7 +4,7 @@
 use std::f64::consts::FRAC_PI_2;
 
 use reasonable_base::body::VehicleGeometry;
-use reasonable_control::{Mpc, MpcSettings, MpcStatus, ReferencePoint};
+use reasonable_control::{Mpc, MpcSettings, MpcSolver, MpcStatus, ReferencePoint};
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleLimits, VehicleState};
 
 const DT_S: f64 = 0.1;
@@ -17,6 +17,14 @@ fn model() -> BicycleModel {
 
 fn mpc(settings: &MpcSettings) -> Mpc {
     Mpc::new(settings, &model(), DT_S).unwrap()
+}
+
+/// The default settings with each solver.
+fn both_solvers() -> [MpcSettings; 2] {
+    [MpcSolver::ActiveSet, MpcSolver::Clarabel].map(|solver| MpcSettings {
+        solver,
+        ..MpcSettings::default()
+    })
 }
 
 fn moving(speed_mps: f64) -> VehicleState {
@@ -99,6 +107,7 @@ fn a_non_finite_state_or_applied_input_is_reported() {
 #[test]
 fn an_iteration_limit_gives_the_fallback() {
     let settings = MpcSettings {
+        solver: MpcSolver::Clarabel,
         max_iterations: 1,
         ..MpcSettings::default()
     };
@@ -111,6 +120,31 @@ fn an_iteration_limit_gives_the_fallback() {
     assert!(out.solve_time_s > 0.0);
     assert_eq!(out.input.accel_mps2, -FALLBACK_DECEL_MPS2);
     assert_eq!(out.input.steer_rad, STEERING.steer_rad);
+}
+
+/// The active set with room for one change, 3.5 m beside the lane with the wheel turned
+/// the wrong way: the steering-step bounds of many stages must enter, MaxIterations, then
+/// the fallback; with the default limit the same step solves.
+#[test]
+fn an_active_set_change_limit_gives_the_fallback() {
+    let settings = MpcSettings {
+        max_iterations: 1,
+        ..MpcSettings::default()
+    };
+    let s = VehicleState {
+        x_m: -1.5,
+        ..moving(5.0)
+    };
+    let reference = lane(&moving(5.0), 5.0, 13);
+    let out = mpc(&settings).step(&s, STEERING, &reference);
+    assert_eq!(out.status, MpcStatus::MaxIterations);
+    assert!(out.fallback_used);
+    assert_eq!(out.iterations, 1);
+    assert_eq!(out.input.accel_mps2, -FALLBACK_DECEL_MPS2);
+    assert_eq!(out.input.steer_rad, STEERING.steer_rad);
+    let out = mpc(&MpcSettings::default()).step(&s, STEERING, &reference);
+    assert_eq!(out.status, MpcStatus::Solved);
+    assert!(out.iterations > 1, "{} changes", out.iterations);
 }
 
 /// The fallback brakes towards standstill, never through it: slow forward motion gets just
@@ -141,20 +175,22 @@ fn the_fallback_stops_without_reversing() {
 /// After a failure the next valid step solves again (cold, about the held input).
 #[test]
 fn recovers_after_a_failure() {
-    let mut m = mpc(&MpcSettings::default());
-    let s = moving(3.0);
-    let reference = lane(&s, 3.0, 13);
-    assert!(m.step(&s, STEERING, &reference[..5]).fallback_used);
-    let out = m.step(&s, STEERING, &reference);
-    assert_eq!(out.status, MpcStatus::Solved);
-    assert!(!out.fallback_used && out.objective.is_finite());
-    // The car is on the lane at the reference speed: the MPC unwinds the held steering and
-    // acceleration (not all at once: the rate weights spread it over several steps).
-    assert!(out.input.steer_rad >= 0.0 && out.input.steer_rad < 0.5 * STEERING.steer_rad);
-    assert!(out.input.accel_mps2.abs() < 0.5 * STEERING.accel_mps2);
+    for settings in both_solvers() {
+        let mut m = mpc(&settings);
+        let s = moving(3.0);
+        let reference = lane(&s, 3.0, 13);
+        assert!(m.step(&s, STEERING, &reference[..5]).fallback_used);
+        let out = m.step(&s, STEERING, &reference);
+        assert_eq!(out.status, MpcStatus::Solved);
+        assert!(!out.fallback_used && out.objective.is_finite());
+        // The car is on the lane at the reference speed: the MPC unwinds the held steering
+        // and acceleration (not all at once: the rate weights spread it over several steps).
+        assert!(out.input.steer_rad >= 0.0 && out.input.steer_rad < 0.5 * STEERING.steer_rad);
+        assert!(out.input.accel_mps2.abs() < 0.5 * STEERING.accel_mps2);
+    }
 }
 
-/// Measured speeds slightly (or far) outside [-5, 30] km/h: the QP stays feasible (its speed
+/// Measured speeds slightly (or far) outside [-5, 30] km/h, with either solver: the QP stays feasible (its speed
 /// bounds are relaxed along the fastest recovery, plus 1e-3 m/s), and the MPC brings the
 /// speed back: far outside, at the full deceleration (-10 m/s²) or acceleration (+2 m/s²);
 /// once the recovery could have ended, the predicted speeds are back within the bounds.
@@ -169,36 +205,38 @@ fn speeds_outside_the_bounds_are_still_solved() {
         (vmin - 0.01, 0.0),
         (vmin - 2.0, 0.0),
     ] {
-        let mut m = mpc(&MpcSettings::default());
-        let s = moving(speed_mps);
-        let out = m.step(&s, Input::default(), &lane(&s, target_mps, 13));
-        assert_eq!(out.status, MpcStatus::Solved, "v = {speed_mps}");
-        assert!(!out.fallback_used);
-        if speed_mps > vmax {
-            assert!(
-                out.input.accel_mps2 < 0.0,
-                "v = {speed_mps}: {:?}",
-                out.input
-            );
-        } else {
-            assert!(
-                out.input.accel_mps2 > 0.0,
-                "v = {speed_mps}: {:?}",
-                out.input
-            );
-        }
-        if speed_mps == vmax + 3.0 {
-            assert!(out.input.accel_mps2 <= -9.99 + 1e-7, "{:?}", out.input);
-        }
-        if speed_mps == vmin - 2.0 {
-            assert!(out.input.accel_mps2 >= 1.99 - 1e-7, "{:?}", out.input);
-        }
-        // 3 steps at -10 m/s² remove 3 m/s; 10 steps at +2 m/s² add 2 m/s.
-        for (k, p) in m.predicted_states().iter().enumerate().skip(10) {
-            assert!(
-                p.speed_mps <= vmax + margin && p.speed_mps >= vmin - margin,
-                "k = {k}: {p:?}"
-            );
+        for settings in both_solvers() {
+            let mut m = mpc(&settings);
+            let s = moving(speed_mps);
+            let out = m.step(&s, Input::default(), &lane(&s, target_mps, 13));
+            assert_eq!(out.status, MpcStatus::Solved, "v = {speed_mps}");
+            assert!(!out.fallback_used);
+            if speed_mps > vmax {
+                assert!(
+                    out.input.accel_mps2 < 0.0,
+                    "v = {speed_mps}: {:?}",
+                    out.input
+                );
+            } else {
+                assert!(
+                    out.input.accel_mps2 > 0.0,
+                    "v = {speed_mps}: {:?}",
+                    out.input
+                );
+            }
+            if speed_mps == vmax + 3.0 {
+                assert!(out.input.accel_mps2 <= -9.99 + 1e-7, "{:?}", out.input);
+            }
+            if speed_mps == vmin - 2.0 {
+                assert!(out.input.accel_mps2 >= 1.99 - 1e-7, "{:?}", out.input);
+            }
+            // 3 steps at -10 m/s² remove 3 m/s; 10 steps at +2 m/s² add 2 m/s.
+            for (k, p) in m.predicted_states().iter().enumerate().skip(10) {
+                assert!(
+                    p.speed_mps <= vmax + margin && p.speed_mps >= vmin - margin,
+                    "k = {k}: {p:?}"
+                );
+            }
         }
     }
 }
@@ -206,13 +244,15 @@ fn speeds_outside_the_bounds_are_still_solved() {
 /// Reset forgets the prediction; the MPC keeps working.
 #[test]
 fn reset_forgets_the_previous_solution() {
-    let mut m = mpc(&MpcSettings::default());
-    let s = moving(2.0);
-    let reference = lane(&s, 2.0, 13);
-    assert!(m.step(&s, Input::default(), &reference).status.is_success());
-    assert_eq!(m.predicted_states().len(), 14);
-    assert_eq!(m.predicted_inputs().len(), 13);
-    m.reset();
-    assert!(m.predicted_states().is_empty() && m.predicted_inputs().is_empty());
-    assert!(m.step(&s, Input::default(), &reference).status.is_success());
+    for settings in both_solvers() {
+        let mut m = mpc(&settings);
+        let s = moving(2.0);
+        let reference = lane(&s, 2.0, 13);
+        assert!(m.step(&s, Input::default(), &reference).status.is_success());
+        assert_eq!(m.predicted_states().len(), 14);
+        assert_eq!(m.predicted_inputs().len(), 13);
+        m.reset();
+        assert!(m.predicted_states().is_empty() && m.predicted_inputs().is_empty());
+        assert!(m.step(&s, Input::default(), &reference).status.is_success());
+    }
 }

@@ -1,5 +1,5 @@
-//! The paper's MPC tracker: a time-varying linearisation of the kinematic bicycle, a sparse
-//! QP with the paper's cost, solved by Clarabel every step.
+//! The paper's MPC tracker: a time-varying linearisation of the kinematic bicycle, a QP with
+//! the paper's cost, solved every step by one of two solvers ([`MpcSolver`]).
 //!
 //! # The problem solved at each step
 //!
@@ -44,34 +44,37 @@
 //! For the rear-axle reference (`l_r = 0`) the matrices are exactly the paper's; for `l_r > 0`
 //! they are the exact Jacobians of the same discretisation (see [`discrete_linearisation`]).
 //!
-//! # Solver use
+//! # Solvers
 //!
-//! The QP is assembled once in [`Mpc::new`] with a fixed sparsity pattern (entries that vanish
-//! at some linearisation points, e.g. `Ts cos θ` at θ = π/2 or `Ts v / (L cos² δ)` at v = 0,
-//! stay in the pattern as explicit zeros) and updated in place with Clarabel's `update_P`,
-//! `update_q`, `update_A` and `update_b`. Those updates are refused once presolve has removed
-//! rows or zero-dropping has changed the pattern (chordal decomposition only exists with the
-//! `sdp` feature, which we do not enable), so both are switched off. Clarabel would equilibrate
-//! the data once, at setup, and re-apply that scaling to updates; that is off by default (see
-//! [`MpcSettings::equilibrate`]), and the setup data is a representative tracking situation
-//! rather than zeros so that it gives a sensible scaling when it is switched on.
+//! Both solve the same QP from the same [`StepData`] (linearisation, stage models, costs and
+//! bounds), so they differ only by how exactly they solve it:
+//!
+//! - `active_set` (the default, [`condensed`]): the states are eliminated through the
+//!   dynamics, leaving a dense QP over the 2N inputs with the input, steering-step and speed
+//!   bounds as inequalities; it is solved by a dual active-set method ([`crate::active_set`])
+//!   whose answer is the exact minimiser of its active set (to rounding), warm-started with
+//!   the previous step's active set.
+//! - `clarabel` (the reference, [`sparse`]): the uncondensed sparse problem (states and inputs
+//!   as variables, the dynamics as equalities) solved by Clarabel's interior-point method to
+//!   `tol_gap`/`tol_feas`.
 //!
 //! A step allocates nothing on our side (all buffers are sized in `new`); Clarabel's own
 //! timers allocate once per solve (valgrind: one heap allocation per step).
 
 use std::fmt;
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-    ZeroConeT,
-};
+use clarabel::solver::SolverStatus;
 use serde::{Deserialize, Serialize};
 
-use crate::qp_pattern::{PatternBuilder, Slot};
+use condensed::CondensedQp;
 use reasonable_base::geom::angle_diff;
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_sim::vehicle::{BicycleModel, Input, VehicleState};
+use sparse::SparseQp;
+
+mod condensed;
+mod qp_pattern;
+mod sparse;
 
 /// State indices in the QP (`[x, y, v, θ]`, the paper's `A_d` column order).
 const IX: usize = 0;
@@ -171,11 +174,24 @@ impl MpcWeights {
     }
 }
 
-/// MPC settings: horizon, weights, the fallback and the solver's
-/// stopping criteria.
+/// Which solver solves the MPC's QP (the same problem either way; see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcSolver {
+    /// The condensed QP over the inputs, by a dual active-set method: exact to rounding.
+    #[default]
+    ActiveSet,
+    /// The sparse QP by Clarabel's interior-point method, to `tol_gap` and `tol_feas`: the
+    /// reference the active set is checked against.
+    Clarabel,
+}
+
+/// MPC settings: horizon, weights, the fallback, the solver and its stopping criteria.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MpcSettings {
+    /// The QP's solver. Default `active_set`.
+    pub solver: MpcSolver,
     /// Prediction horizon N, steps of the control period. Default 13 (1.3 s at 0.1 s).
     pub horizon_steps: usize,
     pub weights: MpcWeights,
@@ -183,7 +199,9 @@ pub struct MpcSettings {
     /// comfortable stop, clamped to the vehicle's limits and never past standstill).
     /// Default 3.
     pub fallback_decel_mps2: f64,
-    /// Clarabel's iteration limit. Default 100 (a solve takes 10 to 20).
+    /// The solver's iteration limit: Clarabel's interior-point iterations (a solve takes 5 to
+    /// 20), or the active set's changes, each a constraint added or dropped (a solve takes 0
+    /// to about 30). Default 100.
     pub max_iterations: u32,
     /// Clarabel's wall-clock limit per solve, s; `None` (default) for none. A limit makes
     /// the outcome depend on the machine's load, i.e. no longer deterministic.
@@ -207,6 +225,7 @@ pub struct MpcSettings {
 impl Default for MpcSettings {
     fn default() -> Self {
         Self {
+            solver: MpcSolver::default(),
             horizon_steps: 13,
             weights: MpcWeights::default(),
             fallback_decel_mps2: 3.0,
@@ -233,6 +252,23 @@ impl MpcSettings {
         }
         v.check_range("tol_gap", self.tol_gap, 1e-14, 1e-2);
         v.check_range("tol_feas", self.tol_feas, 1e-14, 1e-2);
+        if self.solver == MpcSolver::ActiveSet {
+            // Strictly convex whatever the tracking weights: Σ (u_k − u_{k−1})² with u_{−1}
+            // fixed is positive definite, and so is Σ u_k².
+            let w = &self.weights;
+            for (key, own, rate) in [
+                ("weights.accel", w.accel, w.accel_rate),
+                ("weights.steer", w.steer, w.steer_rate),
+            ] {
+                if !(own > 0.0 || rate > 0.0) {
+                    v.push(SettingError::new(
+                        key,
+                        "the active-set solver needs a positive weight on this input or on \
+                         its rate (a strictly convex QP); or set solver = \"clarabel\"",
+                    ));
+                }
+            }
+        }
         v.finish()
     }
 }
@@ -389,41 +425,6 @@ pub fn discrete_linearisation(
     LinearModel { a, b, d }
 }
 
-/// Column and row layout of the QP, and where every per-step value lives.
-#[derive(Debug, Clone)]
-struct Layout {
-    n: usize,
-    /// Per stage k = 1 .. N-1: slots of `−A_k` (pattern order) in the constraint matrix.
-    a_slots: Vec<[Slot; 9]>,
-    /// Per stage k = 0 .. N-1: slots of `−B_k` (pattern order).
-    b_slots: Vec<[Slot; 4]>,
-    /// Per predicted state k = 1 ..= N: P's slots of (x,x), (x,y), (y,y).
-    pos_slots: Vec<[Slot; 3]>,
-    /// First rows of the steering-step and speed inequality blocks.
-    row_rate: usize,
-    row_speed: usize,
-}
-
-impl Layout {
-    fn x_col(&self, k: usize, i: usize) -> usize {
-        debug_assert!((1..=self.n).contains(&k));
-        (k - 1) * NX + i
-    }
-    fn u_col(&self, k: usize, j: usize) -> usize {
-        NX * self.n + NU * k + j
-    }
-    fn n_vars(&self) -> usize {
-        (NX + NU) * self.n
-    }
-    fn n_eq(&self) -> usize {
-        NX * self.n
-    }
-    fn n_ineq(&self) -> usize {
-        // inputs 4, steering step 2, speed 2 per stage
-        8 * self.n
-    }
-}
-
 /// Limits in SI units and the fixed problem constants.
 #[derive(Debug, Clone, Copy)]
 struct Constants {
@@ -439,29 +440,113 @@ struct Constants {
     fallback_decel: f64,
 }
 
-/// The per-step data handed to Clarabel, and the linearisation trajectory.
+/// The tracking cost of one predicted state: `(p − p_r)ᵀ M (p − p_r) + w_θ (θ − θ_r)² +
+/// w_v (v − v_r)²`, `M = [[mxx, mxy], [mxy, myy]]` in world axes.
+#[derive(Debug, Clone, Copy, Default)]
+struct StageCost {
+    mxx: f64,
+    mxy: f64,
+    myy: f64,
+    w_th: f64,
+    w_v: f64,
+    x_m: f64,
+    y_m: f64,
+    /// The reference heading unwrapped to within π of the linearisation heading.
+    heading_rad: f64,
+    speed_mps: f64,
+}
+
+impl StageCost {
+    /// The cost at the origin of the state (the QP's constant term of this stage).
+    fn constant(&self) -> f64 {
+        self.mxx * self.x_m * self.x_m
+            + 2.0 * self.mxy * self.x_m * self.y_m
+            + self.myy * self.y_m * self.y_m
+            + self.w_th * self.heading_rad * self.heading_rad
+            + self.w_v * self.speed_mps * self.speed_mps
+    }
+}
+
+/// One step's problem, shared by both solvers: the linearisation, each stage's model and
+/// cost, the speed bounds and the input applied before.
 #[derive(Debug, Clone)]
-struct Buffers {
-    p_nz: Vec<f64>,
-    q: Vec<f64>,
-    a_nz: Vec<f64>,
-    b: Vec<f64>,
-    /// Linearisation states x̄_0 ..= x̄_N (`[x, y, v, θ]`).
+struct StepData {
+    /// Linearisation states x̄_0 ..= x̄_N (`[x, y, v, θ]`); x̄_0 is the measured state.
     lin_x: Vec<[f64; NX]>,
     /// Linearisation inputs ū_0 .. ū_{N-1}.
     lin_u: Vec<[f64; NU]>,
-    /// Constant part of the objective (terms without decision variables).
-    const_cost: f64,
+    /// Stage k's model, k = 0 .. N-1 (x_{k+1} = A_k x_k + B_k u_k + d_k).
+    models: Vec<LinearModel>,
+    /// The cost of predicted state k at index k - 1, k = 1 ..= N.
+    costs: Vec<StageCost>,
+    /// Speed bounds of predicted state k at index k - 1.
+    speed_lo: Vec<f64>,
+    speed_hi: Vec<f64>,
+    /// The input applied before, clamped into the bounds: u_{−1}.
+    previous: Input,
+}
+
+impl StepData {
+    fn new(n: usize) -> Self {
+        Self {
+            lin_x: vec![[0.0; NX]; n + 1],
+            lin_u: vec![[0.0; NU]; n],
+            models: vec![
+                LinearModel {
+                    a: [[0.0; NX]; NX],
+                    b: [[0.0; NU]; NX],
+                    d: [0.0; NX],
+                };
+                n
+            ],
+            costs: vec![StageCost::default(); n],
+            speed_lo: vec![0.0; n],
+            speed_hi: vec![0.0; n],
+            previous: Input::default(),
+        }
+    }
+
+    /// The objective's constant from `(u_0 − u_{−1})²`.
+    fn input_constant(&self, w: &MpcWeights) -> f64 {
+        w.accel_rate * self.previous.accel_mps2.powi(2)
+            + w.steer_rate * self.previous.steer_rad.powi(2)
+    }
+}
+
+/// What a QP solve gave (the solution itself is written into the prediction).
+#[derive(Debug, Clone, Copy)]
+struct QpOutcome {
+    status: MpcStatus,
+    iterations: u32,
+    solve_time_s: f64,
+    objective: f64,
+}
+
+impl QpOutcome {
+    fn failed(status: MpcStatus, iterations: u32, solve_time_s: f64) -> Self {
+        Self {
+            status,
+            iterations,
+            solve_time_s,
+            objective: f64::NAN,
+        }
+    }
+}
+
+/// The QP solver behind the MPC ([`MpcSolver`]).
+enum Qp {
+    Clarabel(Box<SparseQp>),
+    ActiveSet(Box<CondensedQp>),
 }
 
 /// The MPC tracker. Build once with [`Mpc::new`]; call [`Mpc::step`] every control period.
 pub struct Mpc {
-    layout: Layout,
+    n: usize,
     c: Constants,
     w: MpcWeights,
     model: BicycleModel,
-    buf: Buffers,
-    solver: DefaultSolver<f64>,
+    data: StepData,
+    qp: Qp,
     /// Whether `pred_*` hold the last successful solution (used to linearise the next step).
     warm: bool,
     has_prediction: bool,
@@ -472,16 +557,23 @@ pub struct Mpc {
 impl fmt::Debug for Mpc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Mpc")
-            .field("horizon_steps", &self.layout.n)
+            .field("horizon_steps", &self.n)
             .field("dt_s", &self.c.dt_s)
+            .field(
+                "solver",
+                &match self.qp {
+                    Qp::Clarabel(_) => MpcSolver::Clarabel,
+                    Qp::ActiveSet(_) => MpcSolver::ActiveSet,
+                },
+            )
             .field("warm", &self.warm)
             .finish_non_exhaustive()
     }
 }
 
 impl Mpc {
-    /// Validates `settings` and `dt_s` (all errors at once; `dt_s` under key `dt_s`), builds
-    /// the QP and sets up Clarabel. `model`'s limits become the QP's bounds.
+    /// Validates `settings` and `dt_s` (all errors at once; `dt_s` under key `dt_s`) and
+    /// sets up the chosen solver. `model`'s limits become the QP's bounds.
     pub fn new(
         settings: &MpcSettings,
         model: &BicycleModel,
@@ -508,17 +600,8 @@ impl Mpc {
             fallback_decel: settings.fallback_decel_mps2,
         };
         let n = settings.horizon_steps;
-        let (layout, p_mat, a_mat) = build_pattern(n, &settings.weights);
-        let mut buf = Buffers {
-            p_nz: p_mat.nzval.clone(),
-            q: vec![0.0; layout.n_vars()],
-            a_nz: a_mat.nzval.clone(),
-            b: vec![0.0; layout.n_eq() + layout.n_ineq()],
-            lin_x: vec![[0.0; NX]; n + 1],
-            lin_u: vec![[0.0; NU]; n],
-            const_cost: 0.0,
-        };
-        fill_constant_b(&layout, &c, &mut buf.b);
+        let w = settings.weights.clone();
+        let mut data = StepData::new(n);
 
         // Representative setup data (mid-range speed, diagonal heading, some steering) so that
         // Clarabel's one-off equilibration (if enabled) sees every entry at a typical magnitude.
@@ -534,70 +617,33 @@ impl Mpc {
             accel_mps2: 0.0,
             steer_rad: 0.25 * c.steer_max,
         };
-        let reference: Vec<ReferencePoint> = (1..=n)
-            .map(|k| {
-                let s_m = v0 * dt_s * k as f64;
-                ReferencePoint {
-                    x_m: s_m * th0.cos(),
-                    y_m: s_m * th0.sin(),
-                    heading_rad: th0,
-                    speed_mps: v0,
-                }
-            })
-            .collect();
-        let w = settings.weights.clone();
-        linearisation_trajectory(&c, &start, held, None, &mut buf);
-        fill_step_data(&layout, &c, &w, held, &reference, &mut buf);
-
-        let mut p_setup = p_mat;
-        p_setup.nzval.copy_from_slice(&buf.p_nz);
-        let mut a_setup = a_mat;
-        a_setup.nzval.copy_from_slice(&buf.a_nz);
-        let cones: [SupportedConeT<f64>; 2] =
-            [ZeroConeT(layout.n_eq()), NonnegativeConeT(layout.n_ineq())];
-        let clarabel_settings = DefaultSettings::<f64> {
-            verbose: false,
-            max_iter: settings.max_iterations,
-            time_limit: settings.time_limit_s.unwrap_or(f64::INFINITY),
-            tol_gap_abs: settings.tol_gap,
-            tol_gap_rel: settings.tol_gap,
-            tol_feas: settings.tol_feas,
-            iterative_refinement_enable: settings.iterative_refinement,
-            equilibrate_enable: settings.equilibrate,
-            presolve_enable: false,
-            input_sparse_dropzeros: false,
-            ..DefaultSettings::default()
+        let qp = match settings.solver {
+            MpcSolver::Clarabel => {
+                let reference: Vec<ReferencePoint> = (1..=n)
+                    .map(|k| {
+                        let s_m = v0 * dt_s * k as f64;
+                        ReferencePoint {
+                            x_m: s_m * th0.cos(),
+                            y_m: s_m * th0.sin(),
+                            heading_rad: th0,
+                            speed_mps: v0,
+                        }
+                    })
+                    .collect();
+                linearisation_trajectory(&c, &start, held, None, &mut data);
+                fill_step_data(&c, &w, held, &reference, &mut data);
+                Qp::Clarabel(Box::new(SparseQp::new(settings, &c, &data)?))
+            }
+            MpcSolver::ActiveSet => Qp::ActiveSet(Box::new(CondensedQp::new(settings, &c))),
         };
-        // Clarabel's other settings (infeasibility tolerances, regularisation) keep their
-        // defaults.
-        let solver = DefaultSolver::new(
-            &p_setup,
-            &buf.q,
-            &a_setup,
-            &buf.b,
-            &cones,
-            clarabel_settings,
-        )
-        .map_err(|e| {
-            vec![SettingError::new(
-                "solver",
-                format!("Clarabel setup failed: {e}"),
-            )]
-        })?;
-        if !solver.is_data_update_allowed() {
-            return Err(vec![SettingError::new(
-                "solver",
-                "Clarabel would not accept in-place data updates",
-            )]);
-        }
 
         Ok(Self {
-            layout,
+            n,
             c,
             w,
             model: model.clone(),
-            buf,
-            solver,
+            data,
+            qp,
             warm: false,
             has_prediction: false,
             pred_states: vec![start; n + 1],
@@ -606,7 +652,7 @@ impl Mpc {
     }
 
     pub fn horizon_steps(&self) -> usize {
-        self.layout.n
+        self.n
     }
 
     pub fn dt_s(&self) -> f64 {
@@ -629,10 +675,18 @@ impl Mpc {
         reference: &[ReferencePoint],
     ) -> MpcOutcome {
         if !state.is_finite() || !applied.accel_mps2.is_finite() || !applied.steer_rad.is_finite() {
-            return self.fail(state, applied, MpcStatus::InvalidState, 0, 0.0);
+            return self.fail(
+                state,
+                applied,
+                QpOutcome::failed(MpcStatus::InvalidState, 0, 0.0),
+            );
         }
-        if reference.len() != self.layout.n || !reference.iter().all(ReferencePoint::is_finite) {
-            return self.fail(state, applied, MpcStatus::InvalidReference, 0, 0.0);
+        if reference.len() != self.n || !reference.iter().all(ReferencePoint::is_finite) {
+            return self.fail(
+                state,
+                applied,
+                QpOutcome::failed(MpcStatus::InvalidReference, 0, 0.0),
+            );
         }
         let c = self.c;
         // The applied steering is clamped into the angle limit so that the steering-rate
@@ -641,68 +695,32 @@ impl Mpc {
             accel_mps2: applied.accel_mps2.clamp(c.accel_min, c.accel_max),
             steer_rad: applied.steer_rad.clamp(-c.steer_max, c.steer_max),
         };
-        let warm_inputs = if self.warm {
-            Some(&self.pred_inputs[..])
+        if self.warm {
+            linearisation_trajectory(&c, state, previous, Some(&self.pred_inputs), &mut self.data);
         } else {
-            None
-        };
-        match warm_inputs {
-            Some(inputs) => {
-                linearisation_trajectory(&c, state, previous, Some(inputs), &mut self.buf);
-            }
-            None => reference_linearisation(&c, state, previous, reference, &mut self.buf),
+            reference_linearisation(&c, state, previous, reference, &mut self.data);
         }
-        fill_step_data(
-            &self.layout,
-            &c,
-            &self.w,
-            previous,
-            reference,
-            &mut self.buf,
-        );
+        fill_step_data(&c, &self.w, previous, reference, &mut self.data);
 
-        let updated = self
-            .solver
-            .update_P(&self.buf.p_nz)
-            .and_then(|()| self.solver.update_q(&self.buf.q))
-            .and_then(|()| self.solver.update_A(&self.buf.a_nz))
-            .and_then(|()| self.solver.update_b(&self.buf.b));
-        if updated.is_err() {
-            return self.fail(state, applied, MpcStatus::UpdateRejected, 0, 0.0);
-        }
-        // Clarabel 0.11 reports as `info.solve_time` the sum of its root timers, of which only
-        // "solve" restarts with each solve: "setup" (the construction) and "post-process"
-        // (accumulating over every solve so far) inflate it without bound on a reused solver,
-        // and the time limit compares against that sum (oxfordcontrol/Clarabel.rs#233).
-        // Zeroing both makes `solve_time` this solve's time and the limit a per-solve limit.
-        if let Some(timers) = self.solver.timers.as_mut() {
-            timers.reset_timer("setup");
-            timers.reset_timer("post-process");
-        }
-        self.solver.solve();
-        let status = MpcStatus::from_clarabel(self.solver.solution.status);
-        let iterations = self.solver.info.iterations;
-        let solve_time_s = self.solver.info.solve_time;
-        if !status.is_success() {
-            return self.fail(state, applied, status, iterations, solve_time_s);
-        }
-
-        let layout = &self.layout;
-        let z = &self.solver.solution.x;
         self.pred_states[0] = *state;
-        for k in 1..=layout.n {
-            self.pred_states[k] = VehicleState {
-                x_m: z[layout.x_col(k, IX)],
-                y_m: z[layout.x_col(k, IY)],
-                heading_rad: z[layout.x_col(k, ITH)],
-                speed_mps: z[layout.x_col(k, IV)],
-            };
-        }
-        for k in 0..layout.n {
-            self.pred_inputs[k] = Input {
-                accel_mps2: z[layout.u_col(k, IA)],
-                steer_rad: z[layout.u_col(k, ID)],
-            };
+        let solved = match &mut self.qp {
+            Qp::Clarabel(qp) => qp.solve(
+                &c,
+                &self.w,
+                &self.data,
+                &mut self.pred_states,
+                &mut self.pred_inputs,
+            ),
+            Qp::ActiveSet(qp) => qp.solve(
+                &c,
+                &self.w,
+                &self.data,
+                &mut self.pred_states,
+                &mut self.pred_inputs,
+            ),
+        };
+        if !solved.status.is_success() {
+            return self.fail(state, applied, solved);
         }
         self.warm = true;
         self.has_prediction = true;
@@ -717,26 +735,19 @@ impl Mpc {
             steer_rad: u0.steer_rad.clamp(steer_lo, steer_hi),
         };
         MpcOutcome {
-            status,
+            status: solved.status,
             input,
             fallback_used: false,
-            iterations,
-            solve_time_s,
-            objective: self.solver.solution.obj_val + self.buf.const_cost,
+            iterations: solved.iterations,
+            solve_time_s: solved.solve_time_s,
+            objective: solved.objective,
         }
     }
 
     /// The fallback: brake towards standstill at `fallback_decel` (not past it within the
     /// step), hold the steering (clamped into its limit). The prediction becomes the vehicle
     /// model's rollout of that input, and the next step starts cold.
-    fn fail(
-        &mut self,
-        state: &VehicleState,
-        applied: Input,
-        status: MpcStatus,
-        iterations: u32,
-        solve_time_s: f64,
-    ) -> MpcOutcome {
+    fn fail(&mut self, state: &VehicleState, applied: Input, failed: QpOutcome) -> MpcOutcome {
         let c = self.c;
         let v = state.speed_mps;
         let brake = if !v.is_finite() {
@@ -758,7 +769,7 @@ impl Mpc {
         self.warm = false;
         if state.is_finite() {
             self.pred_states[0] = *state;
-            for k in 1..=self.layout.n {
+            for k in 1..=self.n {
                 self.pred_states[k] = self.model.step(&self.pred_states[k - 1], input, c.dt_s);
             }
             self.pred_inputs.iter_mut().for_each(|u| *u = input);
@@ -767,11 +778,11 @@ impl Mpc {
             self.has_prediction = false;
         }
         MpcOutcome {
-            status,
+            status: failed.status,
             input,
             fallback_used: true,
-            iterations,
-            solve_time_s,
+            iterations: failed.iterations,
+            solve_time_s: failed.solve_time_s,
             objective: f64::NAN,
         }
     }
@@ -802,7 +813,7 @@ impl Mpc {
     /// from a copy of the state then tracks as the run does. A tracker of another horizon
     /// starts cold instead.
     pub fn continue_from(&mut self, other: &Mpc) {
-        if self.layout.n != other.layout.n {
+        if self.n != other.n {
             self.reset();
             return;
         }
@@ -810,6 +821,9 @@ impl Mpc {
         self.has_prediction = other.has_prediction;
         self.pred_states.clone_from(&other.pred_states);
         self.pred_inputs.clone_from(&other.pred_inputs);
+        if let (Qp::ActiveSet(mine), Qp::ActiveSet(theirs)) = (&mut self.qp, &other.qp) {
+            mine.continue_from(theirs);
+        }
     }
 
     /// Forgets the previous solution (after a new path: it tracked the old one): the next step
@@ -820,159 +834,42 @@ impl Mpc {
     }
 }
 
-/// Builds the layout and the two matrix patterns, with every constant entry already set.
-fn build_pattern(n: usize, w: &MpcWeights) -> (Layout, CscMatrix<f64>, CscMatrix<f64>) {
-    let mut layout = Layout {
-        n,
-        a_slots: Vec::with_capacity(n.saturating_sub(1)),
-        b_slots: Vec::with_capacity(n),
-        pos_slots: Vec::with_capacity(n),
-        row_rate: 0,
-        row_speed: 0,
-    };
-    let nv = layout.n_vars();
-
-    // Objective (upper triangle; Clarabel minimises ½ zᵀPz + qᵀz, so P holds 2 × weight).
-    let mut p = PatternBuilder::new(nv, nv);
-    let mut pos_ids = Vec::with_capacity(n);
-    for k in 1..=n {
-        let (xc, yc) = (layout.x_col(k, IX), layout.x_col(k, IY));
-        pos_ids.push([p.add(xc, xc, 0.0), p.add(xc, yc, 0.0), p.add(yc, yc, 0.0)]);
-        let (w_th, w_v) = if k < n {
-            (w.heading, w.speed)
-        } else {
-            (w.terminal_heading, w.terminal_speed)
-        };
-        p.add(layout.x_col(k, ITH), layout.x_col(k, ITH), 2.0 * w_th);
-        p.add(layout.x_col(k, IV), layout.x_col(k, IV), 2.0 * w_v);
-    }
-    for k in 0..n {
-        for (j, (w_u, w_du)) in [(w.accel, w.accel_rate), (w.steer, w.steer_rate)]
-            .into_iter()
-            .enumerate()
-        {
-            let col = layout.u_col(k, j);
-            // (u_k − u_{k−1})² puts w_du on u_k's diagonal, and on u_{k−1}'s for k >= 1.
-            let rate_diag = if k + 1 < n { 2.0 * w_du } else { w_du };
-            p.add(col, col, 2.0 * w_u + 2.0 * rate_diag);
-            if k >= 1 {
-                p.add(layout.u_col(k - 1, j), col, -2.0 * w_du);
-            }
-        }
-    }
-    let (p_mat, p_slots) = p.build();
-    layout.pos_slots = pos_ids
-        .iter()
-        .map(|ids| [p_slots[ids[0]], p_slots[ids[1]], p_slots[ids[2]]])
-        .collect();
-
-    // Constraints: rows 0 .. 4N dynamics (= 0), then inputs, steering step, speed (>= 0).
-    let m = layout.n_eq() + layout.n_ineq();
-    let mut a = PatternBuilder::new(m, nv);
-    let mut a_ids = Vec::with_capacity(n);
-    let mut b_ids = Vec::with_capacity(n);
-    for k in 0..n {
-        let row = |i: usize| NX * k + i;
-        for i in 0..NX {
-            a.add(row(i), layout.x_col(k + 1, i), 1.0);
-        }
-        if k >= 1 {
-            let ids: Vec<usize> = A_PATTERN
-                .iter()
-                .map(|&(i, j)| a.add(row(i), layout.x_col(k, j), 0.0))
-                .collect();
-            a_ids.push(ids);
-        }
-        let ids: Vec<usize> = B_PATTERN
-            .iter()
-            .map(|&(i, j)| a.add(row(i), layout.u_col(k, j), 0.0))
-            .collect();
-        b_ids.push(ids);
-    }
-    let row_inputs = layout.n_eq();
-    for k in 0..n {
-        let r = row_inputs + 4 * k;
-        a.add(r, layout.u_col(k, IA), 1.0);
-        a.add(r + 1, layout.u_col(k, IA), -1.0);
-        a.add(r + 2, layout.u_col(k, ID), 1.0);
-        a.add(r + 3, layout.u_col(k, ID), -1.0);
-    }
-    layout.row_rate = row_inputs + 4 * n;
-    for k in 0..n {
-        let r = layout.row_rate + 2 * k;
-        a.add(r, layout.u_col(k, ID), 1.0);
-        a.add(r + 1, layout.u_col(k, ID), -1.0);
-        if k >= 1 {
-            a.add(r, layout.u_col(k - 1, ID), -1.0);
-            a.add(r + 1, layout.u_col(k - 1, ID), 1.0);
-        }
-    }
-    layout.row_speed = layout.row_rate + 2 * n;
-    for k in 1..=n {
-        let r = layout.row_speed + 2 * (k - 1);
-        a.add(r, layout.x_col(k, IV), 1.0);
-        a.add(r + 1, layout.x_col(k, IV), -1.0);
-    }
-    let (a_mat, a_slots) = a.build();
-    layout.a_slots = a_ids
-        .iter()
-        .map(|ids| std::array::from_fn(|e| a_slots[ids[e]]))
-        .collect();
-    layout.b_slots = b_ids
-        .iter()
-        .map(|ids| std::array::from_fn(|e| a_slots[ids[e]]))
-        .collect();
-    (layout, p_mat, a_mat)
-}
-
-/// The right-hand sides that never change: the input bounds and the steering step of
-/// u_1 .. u_{N-1}.
-fn fill_constant_b(layout: &Layout, c: &Constants, b: &mut [f64]) {
-    let row_inputs = layout.n_eq();
-    for k in 0..layout.n {
-        let r = row_inputs + 4 * k;
-        b[r] = c.accel_max;
-        b[r + 1] = -c.accel_min;
-        b[r + 2] = c.steer_max;
-        b[r + 3] = c.steer_max;
-    }
-    for k in 1..layout.n {
-        let r = layout.row_rate + 2 * k;
-        b[r] = c.steer_step;
-        b[r + 1] = c.steer_step;
-    }
-}
-
-/// Fills `buf.lin_u` (the previous solution's inputs shifted by one step, last repeated, or
-/// `held` throughout) and `buf.lin_x` (their Euler rollout from `state`).
+/// Fills `data.lin_u` (the previous solution's inputs shifted by one step, last repeated, or
+/// `held` throughout) and `data.lin_x` (their Euler rollout from `state`).
 fn linearisation_trajectory(
     c: &Constants,
     state: &VehicleState,
     held: Input,
     previous_solution: Option<&[Input]>,
-    buf: &mut Buffers,
+    data: &mut StepData,
 ) {
-    let n = buf.lin_u.len();
+    let n = data.lin_u.len();
     for k in 0..n {
         let u = match previous_solution {
             Some(prev) => prev[(k + 1).min(n - 1)],
             None => held,
         };
         // Linearise within the bounds the QP enforces.
-        buf.lin_u[k] = [
+        data.lin_u[k] = [
             u.accel_mps2.clamp(c.accel_min, c.accel_max),
             u.steer_rad.clamp(-c.steer_max, c.steer_max),
         ];
     }
-    buf.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
+    data.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
     for k in 0..n {
-        buf.lin_x[k + 1] = euler_step(c.wheelbase_m, c.l_r_m, &buf.lin_x[k], &buf.lin_u[k], c.dt_s);
+        data.lin_x[k + 1] = euler_step(
+            c.wheelbase_m,
+            c.l_r_m,
+            &data.lin_x[k],
+            &data.lin_u[k],
+            c.dt_s,
+        );
     }
 }
 
-/// The cold-start linearisation point: `buf.lin_x` is the measured state, then the reference
+/// The cold-start linearisation point: `data.lin_x` is the measured state, then the reference
 /// points (headings unwrapped along the horizon, so the point never turns a full circle);
-/// `buf.lin_u` holds the applied steering for u_0 (it can only move `δ̇_max Ts` from it), and
+/// `data.lin_u` holds the applied steering for u_0 (it can only move `δ̇_max Ts` from it), and
 /// for later stages the reference's speed change and the steering of its curvature
 /// (`atan(L κ)`, exact for the rear-axle reference; straight where the points coincide).
 fn reference_linearisation(
@@ -980,20 +877,20 @@ fn reference_linearisation(
     state: &VehicleState,
     held: Input,
     reference: &[ReferencePoint],
-    buf: &mut Buffers,
+    data: &mut StepData,
 ) {
-    buf.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
+    data.lin_x[0] = [state.x_m, state.y_m, state.speed_mps, state.heading_rad];
     for (k, r) in reference.iter().enumerate() {
-        let th_prev_rad = buf.lin_x[k][ITH];
-        buf.lin_x[k + 1] = [
+        let th_prev_rad = data.lin_x[k][ITH];
+        data.lin_x[k + 1] = [
             r.x_m,
             r.y_m,
             r.speed_mps,
             th_prev_rad + angle_diff(r.heading_rad, th_prev_rad),
         ];
     }
-    for k in 0..buf.lin_u.len() {
-        let (from, to) = (buf.lin_x[k], buf.lin_x[k + 1]);
+    for k in 0..data.lin_u.len() {
+        let (from, to) = (data.lin_x[k], data.lin_x[k + 1]);
         let accel_mps2 = (to[IV] - from[IV]) / c.dt_s;
         let steer_rad = if k == 0 {
             held.steer_rad
@@ -1005,70 +902,48 @@ fn reference_linearisation(
                 0.0
             }
         };
-        buf.lin_u[k] = [
+        data.lin_u[k] = [
             accel_mps2.clamp(c.accel_min, c.accel_max),
             steer_rad.clamp(-c.steer_max, c.steer_max),
         ];
     }
 }
 
-/// Writes every per-step value: the linearised dynamics into A and b, the
-/// reference-dependent cost into P and q, and the constant objective term.
+/// Everything of the step's problem past the linearisation point: each stage's model, the
+/// speed bounds, each state's cost.
 fn fill_step_data(
-    layout: &Layout,
     c: &Constants,
     w: &MpcWeights,
     previous: Input,
     reference: &[ReferencePoint],
-    buf: &mut Buffers,
+    data: &mut StepData,
 ) {
-    let n = layout.n;
-    // Dynamics: x_{k+1} − A_k x_k − B_k u_k = d_k  (k = 0: x_1 − B_0 u_0 = A_0 x_0 + d_0).
+    let n = data.models.len();
     for k in 0..n {
-        let lin =
-            discrete_linearisation(c.wheelbase_m, c.l_r_m, &buf.lin_x[k], &buf.lin_u[k], c.dt_s);
-        for (e, &(i, j)) in B_PATTERN.iter().enumerate() {
-            buf.a_nz[layout.b_slots[k][e]] = -lin.b[i][j];
-        }
-        let row = NX * k;
-        if k >= 1 {
-            for (e, &(i, j)) in A_PATTERN.iter().enumerate() {
-                buf.a_nz[layout.a_slots[k - 1][e]] = -lin.a[i][j];
-            }
-            buf.b[row..row + NX].copy_from_slice(&lin.d);
-        } else {
-            let x0 = &buf.lin_x[0];
-            for i in 0..NX {
-                let ax: f64 = (0..NX).map(|j| lin.a[i][j] * x0[j]).sum();
-                buf.b[row + i] = ax + lin.d[i];
-            }
-        }
+        data.models[k] = discrete_linearisation(
+            c.wheelbase_m,
+            c.l_r_m,
+            &data.lin_x[k],
+            &data.lin_u[k],
+            c.dt_s,
+        );
     }
-    // Steering step of u_0 relative to the applied steering.
-    buf.b[layout.row_rate] = c.steer_step + previous.steer_rad;
-    buf.b[layout.row_rate + 1] = c.steer_step - previous.steer_rad;
+    data.previous = previous;
     // Speed bounds, relaxed along the fastest recovery if v_0 is outside them.
-    let v0 = buf.lin_x[0][IV];
+    let v0 = data.lin_x[0][IV];
     for k in 1..=n {
         let reach_s = k as f64 * c.dt_s;
-        let lo = c
+        data.speed_lo[k - 1] = c
             .speed_min
             .min(v0 + reach_s * c.accel_max - SPEED_BOUND_MARGIN_MPS);
-        let hi = c
+        data.speed_hi[k - 1] = c
             .speed_max
             .max(v0 + reach_s * c.accel_min + SPEED_BOUND_MARGIN_MPS);
-        let r = layout.row_speed + 2 * (k - 1);
-        buf.b[r] = hi;
-        buf.b[r + 1] = -lo;
     }
-
-    // Objective.
-    buf.q.iter_mut().for_each(|q| *q = 0.0);
-    let mut constant = 0.0;
     for k in 1..=n {
         let r = &reference[k - 1];
         // Unwrap the reference heading to within π of the linearisation heading.
-        let th_lin = buf.lin_x[k][ITH];
+        let th_lin = data.lin_x[k][ITH];
         let th_ref = th_lin + angle_diff(r.heading_rad, th_lin);
         // Position weight matrix M (2x2) in world axes: rotate diag(w∥, w⊥) by the
         // reference heading; the terminal weight is isotropic.
@@ -1090,26 +965,18 @@ fn fill_step_data(
                 w.terminal_speed,
             )
         };
-        let slots = layout.pos_slots[k - 1];
-        buf.p_nz[slots[0]] = 2.0 * mxx;
-        buf.p_nz[slots[1]] = 2.0 * mxy;
-        buf.p_nz[slots[2]] = 2.0 * myy;
-        buf.q[layout.x_col(k, IX)] = -2.0 * (mxx * r.x_m + mxy * r.y_m);
-        buf.q[layout.x_col(k, IY)] = -2.0 * (mxy * r.x_m + myy * r.y_m);
-        buf.q[layout.x_col(k, ITH)] = -2.0 * w_th * th_ref;
-        buf.q[layout.x_col(k, IV)] = -2.0 * w_v * r.speed_mps;
-        constant += mxx * r.x_m * r.x_m
-            + 2.0 * mxy * r.x_m * r.y_m
-            + myy * r.y_m * r.y_m
-            + w_th * th_ref * th_ref
-            + w_v * r.speed_mps * r.speed_mps;
+        data.costs[k - 1] = StageCost {
+            mxx,
+            mxy,
+            myy,
+            w_th,
+            w_v,
+            x_m: r.x_m,
+            y_m: r.y_m,
+            heading_rad: th_ref,
+            speed_mps: r.speed_mps,
+        };
     }
-    // (u_0 − u_{−1})²: linear term and constant from the applied input.
-    buf.q[layout.u_col(0, IA)] = -2.0 * w.accel_rate * previous.accel_mps2;
-    buf.q[layout.u_col(0, ID)] = -2.0 * w.steer_rate * previous.steer_rad;
-    constant +=
-        w.accel_rate * previous.accel_mps2.powi(2) + w.steer_rate * previous.steer_rad.powi(2);
-    buf.const_cost = constant;
 }
 
 #[cfg(test)]
@@ -1268,79 +1135,213 @@ mod tests {
         assert!(toml::from_str::<MpcSettings>("horizon = 10\n").is_err());
     }
 
+    /// The active set needs a strictly convex QP: each input weighed itself or by its rate.
+    #[test]
+    fn the_active_set_refuses_an_unweighted_input() {
+        let mut settings = MpcSettings::default();
+        settings.weights.steer = 0.0;
+        settings.weights.steer_rate = 0.0;
+        let errors = settings.validate().unwrap_err();
+        assert_eq!(errors.len(), 1);
+        assert_eq!(errors[0].key, "weights.steer");
+        assert!(
+            errors[0].message.contains("clarabel"),
+            "{}",
+            errors[0].message
+        );
+        settings.solver = MpcSolver::Clarabel;
+        assert!(settings.validate().is_ok());
+        // The rate alone is enough.
+        let mut settings = MpcSettings::default();
+        settings.weights.accel = 0.0;
+        assert!(settings.validate().is_ok());
+        let s: MpcSettings = toml::from_str("solver = \"clarabel\"\n").unwrap();
+        assert_eq!(s.solver, MpcSolver::Clarabel);
+        assert!(toml::from_str::<MpcSettings>("solver = \"osqp\"\n").is_err());
+    }
+
+    fn clarabel() -> MpcSettings {
+        MpcSettings {
+            solver: MpcSolver::Clarabel,
+            ..MpcSettings::default()
+        }
+    }
+
     #[test]
     fn the_problem_has_the_stated_shape_and_accepts_updates() {
-        let mpc = Mpc::new(&MpcSettings::default(), &model(), 0.1).unwrap();
+        let mpc = Mpc::new(&clarabel(), &model(), 0.1).unwrap();
         let n = 13;
-        assert_eq!(mpc.layout.n_vars(), 6 * n);
-        assert_eq!(mpc.buf.b.len(), 12 * n);
-        assert!(mpc.solver.is_data_update_allowed());
+        let Qp::Clarabel(qp) = &mpc.qp else {
+            panic!("the sparse QP")
+        };
+        let (vars, rows, updates, fixed_pattern) = qp.shape();
+        assert_eq!((vars, rows), (6 * n, 12 * n));
+        assert!(updates);
         // The pattern keeps entries that vanish at θ = π/2, δ = 0, v = 0.
-        assert_eq!(mpc.buf.a_nz.len(), mpc.solver.data.A.nzval.len());
-        assert_eq!(mpc.buf.p_nz.len(), mpc.solver.data.P.nzval.len());
+        assert!(fixed_pattern);
         assert!(mpc.predicted_states().is_empty());
     }
 
-    /// The reported objective is the cost J evaluated independently at the predicted
-    /// trajectory.
-    #[test]
-    fn objective_is_the_papers_cost_at_the_solution() {
-        let mut mpc = Mpc::new(&MpcSettings::default(), &model(), 0.1).unwrap();
-        let w = MpcWeights::default();
-        let state = VehicleState {
-            x_m: 2.3,
-            y_m: -22.0,
-            heading_rad: 1.5,
-            speed_mps: 1.0,
-        };
-        let applied = Input {
-            accel_mps2: 0.2,
-            steer_rad: 0.01,
-        };
-        let reference: Vec<ReferencePoint> = (1..=13)
+    /// A straight lane ahead of (2, -22) at `speed_mps`, heading north.
+    fn lane(speed_mps: f64, n: usize) -> Vec<ReferencePoint> {
+        (1..=n)
             .map(|k| ReferencePoint {
                 x_m: 2.0,
-                y_m: -22.0 + 1.4 * 0.1 * k as f64,
+                y_m: -22.0 + speed_mps * 0.1 * k as f64,
                 heading_rad: std::f64::consts::FRAC_PI_2,
-                speed_mps: 1.4,
+                speed_mps,
             })
-            .collect();
-        let out = mpc.step(&state, applied, &reference);
-        assert_eq!(out.status, MpcStatus::Solved);
-        let xs = mpc.predicted_states();
-        let us = mpc.predicted_inputs();
-        let mut j = 0.0;
-        for k in 1..=13 {
-            let r = &reference[k - 1];
-            let (ex, ey) = (xs[k].x_m - r.x_m, xs[k].y_m - r.y_m);
-            let (s, c) = r.heading_rad.sin_cos();
-            let eth = xs[k].heading_rad - r.heading_rad;
-            let ev = xs[k].speed_mps - r.speed_mps;
-            if k < 13 {
-                let par = c * ex + s * ey;
-                let perp = -s * ex + c * ey;
-                j += w.parallel * par * par
-                    + w.perpendicular * perp * perp
-                    + w.heading * eth * eth
-                    + w.speed * ev * ev;
-            } else {
-                j += w.terminal_position * (ex * ex + ey * ey)
-                    + w.terminal_heading * eth * eth
-                    + w.terminal_speed * ev * ev;
+            .collect()
+    }
+
+    /// The reported objective is the cost J evaluated independently at the predicted
+    /// trajectory, with either solver.
+    #[test]
+    fn objective_is_the_papers_cost_at_the_solution() {
+        for settings in [MpcSettings::default(), clarabel()] {
+            let mut mpc = Mpc::new(&settings, &model(), 0.1).unwrap();
+            let w = MpcWeights::default();
+            let state = VehicleState {
+                x_m: 2.3,
+                y_m: -22.0,
+                heading_rad: 1.5,
+                speed_mps: 1.0,
+            };
+            let applied = Input {
+                accel_mps2: 0.2,
+                steer_rad: 0.01,
+            };
+            let reference = lane(1.4, 13);
+            let out = mpc.step(&state, applied, &reference);
+            assert_eq!(out.status, MpcStatus::Solved);
+            let xs = mpc.predicted_states();
+            let us = mpc.predicted_inputs();
+            let mut j = 0.0;
+            for k in 1..=13 {
+                let r = &reference[k - 1];
+                let (ex, ey) = (xs[k].x_m - r.x_m, xs[k].y_m - r.y_m);
+                let (s, c) = r.heading_rad.sin_cos();
+                let eth = xs[k].heading_rad - r.heading_rad;
+                let ev = xs[k].speed_mps - r.speed_mps;
+                if k < 13 {
+                    let par = c * ex + s * ey;
+                    let perp = -s * ex + c * ey;
+                    j += w.parallel * par * par
+                        + w.perpendicular * perp * perp
+                        + w.heading * eth * eth
+                        + w.speed * ev * ev;
+                } else {
+                    j += w.terminal_position * (ex * ex + ey * ey)
+                        + w.terminal_heading * eth * eth
+                        + w.terminal_speed * ev * ev;
+                }
+            }
+            let mut prev = applied;
+            for u in us {
+                j += w.accel * u.accel_mps2.powi(2) + w.steer * u.steer_rad.powi(2);
+                j += w.accel_rate * (u.accel_mps2 - prev.accel_mps2).powi(2)
+                    + w.steer_rate * (u.steer_rad - prev.steer_rad).powi(2);
+                prev = *u;
+            }
+            assert!(
+                (out.objective - j).abs() < 1e-6 * j.max(1.0),
+                "{:?}: {} vs {j}",
+                settings.solver,
+                out.objective
+            );
+            assert!(out.solve_time_s > 0.0);
+            if settings.solver == MpcSolver::Clarabel {
+                assert!(out.iterations > 0);
             }
         }
-        let mut prev = applied;
-        for u in us {
-            j += w.accel * u.accel_mps2.powi(2) + w.steer * u.steer_rad.powi(2);
-            j += w.accel_rate * (u.accel_mps2 - prev.accel_mps2).powi(2)
-                + w.steer_rate * (u.steer_rad - prev.steer_rad).powi(2);
-            prev = *u;
+    }
+
+    /// The two solvers solve the same QP: on situations that put every kind of bound to
+    /// work (hard braking at the acceleration limit, speeds above the limit, a steering step
+    /// at its rate limit, reversing, at rest), cold and warm, the inputs applied (u_0) agree
+    /// to 1e-3 (measured: 5.2e-4 at most) and the whole input sequences to 5e-2 (2.4e-2); the
+    /// objectives agree to 1e-4 relative (2.1e-5), and the active set's is above Clarabel's
+    /// by at most 1e-7 relative (9e-9). Clarabel is the looser one: it stops at a duality
+    /// gap of 1e-8 relative to its own objective, which carries the positions' large constant
+    /// (|p_r|² terms), so where the cost is flat (the inputs weigh 0.01) its inputs wander
+    /// by up to 1e-2 and its objective is the higher one in every case that differs by more
+    /// than 1e-7; it meets the bounds to ~4e-9, which with multipliers in the thousands (a
+    /// steering step at its limit 3.5 m off the lane) buys it ~1e-8 of the objective. The
+    /// active set's solution meets every bound to 1e-9.
+    #[test]
+    fn both_solvers_give_the_same_solution() {
+        let limits = model().limits().clone();
+        let mut situations = Vec::new();
+        for (speed_mps, target_mps, x_m, heading_rad, steer_rad) in [
+            (5.0, 5.0, 2.0, 1.5708, 0.0),
+            (8.0, 0.0, 2.0, 1.5708, 0.0), // brake to a stop: a at its limit
+            (8.4, 8.33, 2.0, 1.5708, 0.0), // above the speed limit
+            (5.0, 5.0, -1.5, 1.5708, 0.05), // 3.5 m off: steering-step limited
+            (3.0, 6.0, 2.5, 1.2, -0.3),   // askew and steering the other way
+            (-1.0, 0.0, 2.0, 1.5708, 0.0), // reversing
+            (0.0, 1.4, 2.0, 1.5708, 0.7), // at rest, the wheel near its limit
+        ] {
+            let state = VehicleState {
+                x_m,
+                y_m: -22.0,
+                heading_rad,
+                speed_mps,
+            };
+            let applied = Input {
+                accel_mps2: 0.0,
+                steer_rad,
+            };
+            situations.push((state, applied, lane(target_mps, 13)));
         }
+        let (mut worst_u0, mut worst_seq, mut worst_gap) = (0.0f64, 0.0f64, 0.0f64);
+        for (state, applied, reference) in &situations {
+            let mut fast = Mpc::new(&MpcSettings::default(), &model(), 0.1).unwrap();
+            let mut reference_mpc = Mpc::new(&clarabel(), &model(), 0.1).unwrap();
+            let (mut s, mut u) = (*state, *applied);
+            // Five closed-loop steps from each: the first cold, the rest warm, both
+            // linearised about the active set's last solution (so the QPs are the same).
+            for step in 0..5 {
+                reference_mpc.continue_from(&fast);
+                let a = fast.step(&s, u, reference);
+                let b = reference_mpc.step(&s, u, reference);
+                assert_eq!(a.status, MpcStatus::Solved, "{state:?} step {step}");
+                assert!(b.status.is_success(), "{state:?} step {step}");
+                let diff = |x: &Input, y: &Input| {
+                    (x.accel_mps2 - y.accel_mps2)
+                        .abs()
+                        .max((x.steer_rad - y.steer_rad).abs())
+                };
+                worst_u0 = worst_u0.max(diff(&a.input, &b.input));
+                for (x, y) in fast
+                    .predicted_inputs()
+                    .iter()
+                    .zip(reference_mpc.predicted_inputs())
+                {
+                    worst_seq = worst_seq.max(diff(x, y));
+                }
+                let scale = b.objective.abs().max(1.0);
+                assert!(
+                    a.objective <= b.objective + 1e-7 * scale,
+                    "{state:?} step {step}: {} above {}",
+                    a.objective,
+                    b.objective
+                );
+                worst_gap = worst_gap.max((b.objective - a.objective) / scale);
+                for x in fast.predicted_inputs() {
+                    assert!(x.accel_mps2 <= limits.accel_max_mps2 + 1e-9);
+                    assert!(x.accel_mps2 >= limits.accel_min_mps2 - 1e-9);
+                    assert!(x.steer_rad.abs() <= limits.steer_max_rad() + 1e-9);
+                }
+                u = model().saturate(a.input, u, 0.1).0;
+                s = model().step(&s, u, 0.1);
+            }
+        }
+        eprintln!("u_0 {worst_u0:e}, sequences {worst_seq:e}, objective gap {worst_gap:e}");
+        assert!(worst_u0 < 1e-3, "u_0 differs by {worst_u0}");
+        assert!(worst_seq < 5e-2, "inputs differ by {worst_seq}");
         assert!(
-            (out.objective - j).abs() < 1e-6 * j.max(1.0),
-            "{} vs {j}",
-            out.objective
+            worst_gap < 1e-4,
+            "Clarabel's objective above by {worst_gap}"
         );
-        assert!(out.iterations > 0 && out.solve_time_s > 0.0);
     }
 }

@@ -7,12 +7,12 @@
 use std::path::Path;
 
 use reasonable_control::{MpcSolver, MpcStatus};
+use reasonable_episode::defaults;
+use reasonable_episode::records::{EndReason, ReplanStatus, SolverStatus, StepRecord};
 use reasonable_format::records::{ReplanView, SummaryView};
 use reasonable_format::table::steps_csv;
 use reasonable_plan::PlanStatus;
 use reasonable_supervisor::Mode;
-use reasonable_supervisor::defaults;
-use reasonable_supervisor::records::{EndReason, ReplanStatus, SolverStatus, StepRecord};
 use reasonable_supervisor::trigger::{Decision, HeldBack};
 
 use crate::episodes::{Run, agent_signal, paper_program, run, signal};
@@ -373,7 +373,7 @@ fn the_active_set_runs_are_clarabels() {
             assert_eq!(p.reason.stakeholder, q.reason.stakeholder);
             assert_eq!(p.reason.sentence, q.reason.sentence);
         }
-        let clearance = |s: &reasonable_supervisor::records::Summary| {
+        let clearance = |s: &reasonable_episode::records::Summary| {
             s.agents[0].min_clearance_m.expect("measured")
         };
         assert!((clearance(a) - clearance(b)).abs() < 0.01, "{mode:?}");

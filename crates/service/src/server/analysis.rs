@@ -15,16 +15,16 @@ use super::extract::{ApiPath, ApiQuery, BodyKind, body_kind, form_parts, json_bo
 use super::runs::json_sources;
 use super::wire::{CheckForm, CheckRequest, EvaluateRequest};
 use crate::limits::Limits;
-use crate::store::{RunId, RunRow, RunStatus};
+use crate::store::{RunId, RunRow};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
 use reasonable_dsl::{SourceFiles, Vocabulary, compile};
+use reasonable_episode::defaults;
+use reasonable_episode::explain::explain_step;
+use reasonable_episode::offline::{TrajectoryPoint, evaluate_trajectory};
+use reasonable_episode::scenario::Scenario;
 use reasonable_format::diagnostics::CheckReport;
 use reasonable_format::explain::{EvaluationView, ExplainView};
-use reasonable_supervisor::defaults;
-use reasonable_supervisor::explain::explain_step;
-use reasonable_supervisor::offline::{TrajectoryPoint, evaluate_trajectory};
-use reasonable_supervisor::scenario::Scenario;
 
 /// Stakeholder files to check, however they were sent.
 #[derive(Debug, Default)]
@@ -185,7 +185,7 @@ impl ExplainParams {
                 "t = {} s is outside run {}: it has recorded 0 ..= {last_s} s{}",
                 self.t,
                 row.id,
-                if row.status == RunStatus::Running {
+                if !row.status.is_final() {
                     " so far"
                 } else {
                     ""

@@ -492,8 +492,10 @@ fn an_active_set_without_room_falls_back_where_a_bound_is_needed() {
         if r.solver.fallback {
             assert_eq!(r.solver.status, SolverStatus::Mpc(MpcStatus::MaxIterations));
             assert_eq!(r.solver.iterations, 1);
+            // Brakes, up to rounding: stopped by the fallback, the speed can land at
+            // -1e-17 m/s (v - Ts (v / Ts)), and the next fallback brings it back to 0.
             assert!(
-                r.input.accel_mps2 <= 0.0,
+                r.input.accel_mps2 <= 1e-12,
                 "the fallback brakes: {:?}",
                 r.input
             );

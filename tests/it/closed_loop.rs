@@ -368,6 +368,10 @@ fn the_active_set_runs_are_clarabels() {
         let expected_goal_s = if mode == Mode::Baseline { 32.3 } else { 18.4 };
         assert!((a.time_to_goal_s.expect("the goal") - expected_goal_s).abs() < 1e-9);
         assert_eq!(a.replans.len(), b.replans.len(), "{mode:?}");
+        if mode == Mode::Supervised {
+            let first = fast.replans.first().expect("the driver's replan");
+            assert!((first.t_s - 11.7).abs() < 1e-6, "replan at {} s", first.t_s);
+        }
         for (p, q) in fast.replans.iter().zip(&reference.replans) {
             assert_eq!(p.t_s, q.t_s);
             assert_eq!(p.reason.stakeholder, q.reason.stakeholder);

@@ -301,8 +301,9 @@ pub enum MpcStatus {
     AlmostSolved,
     MaxIterations,
     MaxTime,
-    /// Clarabel found (a certificate of) primal infeasibility; cannot happen with valid
-    /// data, kept so that it would be reported rather than hidden.
+    /// The solver found the constraints to have no common point (Clarabel: a certificate
+    /// of primal infeasibility; the active set: a violated bound no step can meet). Cannot
+    /// happen with valid data; kept so that it would be reported rather than hidden.
     Infeasible,
     /// Dual infeasible (unbounded); likewise impossible with non-negative weights.
     Unbounded,
@@ -349,9 +350,12 @@ pub struct MpcOutcome {
     /// meets to solver tolerance anyway) or, if `fallback_used`, the fallback.
     pub input: Input,
     pub fallback_used: bool,
-    /// Clarabel's iteration count (0 when no solve was attempted).
+    /// The solver's iteration count: Clarabel's interior-point iterations, or the active
+    /// set's changes (0 when no solve was attempted, and for the active set when the
+    /// unconstrained minimum meets every bound).
     pub iterations: u32,
-    /// Clarabel's own `info.solve_time` for this solve, s (0 when no solve was attempted).
+    /// The solve's time, s: Clarabel's own `info.solve_time`, or the active set's
+    /// condensation and solve as measured around them (0 when no solve was attempted).
     pub solve_time_s: f64,
     /// The QP's objective `J` at its solution, including the constant terms (so it is the
     /// paper's cost without the constant `k = 0` stage term); NaN on failure.

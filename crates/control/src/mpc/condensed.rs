@@ -32,9 +32,12 @@ use super::{Constants, IA, ID, ITH, IV, IX, IY, MpcSettings, MpcStatus, MpcWeigh
 use super::{QpOutcome, StageCost, StepData};
 use crate::active_set::{DualActiveSet, QpStatus, SparseRows};
 
-/// A constraint counts as violated when it is short by more than this (in its own units:
-/// m/s², rad or m/s, the rows having unit norm but for the speed rows' `Ts`): the solution
-/// meets every bound to this (see the tests for how it was chosen).
+/// A constraint counts as violated when it is short by more than this (relative to its row
+/// norm: m/s², rad, or m/s over `Ts`), so the solution meets every bound to this. It only
+/// decides which bounds enter the active set (the answer is then the exact minimiser of
+/// that set); it sits well above the rounding of a row's value (entries up to about 10 over
+/// 26 inputs: about 1e-13) and far below any physical effect (1e-9 m/s² or rad). The
+/// closed-loop comparison with Clarabel (`tests/it/closed_loop.rs`) holds with it.
 const FEASIBILITY_TOL: f64 = 1e-9;
 
 /// Rows per stage: acceleration ≤ max, ≥ min; steering ≤ max, ≥ −max; steering step ≤, ≥;

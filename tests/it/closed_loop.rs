@@ -380,6 +380,13 @@ fn the_active_set_runs_are_clarabels() {
         let clearance = |s: &reasonable_episode::records::Summary| {
             s.agents[0].min_clearance_m.expect("measured")
         };
+        eprintln!(
+            "{mode:?}: against Clarabel at 1e-12 {difference:e}, at 1e-8 {:e}; least \
+             clearance {} against {} m",
+            largest_state_difference(&fast, &reference),
+            clearance(a),
+            clearance(b)
+        );
         assert!((clearance(a) - clearance(b)).abs() < 0.01, "{mode:?}");
         assert!((a.max_oncoming_intrusion_m - b.max_oncoming_intrusion_m).abs() < 0.01);
         assert_eq!(a.mpc_fallbacks, 0);

@@ -233,11 +233,11 @@ impl DualActiveSet {
     fn most_violated(&self, rows: &SparseRows, b: &[f64], tol: f64) -> Option<usize> {
         // The most violated preferred one, and the most violated of all.
         let (mut preferred, mut any) = ((tol, None), (tol, None));
-        for i in 0..rows.len() {
+        for (i, b_i) in b.iter().enumerate() {
             if self.in_active[i] {
                 continue;
             }
-            let short = (b[i] - rows.dot(i, &self.x)) / self.row_norm[i];
+            let short = (b_i - rows.dot(i, &self.x)) / self.row_norm[i];
             if short > any.0 {
                 any = (short, Some(i));
             }
@@ -357,7 +357,8 @@ fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
         for j in 0..=i {
             let s = m[i * n + j] - dot(&m[i * n..i * n + j], &m[j * n..j * n + j]);
             if i == j {
-                if !(s > 0.0) {
+                // Not positive, or NaN.
+                if s.is_nan() || s <= 0.0 {
                     return false;
                 }
                 m[i * n + i] = s.sqrt();
@@ -437,8 +438,8 @@ mod tests {
             .collect();
         let active = qp.active().to_vec();
         assert!(!active.is_empty());
-        for i in 0..rows.len() {
-            let slack = rows.dot(i, &x) - b[i];
+        for (i, b_i) in b.iter().enumerate() {
+            let slack = rows.dot(i, &x) - b_i;
             assert!(slack >= -1e-12, "constraint {i} violated by {slack}");
             if active.contains(&i) {
                 assert!(slack.abs() < 1e-12, "active {i} has slack {slack}");

@@ -1276,14 +1276,15 @@ mod tests {
     fn both_solvers_give_the_same_solution() {
         let limits = model().limits().clone();
         let mut situations = Vec::new();
+        let north = std::f64::consts::FRAC_PI_2;
         for (speed_mps, target_mps, x_m, heading_rad, steer_rad) in [
-            (5.0, 5.0, 2.0, 1.5708, 0.0),
-            (8.0, 0.0, 2.0, 1.5708, 0.0), // brake to a stop: a at its limit
-            (8.4, 8.33, 2.0, 1.5708, 0.0), // above the speed limit
-            (5.0, 5.0, -1.5, 1.5708, 0.05), // 3.5 m off: steering-step limited
-            (3.0, 6.0, 2.5, 1.2, -0.3),   // askew and steering the other way
-            (-1.0, 0.0, 2.0, 1.5708, 0.0), // reversing
-            (0.0, 1.4, 2.0, 1.5708, 0.7), // at rest, the wheel near its limit
+            (5.0, 5.0, 2.0, north, 0.0),
+            (8.0, 0.0, 2.0, north, 0.0), // brake to a stop: a at its limit
+            (8.4, 8.33, 2.0, north, 0.0), // above the speed limit
+            (5.0, 5.0, -1.5, north, 0.05), // 3.5 m off: steering-step limited
+            (3.0, 6.0, 2.5, 1.2, -0.3),  // askew and steering the other way
+            (-1.0, 0.0, 2.0, north, 0.0), // reversing
+            (0.0, 1.4, 2.0, north, 0.7), // at rest, the wheel near its limit
         ] {
             let state = VehicleState {
                 x_m,

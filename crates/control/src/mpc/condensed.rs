@@ -178,6 +178,9 @@ impl CondensedQp {
     }
 
     /// Fills the lower triangle of `h` and `g`; returns the objective's constant.
+    // The recurrences read stage k of several arrays and k ± 1 of others: indices say it
+    // more plainly than zipped iterators.
+    #[allow(clippy::needless_range_loop)]
     fn condense(&mut self, w: &MpcWeights, data: &StepData) -> f64 {
         let n = self.n;
         let nv = 2 * n;

@@ -5,7 +5,9 @@
 //!
 //! Before measuring, the closed loop runs the lane change once per solver and prints the
 //! median and maximum of the solver's own solve time and iteration count over its 140 steps.
-//! `mpc_step_rolling` measures the steps of that closed loop one after the other.
+//! `mpc_step_rolling` measures the steps of that closed loop one after the other;
+//! `mpc_step_braking` a step whose bounds are active (hard braking for a stop point 1 m
+//! ahead at 8 m/s), where the active set has changes to make.
 
 use std::hint::black_box;
 
@@ -102,6 +104,38 @@ fn bench_solver(c: &mut Criterion, solver: MpcSolver, suffix: &str) {
     mpc.step(&state, applied, &refs);
     c.bench_function(&format!("mpc_step{suffix}"), |b| {
         b.iter(|| mpc.step(black_box(&state), black_box(applied), black_box(&refs)))
+    });
+
+    // A step with bounds active: 8 m/s with the reference standing still 1 m ahead (a
+    // stop point), so the braking meets the deceleration limit and the speed bounds; warm.
+    let braking = VehicleState {
+        speed_mps: 8.0,
+        ..state
+    };
+    let stop: Vec<ReferencePoint> = (0..mpc.horizon_steps())
+        .map(|_| ReferencePoint {
+            x_m: braking.x_m,
+            y_m: braking.y_m + 1.0,
+            heading_rad: braking.heading_rad,
+            speed_mps: 0.0,
+        })
+        .collect();
+    mpc.reset();
+    mpc.step(&braking, Input::default(), &stop);
+    let out = mpc.step(&braking, Input::default(), &stop);
+    assert!(out.status.is_success(), "braking: {:?}", out.status);
+    eprintln!(
+        "braking from 8 m/s, {solver:?}: {} iterations, a_0 = {:.2} m/s²",
+        out.iterations, out.input.accel_mps2
+    );
+    c.bench_function(&format!("mpc_step_braking{suffix}"), |b| {
+        b.iter(|| {
+            mpc.step(
+                black_box(&braking),
+                black_box(Input::default()),
+                black_box(&stop),
+            )
+        })
     });
 
     // The same, but every iteration is the next step of the closed loop (data change every

@@ -77,7 +77,8 @@ pub(crate) enum QpStatus {
 #[derive(Debug, Clone)]
 pub(crate) struct DualActiveSet {
     n: usize,
-    /// `J`, row-major n × n.
+    /// `J`, column-major n × n (column c at `j[c * n..][..n]`: the rotations and the
+    /// primal step work on whole columns).
     j: Vec<f64>,
     /// `R`, column-major: column `c` (active position c) at `r[c * n ..][..=c]`.
     r: Vec<f64>,
@@ -164,15 +165,14 @@ impl DualActiveSet {
             return (QpStatus::NotConvex, 0);
         }
         self.set_j_from_factor(h);
-        // The unconstrained minimum: x = −J Jᵀ g (J upper triangular).
-        self.d.iter_mut().for_each(|d| *d = 0.0);
-        for (r, row) in self.j.chunks_exact(n).enumerate() {
-            for (d, j) in self.d[r..].iter_mut().zip(&row[r..]) {
-                *d += j * g[r];
+        // The unconstrained minimum: x = −J Jᵀ g (J upper triangular: column c is zero
+        // below row c).
+        self.x.iter_mut().for_each(|x| *x = 0.0);
+        for (c, col) in self.j.chunks_exact(n).enumerate() {
+            let d = dot(&col[..=c], &g[..=c]);
+            for (x, j) in self.x[..=c].iter_mut().zip(&col[..=c]) {
+                *x -= d * j;
             }
-        }
-        for (r, row) in self.j.chunks_exact(n).enumerate() {
-            self.x[r] = -dot(&row[r..], &self.d[r..]);
         }
 
         let mut changes = 0u32;
@@ -251,16 +251,14 @@ impl DualActiveSet {
     /// `d = Jᵀ n_p`, the primal step `z = J₂ d₂` and the multipliers' step `R⁻¹ d₁`.
     fn directions(&mut self, rows: &SparseRows, p: usize) {
         let (n, q) = (self.n, self.active.len());
-        self.d.iter_mut().for_each(|d| *d = 0.0);
-        for (r, v) in rows.row(p) {
-            let row = &self.j[r * n..(r + 1) * n];
-            for (d, jr) in self.d.iter_mut().zip(row) {
-                *d += v * jr;
-            }
+        for (d, col) in self.d.iter_mut().zip(self.j.chunks_exact(n)) {
+            *d = rows.row(p).map(|(r, v)| v * col[r]).sum();
         }
-        for r in 0..n {
-            let row = &self.j[r * n..(r + 1) * n];
-            self.z[r] = row[q..].iter().zip(&self.d[q..]).map(|(j, d)| j * d).sum();
+        self.z.iter_mut().for_each(|z| *z = 0.0);
+        for (d, col) in self.d[q..].iter().zip(self.j.chunks_exact(n).skip(q)) {
+            for (z, j) in self.z.iter_mut().zip(col) {
+                *z += d * j;
+            }
         }
         for i in (0..q).rev() {
             let mut s = self.d[i];
@@ -329,24 +327,33 @@ impl DualActiveSet {
     /// `J = L⁻ᵀ` from the Cholesky factor `L` (lower triangle of `l`).
     fn set_j_from_factor(&mut self, l: &[f64]) {
         let n = self.n;
-        // Column c of L⁻¹ (solve L y = e_c) is row c of J = (L⁻¹)ᵀ, zero before c.
-        for (c, row) in self.j.chunks_exact_mut(n).enumerate() {
-            row[..c].iter_mut().for_each(|j| *j = 0.0);
-            row[c] = 1.0 / l[c * n + c];
-            for i in c + 1..n {
-                let s = dot(&l[i * n + c..i * n + i], &row[c..i]);
-                row[i] = -s / l[i * n + i];
+        // Column i of J is row i of X = L⁻¹ (zero past i): from L X = I,
+        // X_i = (e_i − Σ_{m<i} L_im X_m) / L_ii, each X_m zero past m.
+        for i in 0..n {
+            let (done, rest) = self.j.split_at_mut(i * n);
+            let col = &mut rest[..n];
+            col.iter_mut().for_each(|j| *j = 0.0);
+            for (m, prev) in done.chunks_exact(n).enumerate() {
+                let a = l[i * n + m];
+                for (x, p) in col[..=m].iter_mut().zip(&prev[..=m]) {
+                    *x -= a * p;
+                }
             }
+            col[i] = 1.0;
+            let inv = 1.0 / l[i * n + i];
+            col[..=i].iter_mut().for_each(|x| *x *= inv);
         }
     }
 }
 
-/// Rotates columns `c` and `c + 1` of the row-major n × n matrix `m`.
+/// Rotates columns `c` and `c + 1` of the column-major n × n matrix `m`.
 fn rotate_columns(m: &mut [f64], n: usize, c: usize, cs: f64, sn: f64) {
-    for row in m.chunks_exact_mut(n) {
-        let (a, b) = (row[c], row[c + 1]);
-        row[c] = cs * a + sn * b;
-        row[c + 1] = -sn * a + cs * b;
+    let (left, right) = m.split_at_mut((c + 1) * n);
+    let first = &mut left[c * n..];
+    for (a, b) in first.iter_mut().zip(&mut right[..n]) {
+        let (x, y) = (*a, *b);
+        *a = cs * x + sn * y;
+        *b = -sn * x + cs * y;
     }
 }
 

@@ -147,8 +147,11 @@ fn a_cyclist_that_stops_when_followed_runs_in_the_closed_loop_and_the_signals() 
     // and the signals of its start (docs/outputs.md), so a step's signals are of the state
     // the step before recorded. The gap (the ego's front to its rear) was under 10 m at the
     // step it first braked, over 10 m at the step before.
-    for i in 1..steps.len() {
-        assert_eq!(agent_signal(&steps[i], "c1", "agent_speed"), speed(i - 1));
+    for (before, step) in steps.iter().zip(&steps[1..]) {
+        assert_eq!(
+            agent_signal(step, "c1", "agent_speed"),
+            before.agents[0].speed_mps
+        );
     }
     let gap_m = |i: usize| agent_signal(&steps[i], "c1", "gap");
     assert!(

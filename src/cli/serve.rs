@@ -57,6 +57,10 @@ pub(crate) struct Args {
     /// Bytes of one override.
     #[arg(long, env = "REASONABLE_MAX_OVERRIDE_BYTES", default_value_t = Limits::default().max_override_bytes)]
     pub max_override_bytes: usize,
+    /// Bytes of a run's step events (their JSON): its step limit times its first step's
+    /// size, checked before it runs (422), and as it runs.
+    #[arg(long, env = "REASONABLE_MAX_RUN_BYTES", default_value_t = Limits::default().max_run_bytes)]
+    pub max_run_bytes: u64,
     /// The database's largest size, bytes (507 beyond).
     #[arg(long, env = "REASONABLE_MAX_DB_BYTES", default_value_t = StoreSettings::default().max_db_bytes)]
     pub max_db_bytes: u64,
@@ -91,9 +95,22 @@ pub(crate) struct Args {
     /// A connection with no request for this long is closed, s.
     #[arg(long, env = "REASONABLE_IDLE_TIMEOUT_S", default_value_t = ServerSettings::default().idle_timeout_s)]
     pub idle_timeout_s: u64,
-    /// Connections held at once (beyond it the longest idle one is closed, or 503).
+    /// Connections held at once (beyond it the longest idle one is closed, or one of the
+    /// client holding the most beyond its share, or 503).
     #[arg(long, env = "REASONABLE_MAX_CONNECTIONS", default_value_t = ServerSettings::default().max_connections)]
     pub max_connections: usize,
+    /// A client's share of the connections (a client is its address, or its token).
+    #[arg(long, env = "REASONABLE_MAX_CONNECTIONS_PER_CLIENT", default_value_t = ServerSettings::default().max_connections_per_client)]
+    pub max_connections_per_client: usize,
+    /// A response whose client takes nothing for this long is dropped, s.
+    #[arg(long, env = "REASONABLE_WRITE_TIMEOUT_S", default_value_t = ServerSettings::default().write_timeout_s)]
+    pub write_timeout_s: u64,
+    /// Heavy requests (figures, evaluations) worked on at once.
+    #[arg(long, env = "REASONABLE_MAX_HEAVY", default_value_t = ServerSettings::default().max_heavy)]
+    pub max_heavy: usize,
+    /// Heavy requests waiting for a turn (503 beyond).
+    #[arg(long, env = "REASONABLE_HEAVY_QUEUE", default_value_t = ServerSettings::default().heavy_queue)]
+    pub heavy_queue: usize,
     /// Bytes of a request's path and query (414 beyond).
     #[arg(long, env = "REASONABLE_MAX_URI_BYTES", default_value_t = AccessSettings::default().max_uri_bytes)]
     pub max_uri_bytes: usize,
@@ -109,9 +126,6 @@ pub(crate) struct Args {
     /// Bytes an SSE client may have on its way.
     #[arg(long, env = "REASONABLE_SSE_BUFFER_BYTES", default_value_t = ServerSettings::default().sse_buffer_bytes)]
     pub sse_buffer_bytes: usize,
-    /// An SSE client that takes nothing for this long with its buffer full is dropped, s.
-    #[arg(long, env = "REASONABLE_SSE_STALL_S", default_value_t = ServerSettings::default().sse_stall_s)]
-    pub sse_stall_s: u64,
     /// On shutdown, how long to wait for the runs to record their end, s.
     #[arg(long, env = "REASONABLE_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
@@ -207,6 +221,7 @@ async fn serve_until_signal(args: Args) -> Result<(), String> {
             max_step_event_bytes: args.max_step_event_bytes,
             max_overrides: args.max_overrides,
             max_override_bytes: args.max_override_bytes,
+            max_run_bytes: args.max_run_bytes,
         },
         retain_runs: nonzero(args.retain_runs),
         retain_days: nonzero(args.retain_days),
@@ -221,6 +236,22 @@ async fn serve_until_signal(args: Args) -> Result<(), String> {
              reach this address can start and cancel runs. Set --token-file (and \
              --allowed-hosts), or bind to 127.0.0.1."
         );
+    } else if !args.addr.ip().is_loopback() && !access.auth_reads {
+        // Writes need a token, but reads do not: anyone who can reach the address, and any
+        // page that rebinds its name to it when every Host is answered, reads the runs.
+        tracing::warn!(
+            addr = %args.addr,
+            any_host = access.allowed_hosts.is_none(),
+            "PUBLIC READS: listening beyond loopback with tokens for writes only, so anyone \
+             who can reach this address can read every run{}. Set --auth-reads to need a \
+             token for reads too.",
+            if access.allowed_hosts.is_none() {
+                ", and any Host is answered (a web page can rebind its name to this address \
+                 and read them): set --allowed-hosts"
+            } else {
+                ""
+            }
+        );
     }
     let server_settings = ServerSettings {
         max_body_bytes: args.max_body_bytes,
@@ -228,9 +259,12 @@ async fn serve_until_signal(args: Args) -> Result<(), String> {
         body_timeout_s: args.body_timeout_s,
         idle_timeout_s: args.idle_timeout_s,
         max_connections: args.max_connections,
+        max_connections_per_client: args.max_connections_per_client,
+        write_timeout_s: args.write_timeout_s,
+        max_heavy: args.max_heavy,
+        heavy_queue: args.heavy_queue,
         sse_keep_alive_s: args.sse_keep_alive_s,
         sse_buffer_bytes: args.sse_buffer_bytes,
-        sse_stall_s: args.sse_stall_s,
         access,
         ..ServerSettings::default()
     };

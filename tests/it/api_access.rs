@@ -1,5 +1,6 @@
 //! Who may act: with tokens every write needs one (401 without), reads too under
-//! `--auth-reads` (the dashboard's cookie is accepted for reads, never for writes); a
+//! `--auth-reads` (the dashboard's session cookie, set `HttpOnly` by the server for a token,
+//! is accepted for reads, never for writes); a
 //! browser's cross-site write is 403; a `Host` that is not the server's is 421 (DNS
 //! rebinding). The contract tests themselves run with a token too: `.ci/run` sets
 //! `REASONABLE_TEST_TOKEN` for a second pass of `api_*`.
@@ -55,7 +56,8 @@ async fn without_a_token_every_write_is_401_and_with_it_it_works() {
         assert_eq!(r.headers()["www-authenticate"], "Bearer", "write {i}");
         problem(r, 401, "unauthorized").await;
     }
-    // A wrong token, and the cookie (accepted for reads only), are refused for writes.
+    // A wrong token, and a session cookie (accepted for reads only), are refused for writes.
+    let session = open_session(&server).await;
     let r = http
         .post(server.url("/v1/runs"))
         .bearer_auth("not-the-token-0123456789")
@@ -66,7 +68,7 @@ async fn without_a_token_every_write_is_401_and_with_it_it_works() {
     problem(r, 401, "unauthorized").await;
     let r = http
         .post(server.url("/v1/runs"))
-        .header("cookie", format!("reasonable_token={TOKEN}"))
+        .header("cookie", session.clone())
         .json(&run)
         .send()
         .await
@@ -92,8 +94,26 @@ async fn without_a_token_every_write_is_401_and_with_it_it_works() {
     server.stop().await;
 }
 
+/// `POST /dashboard/session` with the token: the `Cookie` header its `Set-Cookie` makes.
+async fn open_session(server: &TestServer) -> String {
+    let r = bare()
+        .post(server.url("/dashboard/session"))
+        .bearer_auth(TOKEN)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let set = r.headers()["set-cookie"].to_str().unwrap().to_owned();
+    // Set by the server, out of reach of any page's script, and never the token itself.
+    for attribute in ["HttpOnly", "SameSite=Strict", "Path=/"] {
+        assert!(set.contains(attribute), "{set}");
+    }
+    assert!(!set.contains(TOKEN), "{set}");
+    set.split(';').next().unwrap().to_owned()
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn with_auth_reads_run_data_needs_the_token_or_the_dashboards_cookie() {
+async fn with_auth_reads_run_data_needs_the_token_or_the_dashboards_session() {
     let server = server(true).await;
     let http = bare();
     problem(
@@ -109,13 +129,53 @@ async fn with_auth_reads_run_data_needs_the_token_or_the_dashboards_cookie() {
         .await
         .unwrap();
     assert_eq!(ok.status(), 200);
+    // The old script-set cookie holding the token is no longer a way in.
+    let r = http
+        .get(server.url("/v1/runs"))
+        .header("cookie", format!("reasonable_token={TOKEN}"))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 401, "unauthorized").await;
+    // Opening a session needs the token (it is a write).
+    let r = http
+        .post(server.url("/dashboard/session"))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 401, "unauthorized").await;
+    let session = open_session(&server).await;
     let cookie = http
         .get(server.url("/v1/runs"))
-        .header("cookie", format!("theme=dark; reasonable_token={TOKEN}"))
+        .header("cookie", format!("theme=dark; {session}"))
         .send()
         .await
         .unwrap();
     assert_eq!(cookie.status(), 200);
+    // A made-up session id is refused; an ended session no longer reads.
+    let r = http
+        .get(server.url("/v1/runs"))
+        .header("cookie", format!("reasonable_session={}", "0".repeat(64)))
+        .send()
+        .await
+        .unwrap();
+    problem(r, 401, "unauthorized").await;
+    let r = http
+        .delete(server.url("/dashboard/session"))
+        .bearer_auth(TOKEN)
+        .header("cookie", session.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    assert!(r.headers()["set-cookie"].to_str().unwrap().contains("Max-Age=0"));
+    let r = http
+        .get(server.url("/v1/runs"))
+        .header("cookie", session)
+        .send()
+        .await
+        .unwrap();
+    problem(r, 401, "unauthorized").await;
     // The page, its files, the docs and the health check hold no run data: public.
     for path in [
         "/",

@@ -39,6 +39,7 @@ mod noise;
 mod plan_astar;
 mod scenarios;
 mod serve_hardening;
+mod serve_limits;
 mod serve_load;
 mod serve_process;
 mod store_fixture;

@@ -70,9 +70,9 @@ fn last_complete_id(raw: &str) -> u64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn each_amplification_is_refused_or_bounded_within_300_mb() {
     let dir = tempfile::tempdir().unwrap();
-    // Stalled event-stream readers are dropped after 2 s (30 by default).
+    // Stalled readers (of any response) are dropped after 2 s (30 by default).
     let server =
-        ServeProcess::start_with(&dir.path().join("runs.db"), &["--sse-stall-s", "2"]).await;
+        ServeProcess::start_with(&dir.path().join("runs.db"), &["--write-timeout-s", "2"]).await;
     let http = client();
     let runs = server.url("/v1/runs");
 
@@ -628,6 +628,9 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             .await
             .unwrap();
         if r.status() == 507 {
+            // When to try again (the store looks for room at most once a second).
+            let retry: u64 = r.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+            assert!((1..=60).contains(&retry), "Retry-After: {retry}");
             limit_problem(r, 507, None).await;
             refused += 1;
             if refused >= 3 {
@@ -685,6 +688,23 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     assert_eq!(health["runs_executing"], 0, "{health}");
+    // Deleting a run needs little room: it works on the full disk (its log goes after).
+    let list = get_json(&http, server.url("/v1/runs?limit=100")).await;
+    let first = list["runs"].as_array().unwrap().last().unwrap()["id"]
+        .as_u64()
+        .unwrap();
+    let r = http
+        .delete(server.url(&format!("/v1/runs/{first}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204, "DELETE on a full disk");
+    let r = http
+        .get(server.url(&format!("/v1/runs/{first}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
     eprintln!("full disk: {failed} run(s) failed, {refused} refused with 507");
     server.signal("TERM");
     let _ = server.wait().await;

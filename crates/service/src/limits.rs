@@ -33,6 +33,11 @@ pub struct Limits {
     /// Bytes of one override, `KEY=VALUE` as written. Default 256 (the longest key is well
     /// under 100 bytes).
     pub max_override_bytes: usize,
+    /// Bytes of a run's step events (their JSON, as `/steps` and the event stream send
+    /// them): checked before the run is accepted, as its step records (its step limit and
+    /// the initial state) times the size of its first one, and again as it runs. Default
+    /// 128 MiB, so that ten of the largest runs fit in the default 2 GiB database.
+    pub max_run_bytes: u64,
 }
 
 impl Default for Limits {
@@ -46,6 +51,7 @@ impl Default for Limits {
             max_step_event_bytes: 64 << 10,
             max_overrides: 64,
             max_override_bytes: 256,
+            max_run_bytes: 128 << 20,
         }
     }
 }
@@ -119,6 +125,12 @@ impl Limits {
         );
         v.check_count("max_overrides", self.max_overrides, 0, 10_000);
         v.check_count("max_override_bytes", self.max_override_bytes, 16, 1 << 16);
+        v.check_count(
+            "max_run_bytes",
+            usize::try_from(self.max_run_bytes).unwrap_or(usize::MAX),
+            1 << 16,
+            1 << 40,
+        );
         v.finish()
     }
 
@@ -232,18 +244,42 @@ impl Limits {
         Ok(())
     }
 
+    /// A run's size before it runs: `records` step records (the step limit and the initial
+    /// state) of `step_bytes` each, the size of its first step event (the same agents and
+    /// stakeholders every step). `what` describes the run for the detail (its agents,
+    /// stakeholders and terms).
+    pub fn check_run_bytes(
+        &self,
+        records: u64,
+        step_bytes: u64,
+        what: &str,
+    ) -> Result<(), LimitExceeded> {
+        let bytes = records.saturating_mul(step_bytes);
+        if bytes > self.max_run_bytes {
+            return Err(LimitExceeded::new(
+                "max_run_bytes",
+                self.max_run_bytes,
+                bytes,
+                format!(
+                    "bytes of the run's step events ({records} step records x {step_bytes} \
+                     bytes, {what}; {} MiB against {} MiB)",
+                    mib(bytes),
+                    mib(self.max_run_bytes)
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// A submitted file name, sanitised: the last path component, without control
     /// characters, trimmed; `fallback` when nothing is left. Refused beyond
-    /// `max_file_name_bytes`.
+    /// `max_file_name_bytes` as sent (so that the bound is the same whatever the name
+    /// holds: the OpenAPI document can say it).
     pub fn file_name(&self, raw: &str, fallback: &str) -> Result<String, LimitExceeded> {
-        // Refuse before copying: a name may be megabytes long.
-        if raw.len() > self.max_file_name_bytes.saturating_mul(4) {
+        if raw.len() > self.max_file_name_bytes {
             return Err(self.name_too_long(raw.len()));
         }
         let name = sanitise_file_name(raw);
-        if name.len() > self.max_file_name_bytes {
-            return Err(self.name_too_long(name.len()));
-        }
         Ok(if name.is_empty() {
             fallback.to_owned()
         } else {
@@ -259,6 +295,11 @@ impl Limits {
             "bytes of a file name",
         )
     }
+}
+
+/// Bytes in MiB, one decimal.
+fn mib(bytes: u64) -> String {
+    format!("{:.1}", bytes as f64 / f64::from(1u32 << 20))
 }
 
 /// Lines whose first word is `stakeholder`: where a block may start.

@@ -250,6 +250,8 @@ struct Inner {
     slots: Arc<Semaphore>,
     live: Mutex<HashMap<RunId, LiveRun>>,
     accepting: AtomicBool,
+    /// A thread is deleting the logs of deleted runs ([`Inner::reclaim`]).
+    purging: Arc<AtomicBool>,
 }
 
 impl Inner {
@@ -273,9 +275,46 @@ impl Inner {
                     first = ids[0],
                     "deleted runs beyond the retention"
                 );
+                self.reclaim();
             }
             Ok(_) => {}
             Err(e) => tracing::warn!(error = %e, "could not delete runs beyond the retention"),
+        }
+    }
+
+    /// Deletes the logs of deleted runs on a thread of its own, a batch at a time (so that
+    /// other writes go between them), unless one is at it already.
+    fn reclaim(&self) {
+        if self.purging.swap(true, Ordering::SeqCst) {
+            return;
+        }
+        let store = self.store.clone();
+        let purging = self.purging.clone();
+        let spawned = std::thread::Builder::new()
+            .name("purge".to_owned())
+            .spawn(move || {
+                loop {
+                    match store.purge_deleted() {
+                        Ok(true) => std::thread::yield_now(),
+                        Ok(false) => {
+                            purging.store(false, Ordering::SeqCst);
+                            // A run deleted as this pass ended (its `reclaim` saw this one
+                            // at work): go on, unless another thread took over.
+                            match store.purge_deleted() {
+                                Ok(true) if !purging.swap(true, Ordering::SeqCst) => {}
+                                _ => return,
+                            }
+                        }
+                        Err(e) => {
+                            tracing::warn!(error = %e, "could not delete a deleted run's log; retrying at the next maintenance");
+                            purging.store(false, Ordering::SeqCst);
+                            return;
+                        }
+                    }
+                }
+            });
+        if spawned.is_err() {
+            self.purging.store(false, Ordering::SeqCst);
         }
     }
 
@@ -329,6 +368,7 @@ impl Runtime {
                 settings,
                 live: Mutex::new(HashMap::new()),
                 accepting: AtomicBool::new(true),
+                purging: Arc::new(AtomicBool::new(false)),
             }),
         };
         Ok((runtime, recovered))
@@ -353,10 +393,17 @@ impl Runtime {
     }
 
     /// Housekeeping (blocking: call it from a blocking thread): deletes the ended runs
-    /// beyond the retention and re-creates the disk reserve once there is room.
+    /// beyond the retention (and the logs of deleted runs) and re-creates the disk reserve
+    /// once there is room.
     pub fn maintain(&self) {
         self.inner.prune();
+        self.inner.reclaim();
         self.inner.store.restore_reserve();
+    }
+
+    /// After a run was deleted: its log is deleted in the background.
+    pub fn reclaim(&self) {
+        self.inner.reclaim();
     }
 
     /// Starts a run on its own thread; returns once it is stored (its id is then valid

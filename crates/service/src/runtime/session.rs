@@ -34,8 +34,9 @@ fn json_len<T: serde::Serialize>(value: &T) -> usize {
     }
 }
 
-/// The step's event is within `max_step_event_bytes` (as the JSON clients receive).
-fn check_step_size(record: &StepRecord, max: usize) -> Result<(), LimitExceeded> {
+/// The step's event is within `max_step_event_bytes` (as the JSON clients receive); its
+/// bytes.
+fn check_step_size(record: &StepRecord, max: usize) -> Result<usize, LimitExceeded> {
     let len = json_len(&StepView::from(record));
     if len > max {
         return Err(LimitExceeded::new(
@@ -45,7 +46,17 @@ fn check_step_size(record: &StepRecord, max: usize) -> Result<(), LimitExceeded>
             format!("bytes of the step event at t = {} s", record.t_s),
         ));
     }
-    Ok(())
+    Ok(len)
+}
+
+/// What makes a step record large, for the detail of `max_run_bytes`.
+fn step_contents(record: &StepRecord) -> String {
+    let terms: usize = record.stakeholders.iter().map(|s| s.terms.0.len()).sum();
+    format!(
+        "{} agents, {} stakeholders as evaluated, {terms} reason terms",
+        record.agents.len(),
+        record.stakeholders.len()
+    )
 }
 
 /// Removes the run from the live map and signals `done` when the thread ends, however it
@@ -84,6 +95,7 @@ pub(super) fn run(
     } = spec;
     let dt_s = scenario.time.dt_s;
     let limit_s = scenario.time.limit_s;
+    let max_steps = scenario.time.max_steps();
     let scenario_name = scenario.scenario.name.clone();
     let mut episode = match Episode::new(scenario, Some(program), mode) {
         Ok(e) => e,
@@ -108,13 +120,24 @@ pub(super) fn run(
     };
     // The first step shows how large each step event will be: refuse the run before it is
     // stored rather than fail it later.
-    let max_step = inner.settings.limits.max_step_event_bytes;
+    // So does the run's size: every step record is about as large as the first (the same
+    // agents and stakeholders), so the run is refused when its step limit's worth would pass
+    // `max_run_bytes` (and stopped should it grow past it after all).
+    let limits = &inner.settings.limits;
+    let max_step = limits.max_step_event_bytes;
     let first = episode.step();
-    if let Some(first) = &first
-        && let Err(limit) = check_step_size(&first.record, max_step)
-    {
-        let _ = reply.send(Err(StartError::Limit(limit)));
-        return;
+    if let Some(first) = &first {
+        let checked = check_step_size(&first.record, max_step).and_then(|bytes| {
+            limits.check_run_bytes(
+                max_steps.saturating_add(1),
+                bytes as u64,
+                &step_contents(&first.record),
+            )
+        });
+        if let Err(limit) = checked {
+            let _ = reply.send(Err(StartError::Limit(limit)));
+            return;
+        }
     }
     let id = match inner.store.create_run(&new_run) {
         Ok(id) => id,
@@ -169,6 +192,7 @@ pub(super) fn run(
         dt_s,
         t_s_bits: &t_s_bits,
         max_step_event_bytes: max_step,
+        max_run_bytes: limits.max_run_bytes,
     };
     let end = step_until_end(&mut episode, first, &mut recorder, &stepping);
     match end {
@@ -194,6 +218,7 @@ struct Stepping<'a> {
     dt_s: f64,
     t_s_bits: &'a AtomicU64,
     max_step_event_bytes: usize,
+    max_run_bytes: u64,
 }
 
 /// Steps the episode to its end (or a stop), recording every event; `first` is the step
@@ -210,10 +235,13 @@ fn step_until_end(
         dt_s,
         t_s_bits,
         max_step_event_bytes,
+        max_run_bytes,
     } = *how;
     let started = Instant::now();
     let mut stop = None;
     let mut steps_done: u64 = 0;
+    // Bytes of the step events so far (their JSON), against `max_run_bytes`.
+    let mut run_bytes: u64 = 0;
     loop {
         if stop.is_none() {
             stop = match control.try_recv() {
@@ -243,9 +271,19 @@ fn step_until_end(
             return Ok(end);
         };
         steps_done += 1;
-        if steps_done > 1
-            && let Err(limit) = check_step_size(&outcome.record, max_step_event_bytes)
-        {
+        let sized = check_step_size(&outcome.record, max_step_event_bytes).and_then(|bytes| {
+            run_bytes = run_bytes.saturating_add(bytes as u64);
+            if run_bytes > max_run_bytes {
+                return Err(LimitExceeded::new(
+                    "max_run_bytes",
+                    max_run_bytes,
+                    run_bytes,
+                    format!("bytes of the run's step events at t = {} s", outcome.record.t_s),
+                ));
+            }
+            Ok(())
+        });
+        if let Err(limit) = sized {
             // Recorded as the run's outcome: the step is not stored, the run ends.
             let end = RunEnd {
                 status: RunStatus::Failed,

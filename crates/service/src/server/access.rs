@@ -1,7 +1,7 @@
 //! Who may act, checked before any handler runs (one middleware, in this order):
 //!
 //! 1. The request's head is within `--max-uri-bytes`, `--max-header-bytes` and
-//!    `--max-headers` (414 or 431, as problem documents).
+//!    `--max-headers` (414 or 431, as problem documents), with one `Host` at most (400).
 //! 2. Its `Host` is one the server answers for (`--allowed-hosts`; the loopback names when
 //!    bound to loopback): a page on another site that rebinds its DNS name to 127.0.0.1
 //!    gets 421, not the API.
@@ -10,13 +10,25 @@
 //!    host than `Host`. Non-browser clients send neither header.
 //! 4. With tokens (`--token-file`), a write needs `Authorization: Bearer <token>`; so does a
 //!    read of `/v1/...` and `/dashboard/runs/...` under `--auth-reads` (there the
-//!    dashboard's cookie `reasonable_token` is accepted too, for `EventSource`, which cannot
-//!    set headers; a write never accepts the cookie, so a cross-site form cannot use it).
+//!    dashboard's session cookie is accepted too, for `EventSource`, which cannot set
+//!    headers; a write never accepts the cookie, so a cross-site form cannot use it).
+//!
+//! The session cookie (`POST /dashboard/session` with the token) is set by the server:
+//! `HttpOnly` (no script reads it), `SameSite=Strict`, and it holds a random session id, not
+//! the token. Browsers send a host's cookies to every port of it and let a script of any
+//! port read those not `HttpOnly`, so a page of another local server could read a cookie
+//! the dashboard set itself; the id it might be sent is good for reads only, for 12 h.
 
+use std::collections::HashMap;
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use axum::Router;
 use axum::extract::{Request, State};
-use axum::http::{HeaderMap, Method, header};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use axum::routing::post;
 
 use super::AppState;
 use super::error::{
@@ -80,8 +92,66 @@ impl AccessSettings {
         })
     }
 
-    fn token_ok(&self, presented: Option<&str>) -> bool {
-        presented.is_some_and(|p| self.tokens.iter().any(|t| same(t.as_bytes(), p.as_bytes())))
+    /// The index of the token presented, if it is one of the server's.
+    fn token_index(&self, presented: Option<&str>) -> Option<usize> {
+        let p = presented?;
+        self.tokens
+            .iter()
+            .position(|t| same(t.as_bytes(), p.as_bytes()))
+    }
+}
+
+/// The dashboard's session cookie.
+const SESSION_COOKIE: &str = "reasonable_session";
+/// How long a session lasts.
+const SESSION_TTL: Duration = Duration::from_secs(12 * 3600);
+/// Sessions held at once (the oldest goes beyond it).
+const MAX_SESSIONS: usize = 4096;
+
+/// The dashboard's sessions: a random id (what the cookie holds) and the token it was
+/// given for.
+#[derive(Debug, Default)]
+pub(super) struct Sessions {
+    by_id: Mutex<HashMap<String, (usize, Instant)>>,
+}
+
+impl Sessions {
+    fn lock(&self) -> MutexGuard<'_, HashMap<String, (usize, Instant)>> {
+        self.by_id
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// A new session for token `token`: its id, 32 random bytes in hex.
+    fn open(&self, token: usize) -> Result<String, ApiError> {
+        let mut bytes = [0u8; 32];
+        getrandom::fill(&mut bytes)
+            .map_err(|e| ApiError::internal(format!("no entropy for a session id: {e}")))?;
+        let id: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        let now = Instant::now();
+        let mut sessions = self.lock();
+        sessions.retain(|_, (_, expires)| *expires > now);
+        if sessions.len() >= MAX_SESSIONS
+            && let Some(oldest) = sessions
+                .iter()
+                .min_by_key(|(_, (_, expires))| *expires)
+                .map(|(id, _)| id.clone())
+        {
+            sessions.remove(&oldest);
+        }
+        sessions.insert(id.clone(), (token, now + SESSION_TTL));
+        Ok(id)
+    }
+
+    /// The token a live session was given for.
+    fn token(&self, id: &str) -> Option<usize> {
+        let sessions = self.lock();
+        let (token, expires) = sessions.get(id)?;
+        (*expires > Instant::now()).then_some(*token)
+    }
+
+    fn close(&self, id: &str) {
+        self.lock().remove(id);
     }
 }
 
@@ -127,39 +197,38 @@ fn bearer(headers: &HeaderMap) -> Option<&str> {
     scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
 }
 
-/// The dashboard's cookie, percent-decoded (the dashboard encodes it: a token may hold
-/// characters a cookie cannot, such as `;` or a space).
-fn cookie_token(headers: &HeaderMap) -> Option<String> {
+/// The dashboard's session id, from its cookie.
+fn session_id(headers: &HeaderMap) -> Option<&str> {
     headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
-        .find_map(|c| c.trim().strip_prefix("reasonable_token="))
-        .and_then(percent_decoded)
+        .find_map(|c| c.trim().strip_prefix("reasonable_session="))
 }
 
-/// `%XX` sequences decoded; `None` when they do not make UTF-8 (no token matches then).
-fn percent_decoded(text: &str) -> Option<String> {
-    let bytes = text.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        let hex = bytes
-            .get(i + 1..i + 3)
-            .and_then(|h| std::str::from_utf8(h).ok());
-        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
-            (b'%', Some(b)) => {
-                out.push(b);
-                i += 3;
-            }
-            (b, _) => {
-                out.push(b);
-                i += 1;
-            }
+impl AppState {
+    /// The index of the server's token a request presents: its bearer token, or (`reads`)
+    /// the token its session was given for.
+    fn presented_token(&self, headers: &HeaderMap, reads: bool) -> Option<usize> {
+        let s = &self.settings().access;
+        if let Some(i) = s.token_index(bearer(headers)) {
+            return Some(i);
         }
+        if reads {
+            return session_id(headers).and_then(|id| self.sessions().token(id));
+        }
+        None
     }
-    String::from_utf8(out).ok()
+
+    /// The token a request presents, to count its connection against that client's share
+    /// (`net`).
+    pub(super) fn client_token(&self, headers: &HeaderMap) -> Option<usize> {
+        if self.settings().access.tokens.is_empty() {
+            return None;
+        }
+        self.presented_token(headers, true)
+    }
 }
 
 /// The request's head within bounds.
@@ -248,7 +317,8 @@ fn check_site(req: &Request, host: Option<&str>) -> Result<(), ApiError> {
     Ok(())
 }
 
-fn check_token(req: &Request, s: &AccessSettings) -> Result<(), ApiError> {
+fn check_token(app: &AppState, req: &Request) -> Result<(), ApiError> {
+    let s = &app.settings().access;
     if s.tokens.is_empty() {
         return Ok(());
     }
@@ -257,9 +327,7 @@ fn check_token(req: &Request, s: &AccessSettings) -> Result<(), ApiError> {
         return Ok(());
     }
     let headers = req.headers();
-    let cookie = if write { None } else { cookie_token(headers) };
-    let presented = bearer(headers).or(cookie.as_deref());
-    if s.token_ok(presented) {
+    if app.presented_token(headers, !write).is_some() {
         return Ok(());
     }
     let what = if write {
@@ -267,8 +335,10 @@ fn check_token(req: &Request, s: &AccessSettings) -> Result<(), ApiError> {
     } else {
         "a read of run data (`--auth-reads`)"
     };
-    let why = if presented.is_some() {
+    let why = if bearer(headers).is_some() {
         "the token is not one of the server's"
+    } else if !write && session_id(headers).is_some() {
+        "the session has expired (or the server restarted): send the token again"
     } else {
         "no token was sent"
     };
@@ -283,6 +353,9 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
     let s = &app.settings().access;
     if let Err(e) = check_head(&req, s) {
         return e.into_response();
+    }
+    if req.headers().get_all(header::HOST).iter().count() > 1 {
+        return ApiError::malformed("the request has more than one `Host` header").into_response();
     }
     let host = request_host(&req);
     if let Some(h) = &host
@@ -300,10 +373,52 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
     {
         return e.into_response();
     }
-    if let Err(e) = check_token(&req, s) {
+    if let Err(e) = check_token(&app, &req) {
         return e.into_response();
     }
     next.run(req).await
+}
+
+/// `POST /dashboard/session` (with the token, as every write) sets the session cookie;
+/// `DELETE` ends the session. Without tokens there is nothing to hold: 204, no cookie.
+pub(super) fn routes() -> Router<AppState> {
+    Router::new().route("/dashboard/session", post(open_session).delete(close_session))
+}
+
+async fn open_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
+    // The guard let the request through: with tokens it presented one.
+    let Some(token) = app.settings().access.token_index(bearer(&headers)) else {
+        return StatusCode::NO_CONTENT.into_response();
+    };
+    let id = match app.sessions().open(token) {
+        Ok(id) => id,
+        Err(e) => return e.into_response(),
+    };
+    let cookie = format!(
+        "{SESSION_COOKIE}={id}; Path=/; Max-Age={}; HttpOnly; SameSite=Strict",
+        SESSION_TTL.as_secs()
+    );
+    set_cookie(cookie)
+}
+
+async fn close_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
+    if let Some(id) = session_id(&headers) {
+        app.sessions().close(id);
+    }
+    set_cookie(format!(
+        "{SESSION_COOKIE}=; Path=/; Max-Age=0; HttpOnly; SameSite=Strict"
+    ))
+}
+
+fn set_cookie(cookie: String) -> Response {
+    let mut response = StatusCode::NO_CONTENT.into_response();
+    if let Ok(value) = HeaderValue::from_str(&cookie) {
+        response.headers_mut().insert(header::SET_COOKIE, value);
+    }
+    response
+        .headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    response
 }
 
 #[cfg(test)]
@@ -346,19 +461,30 @@ mod tests {
             tokens,
             ..AccessSettings::default()
         };
-        assert!(s.token_ok(Some("xyz")));
-        assert!(!s.token_ok(Some("xy")));
-        assert!(!s.token_ok(None));
+        assert_eq!(s.token_index(Some("xyz")), Some(1));
+        assert_eq!(s.token_index(Some("xy")), None);
+        assert_eq!(s.token_index(None), None);
     }
 
     #[test]
-    fn the_cookie_is_percent_decoded_as_the_dashboard_encodes_it() {
+    fn sessions_are_random_ids_for_a_token_and_expire() {
+        let sessions = Sessions::default();
+        let a = sessions.open(0).unwrap();
+        let b = sessions.open(1).unwrap();
+        assert_eq!(a.len(), 64);
+        assert_ne!(a, b);
+        assert_eq!(sessions.token(&a), Some(0));
+        assert_eq!(sessions.token(&b), Some(1));
+        assert_eq!(sessions.token("0123"), None);
+        sessions.close(&a);
+        assert_eq!(sessions.token(&a), None);
+        sessions.lock().insert("old".into(), (0, Instant::now()));
+        assert_eq!(sessions.token("old"), None, "expired");
         let mut headers = HeaderMap::new();
         headers.insert(
             header::COOKIE,
-            HeaderValue::from_static("a=1; reasonable_token=ab%3Bc%20d%2B%2F%zz%4"),
+            HeaderValue::from_str(&format!("a=1; reasonable_session={b}")).unwrap(),
         );
-        assert_eq!(cookie_token(&headers).as_deref(), Some("ab;c d+/%zz%4"));
-        assert_eq!(percent_decoded("%ff"), None);
+        assert_eq!(session_id(&headers), Some(b.as_str()));
     }
 }

@@ -6,16 +6,19 @@
 
 use axum::Json;
 use axum::extract::{FromRequest, Request, State};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
 use super::AppState;
-use super::error::{ApiError, Problem};
+use super::error::{ApiError, NO_STEPS_YET, Problem};
 use super::extract::{ApiPath, ApiQuery, BodyKind, body_kind, form_parts, json_body};
+use super::heavy::Turn;
 use super::runs::json_sources;
 use super::wire::{CheckForm, CheckRequest, EvaluateRequest};
 use crate::limits::Limits;
-use crate::store::{RunId, RunRow, RunStatus};
+use crate::store::{RunId, RunRow};
 use reasonable_base::settings::{SettingError, Validator};
 use reasonable_base::text::Source;
 use reasonable_dsl::{SourceFiles, Vocabulary, compile};
@@ -78,7 +81,14 @@ impl CheckInput {
         if let Some(program) = &compiled.program {
             limits.check_program(program)?;
         }
-        Ok(CheckReport::new(&self.0, &compiled))
+        let mut report = CheckReport::new(&self.0, &compiled);
+        // Bounded as a problem document's are: a diagnostic may quote a megabyte-long line.
+        report.diagnostics = std::mem::take(&mut report.diagnostics)
+            .into_iter()
+            .take(super::error::MAX_DIAGNOSTICS)
+            .map(super::error::bounded)
+            .collect();
+        Ok(report)
     }
 }
 
@@ -137,7 +147,8 @@ pub(super) struct ExplainParams {
         (status = 200, description = "The explanation", body = ExplainView),
         (status = 400, description = "`t` is missing or not a number", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "`t` is outside the recorded run, or `horizon_s` out of range", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The run has no step yet", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "The run's stakeholder files no longer compile with this build", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub(super) async fn explain_run(
@@ -151,7 +162,9 @@ pub(super) async fn explain_run(
     let (record, replans) = app
         .db(move |s| Ok((s.step_nearest(id, t)?, s.replans(id)?)))
         .await?;
-    let record = record.ok_or_else(|| ApiError::invalid(format!("run {id} has no step yet")))?;
+    let record = record.ok_or_else(|| {
+        ApiError::new(NO_STEPS_YET, format!("run {id} has no step yet: nothing to explain"))
+    })?;
     let dt_s = row.dt_s;
     let replan = replans.into_iter().find(|r| r.step == record.step);
     let (explained, replan) = app
@@ -165,7 +178,9 @@ pub(super) async fn explain_run(
 }
 
 impl ExplainParams {
-    /// `t` within the recorded run (half a step of slack) and the horizon in range.
+    /// `t` finite and the horizon in range; a run with a step. A `t` outside the recorded
+    /// run is explained at the step nearest to it, its first or its last (the view says
+    /// which: `requested_t_s` and `t_s`).
     fn checked(&self, row: &RunRow, default_horizon_s: f64) -> Result<(f64, f64), ApiError> {
         let horizon_s = self.horizon_s.unwrap_or(default_horizon_s);
         let mut v = Validator::new();
@@ -178,47 +193,40 @@ impl ExplainParams {
                 "`t` must be a finite number of seconds",
             ));
         }
-        let last_s = row.last_t_s.unwrap_or(0.0);
-        let slack_s = row.dt_s / 2.0;
-        if row.steps == 0 || self.t < -slack_s || self.t > last_s + slack_s {
-            return Err(ApiError::invalid(format!(
-                "t = {} s is outside run {}: it has recorded 0 ..= {last_s} s{}",
-                self.t,
-                row.id,
-                if row.status == RunStatus::Running {
-                    " so far"
-                } else {
-                    ""
-                }
-            ))
-            .with_errors(vec![
-                SettingError::new("t", "outside the recorded run")
-                    .with_allowed(format!("0 ..= {last_s}")),
-            ]));
+        if row.steps == 0 {
+            return Err(ApiError::new(
+                NO_STEPS_YET,
+                format!("run {} has no step yet: nothing to explain", row.id),
+            ));
         }
         Ok((self.t, horizon_s))
     }
 }
 
-/// A trajectory to score.
+/// A trajectory to score, and the turn of heavy work it holds (taken before its body is
+/// read: a request waiting for a turn holds nothing).
 #[derive(Debug)]
-pub(super) struct EvaluateInput(EvaluateRequest);
+pub(super) struct EvaluateInput(EvaluateRequest, Turn);
 
 impl FromRequest<AppState> for EvaluateInput {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
         body_kind(req.headers(), &[BodyKind::Json])?;
-        Ok(EvaluateInput(json_body(req, state).await?))
+        let turn = state.heavy().turn("an evaluation").await?;
+        Ok(EvaluateInput(json_body(req, state).await?, turn))
     }
 }
 
 impl EvaluateInput {
-    fn evaluate(self, limits: &Limits) -> Result<EvaluationView, ApiError> {
-        let request = self.0;
+    fn evaluate(request: EvaluateRequest, limits: &Limits) -> Result<EvaluationView, ApiError> {
         let mut notes = Vec::new();
         let scenario_source = match request.scenario {
-            Some(text) => Source::new("scenario.toml", text),
+            Some(text) => {
+                reasonable_dsl::check_source_size("scenario.toml", text.len())
+                    .map_err(|d| ApiError::invalid_scenario(&[*d], &[]))?;
+                Source::new("scenario.toml", text)
+            }
             None => {
                 notes.push(
                     "no scenario was sent: the paper's road, vehicle and goal are used".into(),
@@ -293,8 +301,16 @@ impl EvaluateInput {
 )]
 pub(super) async fn evaluate(
     State(app): State<AppState>,
-    input: EvaluateInput,
-) -> Result<Json<EvaluationView>, ApiError> {
+    EvaluateInput(request, turn): EvaluateInput,
+) -> Result<Response, ApiError> {
     let limits = app.limits().clone();
-    Ok(Json(app.compute(move || input.evaluate(&limits)).await??))
+    // Encoded on the blocking pool too: the response of a long trajectory is large.
+    let body = app
+        .compute(move || {
+            EvaluateInput::evaluate(request, &limits)
+                .map(|view| serde_json::to_vec(&view).unwrap_or_default())
+        })
+        .await??;
+    let response = ([(header::CONTENT_TYPE, "application/json")], body).into_response();
+    Ok(super::heavy::hold(response, turn))
 }

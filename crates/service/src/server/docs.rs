@@ -27,17 +27,18 @@ pub(super) async fn healthz(State(app): State<AppState>) -> Json<Health> {
     })
 }
 
-/// This API's OpenAPI document (also committed as `api/openapi.json`).
+/// This API's OpenAPI document (also committed as `api/openapi.json`, for a server without
+/// tokens; a server with tokens requires the bearer scheme where it needs one).
 #[utoipa::path(
     get,
     path = "/openapi.json",
     tag = "service",
     responses((status = 200, description = "The OpenAPI 3.1 document", content_type = "application/json", body = Object))
 )]
-pub(super) async fn openapi_json() -> Response {
+pub(super) async fn openapi_json(State(app): State<AppState>) -> Response {
     (
         [(header::CONTENT_TYPE, "application/json")],
-        super::openapi_json(),
+        super::openapi_json_for(&app.settings().access),
     )
         .into_response()
 }

@@ -122,9 +122,24 @@ problems! {
          `--retain-runs`) or free disk space, then retry.");
     TOO_MANY_CONNECTIONS = ("too-many-connections", SERVICE_UNAVAILABLE,
         "Too many connections",
-        "The server holds `--max-connections` connections, none of them idle; retry after \
-         `Retry-After` seconds.");
+        "The server holds `--max-connections` connections, none of them idle, and this \
+         client holds its share (`--max-connections-per-client`) or no other client holds \
+         more than its share; retry after `Retry-After` seconds.");
+    BUSY = ("busy", SERVICE_UNAVAILABLE, "Too much heavy work at once",
+        "Figures and evaluations are heavy: `--max-heavy` are worked on at once and \
+         `--heavy-queue` wait for a turn (30 s at most). The queue is full, or the wait was \
+         too long; retry after `Retry-After` seconds.");
 }
+
+/// `Retry-After` of a 507: the store looks for room at most once a second, and deleting
+/// runs (by a client or the retention) takes a few.
+const STORAGE_RETRY_AFTER_S: u64 = 10;
+
+/// The most diagnostics a problem document lists (the detail counts them all).
+pub(super) const MAX_DIAGNOSTICS: usize = 100;
+/// The longest text of a diagnostic's field in a problem document, bytes: a diagnostic may
+/// quote a line of the submitted file, which may be a megabyte long.
+const MAX_DIAGNOSTIC_TEXT: usize = 1024;
 
 /// The error of every handler (boxed: it travels through many `Result`s).
 #[derive(Debug, Clone, PartialEq)]
@@ -231,11 +246,14 @@ impl ApiError {
         ApiError::new(NOT_FOUND, format!("no run has id {id}"))
     }
 
-    /// With the diagnostics, each rendered against `sources` (the files it points into).
+    /// With the diagnostics, each rendered against `sources` (the files it points into):
+    /// the first [`MAX_DIAGNOSTICS`], each text cut to [`MAX_DIAGNOSTIC_TEXT`] bytes, so
+    /// that a problem document stays small whatever was sent.
     pub fn with_diagnostics(mut self, diagnostics: &[Diagnostic], sources: &[Source]) -> ApiError {
         self.diagnostics = diagnostics
             .iter()
-            .map(|d| DiagnosticView::rendered(d, sources))
+            .take(MAX_DIAGNOSTICS)
+            .map(|d| bounded(DiagnosticView::rendered(d, sources)))
             .collect();
         self
     }
@@ -327,6 +345,58 @@ impl ApiError {
     }
 }
 
+/// `text` cut to at most `max` bytes (at a character boundary), with `…` when cut.
+fn cut(text: &mut String, max: usize) {
+    if text.len() > max {
+        let mut end = max;
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        text.truncate(end);
+        text.push('…');
+    }
+}
+
+/// A diagnostic's texts within [`MAX_DIAGNOSTIC_TEXT`]: a rendered line longer than that is
+/// cut around the span's column, so that the caret still points at it.
+pub(super) fn bounded(mut d: DiagnosticView) -> DiagnosticView {
+    cut(&mut d.message, MAX_DIAGNOSTIC_TEXT);
+    cut(&mut d.label, MAX_DIAGNOSTIC_TEXT);
+    cut(&mut d.file, MAX_DIAGNOSTIC_TEXT);
+    if let Some(hint) = &mut d.hint {
+        cut(hint, MAX_DIAGNOSTIC_TEXT);
+    }
+    if let Some(rendered) = &mut d.rendered {
+        let column = d.column;
+        let lines: Vec<String> = rendered
+            .lines()
+            .map(|line| window(line, column, 160))
+            .collect();
+        *rendered = lines.join("\n");
+        cut(rendered, MAX_DIAGNOSTIC_TEXT * 4);
+    }
+    d
+}
+
+/// A line of at most about `width` characters around character `column` (1-based): the
+/// whole line when it is not much longer (the rendering's own lines), else `…` and the
+/// window (a quoted line of the file, and its caret line).
+fn window(line: &str, column: usize, width: usize) -> String {
+    let chars = line.chars().count();
+    if chars <= width * 3 {
+        return line.to_owned();
+    }
+    let start = column.saturating_sub(width / 2).min(chars - width);
+    let mut out: String = line.chars().skip(start).take(width).collect();
+    if start > 0 {
+        out.insert(0, '…');
+    }
+    if start + width < chars {
+        out.push('…');
+    }
+    out
+}
+
 impl From<LimitExceeded> for ApiError {
     fn from(e: LimitExceeded) -> ApiError {
         ApiError::limit(LIMIT_EXCEEDED, e)
@@ -336,7 +406,12 @@ impl From<LimitExceeded> for ApiError {
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
         match e {
-            StoreError::Full(_) => ApiError::new(STORAGE_FULL, e.to_string()),
+            StoreError::Full(_) => {
+                let mut err = ApiError::new(STORAGE_FULL, e.to_string());
+                // The store looks for room again at the next write a second later.
+                err.retry_after_s = Some(STORAGE_RETRY_AFTER_S);
+                err
+            }
             _ => ApiError::internal(e),
         }
     }
@@ -377,7 +452,14 @@ impl IntoResponse for ApiError {
         // The one log line of a refusal (the trace layer logs no failures of its own).
         if status == StatusCode::INTERNAL_SERVER_ERROR {
             tracing::error!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request failed");
-        } else if status.is_server_error() || self.limit.is_some() {
+        } else if status.is_server_error()
+            || self.limit.is_some()
+            || matches!(
+                status,
+                StatusCode::UNAUTHORIZED | StatusCode::FORBIDDEN | StatusCode::MISDIRECTED_REQUEST
+            )
+        {
+            // Refusals of who may act are warnings too: they are how a probe shows.
             tracing::warn!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request refused");
         } else {
             tracing::debug!(status = status.as_u16(), problem = self.problem.slug, detail = %self.detail, "request refused");

@@ -8,8 +8,9 @@
 //! only: a slow client never slows the run or other clients.
 //!
 //! What a client may have on its way is bounded in bytes (`sse_buffer_bytes`: store pages
-//! and encoded events); a client that takes nothing for `sse_stall_s` with its buffer full
-//! is dropped, and resumes from its `Last-Event-ID` when it reconnects.
+//! and encoded events); a client that takes nothing for `write_timeout_s` is dropped with
+//! its connection (as every response is, `net`), and resumes from its `Last-Event-ID` when
+//! it reconnects.
 
 // `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
 #![allow(unused_qualifications)]
@@ -72,7 +73,6 @@ pub(super) struct EventsParams {
         (status = 200, description = "An event stream (`step`, `replan`, `end`; data as StepView, ReplanView, EndView). After the run's last event, the stream is its `end` event again.",
             content_type = "text/event-stream"),
         (status = 400, description = "A bad `Last-Event-ID`", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A `Last-Event-ID` beyond the last event of a running run", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
     )
 )]
@@ -105,19 +105,15 @@ pub(super) async fn run_events(
         // Past the end of an ended run: its `end` again, so that the client stops (an
         // empty stream would have a browser reconnect for ever).
         after = row.last_seq.saturating_sub(1);
-    } else if after > row.last_seq {
-        return Err(ApiError::invalid(format!(
-            "`Last-Event-ID` {after} is beyond run {id}'s last event ({})",
-            row.last_seq
-        )));
     }
+    // Past the last event of a running run: the stream goes on after that id, and ends with
+    // the run's `end` should the run end before it.
     let budget = app.settings().sse_buffer_bytes;
     let (tx, rx) = mpsc::channel(CLIENT_BUFFER);
     let client = Client {
         tx,
         budget: Arc::new(Semaphore::new(budget)),
         budget_bytes: budget,
-        stall: Duration::from_secs(app.settings().sse_stall_s),
     };
     tokio::spawn(feed(app.clone(), id, after, live, client));
     let keep_alive =
@@ -174,7 +170,6 @@ struct Client {
     tx: mpsc::Sender<Queued>,
     budget: Arc<Semaphore>,
     budget_bytes: usize,
-    stall: Duration,
 }
 
 impl Client {
@@ -194,25 +189,17 @@ async fn deliver(client: &Client, event: &Event, last: &mut u64) -> Next {
     let (sse, len) = sse_event(event);
     // An event larger than the whole budget takes all of it (and goes alone).
     let want = u32::try_from(len.min(client.budget_bytes)).unwrap_or(u32::MAX);
-    // The queue fills before the budget when events are small: the stall bounds the wait
-    // for both (it bounded the budget alone, and a silent reader of small events was held
-    // for ever).
-    let queued = tokio::time::timeout(client.stall, async {
-        let permit = client.budget.clone().acquire_many_owned(want).await.ok()?;
-        client.tx.send((sse, permit)).await.ok()
-    })
-    .await;
-    match queued {
-        Ok(Some(())) => {}
-        Ok(None) => return Next::Stop,
-        Err(_) => {
-            tracing::info!(
-                last_event_id = *last,
-                stall_s = client.stall.as_secs(),
-                "dropped an event stream whose client stopped reading (it resumes with Last-Event-ID)"
-            );
-            return Next::Stop;
-        }
+    // A client that stops reading is dropped with its connection after the write timeout
+    // (`net`): its queue goes, and this wait ends.
+    let queued = tokio::select! {
+        sent = async {
+            let permit = client.budget.clone().acquire_many_owned(want).await.ok()?;
+            client.tx.send((sse, permit)).await.ok()
+        } => sent,
+        () = client.tx.closed() => None,
+    };
+    if queued.is_none() {
+        return Next::Stop;
     }
     *last = event.seq;
     if event.is_end() {
@@ -256,7 +243,22 @@ async fn feed(
         }
         // Follow the live run.
         let Some(rx) = live.as_mut() else {
-            // Not live and the store is exhausted without an `end`: nothing more will come.
+            // Not live and the store is exhausted: past the end of the run (it ended while
+            // the client was ahead of it), its `end`; nothing more will come.
+            let end = app
+                .db(move |s| {
+                    let row = s.run(id)?;
+                    match row {
+                        Some(r) if r.status.is_final() && r.last_seq <= last => {
+                            s.events_after(id, r.last_seq.saturating_sub(1), 1, usize::MAX)
+                        }
+                        _ => Ok(Vec::new()),
+                    }
+                })
+                .await;
+            if let Some(event) = end.ok().and_then(|e| e.into_iter().next()) {
+                let _ = deliver(&client, &event, &mut last).await;
+            }
             return;
         };
         loop {
@@ -266,6 +268,11 @@ async fn feed(
                 () = client.closed() => return,
             };
             match received {
+                // Past the end (a `Last-Event-ID` beyond the run's last event): its `end`.
+                Ok(event) if event.is_end() && event.seq <= last => {
+                    let _ = deliver(&client, &event, &mut last).await;
+                    return;
+                }
                 Ok(event) if event.seq <= last => {}
                 Ok(event) if event.seq == last + 1 => {
                     if let Next::Stop = deliver(&client, &event, &mut last).await {

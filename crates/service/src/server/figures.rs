@@ -1,10 +1,17 @@
 //! `GET /v1/runs/{id}/figures/{file}`: the paper's panels of a run held by the service, as
 //! SVG or PNG: the figures `reasonable plot` writes (`reasonable-figures` draws both, from
 //! the same public records), with `?compare={other_id}` overlaid.
+//!
+//! Drawing is heavy work (`heavy`: a turn is taken first); a figure of ended runs is
+//! drawn once and served from a cache after that.
 
 // `#[utoipa::path(params(T))]` expands to fully qualified paths to `T`.
 #![allow(unused_qualifications)]
 
+use std::collections::VecDeque;
+use std::sync::{Mutex, MutexGuard};
+
+use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
@@ -14,7 +21,7 @@ use utoipa::{IntoParams, ToSchema};
 use super::AppState;
 use super::error::{ApiError, NO_STEPS_YET, NOT_FOUND, Problem};
 use super::extract::{ApiPath, ApiQuery};
-use crate::store::{RunId, Store, StoreError};
+use crate::store::{RunId, StepsPage, Store, StoreError};
 use reasonable_figures::{RoadView, Run, RunBuilder, RunFigure, png_from_svg, run_figure_svg};
 use reasonable_format::records::{ModeView, ReplanView, StepView};
 use reasonable_supervisor::scenario::Scenario;
@@ -22,13 +29,59 @@ use reasonable_supervisor::scenario::Scenario;
 /// Rows of the store read at a time: a run is never whole in memory as records, only as the
 /// numbers a figure draws.
 const STEPS_PAGE: u32 = 256;
+/// And about this many bytes of stored data.
+const STEPS_PAGE_BYTES: usize = 256 << 10;
 
 /// The run to overlay.
 #[derive(Debug, Clone, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub(super) struct FigureParams {
     /// Another run's id, drawn with this one (dashed or grey), e.g. its baseline.
+    #[param(value_type = Option<u64>, minimum = 0, maximum = 9_223_372_036_854_775_807_i64)]
     pub compare: Option<RunId>,
+}
+
+/// The bytes of figures the cache keeps (the oldest go first).
+const FIGURE_CACHE_BYTES: usize = 32 << 20;
+
+/// A drawn figure: the run, the compared run, which figure, the format.
+type FigureKey = (RunId, Option<RunId>, RunFigure, Format);
+
+/// Figures of ended runs, once drawn (a run still going is drawn afresh each time).
+#[derive(Debug, Default)]
+pub(super) struct FigureCache {
+    entries: Mutex<VecDeque<(FigureKey, Bytes)>>,
+}
+
+impl FigureCache {
+    fn lock(&self) -> MutexGuard<'_, VecDeque<(FigureKey, Bytes)>> {
+        self.entries
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn get(&self, key: &FigureKey) -> Option<Bytes> {
+        self.lock()
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, b)| b.clone())
+    }
+
+    fn insert(&self, key: FigureKey, bytes: Bytes) {
+        if bytes.len() > FIGURE_CACHE_BYTES / 4 {
+            return;
+        }
+        let mut entries = self.lock();
+        entries.retain(|(k, _)| *k != key);
+        entries.push_back((key, bytes));
+        let mut total: usize = entries.iter().map(|(_, b)| b.len()).sum();
+        while total > FIGURE_CACHE_BYTES {
+            let Some((_, old)) = entries.pop_front() else {
+                break;
+            };
+            total -= old.len();
+        }
+    }
 }
 
 /// A PNG image (the OpenAPI document's name for the bytes of `image/png`).
@@ -112,11 +165,25 @@ pub(super) async fn run_figure(
     ApiQuery(params): ApiQuery<FigureParams>,
 ) -> Result<Response, ApiError> {
     let (figure, format) = parse_file(&file)?;
+    let content_type = match format {
+        Format::Svg => "image/svg+xml",
+        Format::Png => "image/png",
+    };
     let mut ids = vec![id];
     ids.extend(params.compare);
-    let mut runs = Vec::new();
+    let mut rows = Vec::new();
     for &run in &ids {
-        let row = app.run_row(run).await?;
+        rows.push(app.run_row(run).await?);
+    }
+    let key = (id, params.compare, figure, format);
+    let ended = rows.iter().all(|r| r.status.is_final());
+    if ended && let Some(bytes) = app.figures().get(&key) {
+        return Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response());
+    }
+    let turn = app.heavy().turn("a figure").await?;
+    let mut runs = Vec::new();
+    for row in rows {
+        let run = row.id;
         let label = serde_json::to_value(ModeView::from(row.mode))
             .ok()
             .and_then(|v| v.as_str().map(str::to_owned))
@@ -164,11 +231,12 @@ pub(super) async fn run_figure(
             }
         })
         .await??;
-    let content_type = match format {
-        Format::Svg => "image/svg+xml",
-        Format::Png => "image/png",
-    };
-    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
+    let bytes = Bytes::from(bytes);
+    if ended {
+        app.figures().insert(key, bytes.clone());
+    }
+    let response = ([(header::CONTENT_TYPE, content_type)], bytes).into_response();
+    Ok(super::heavy::hold(response, turn))
 }
 
 /// The run's steps recorded up to `max_seq` and its replans, as the figures need them;
@@ -180,9 +248,12 @@ fn load(store: &Store, id: RunId, label: &str, max_seq: u64) -> Result<Option<Ru
         let page = store.steps_page(
             id,
             (f64::NEG_INFINITY, f64::INFINITY),
-            after,
-            max_seq,
-            STEPS_PAGE,
+            StepsPage {
+                after_seq: after,
+                max_seq,
+                limit: STEPS_PAGE,
+                max_bytes: STEPS_PAGE_BYTES,
+            },
         )?;
         let Some((last, _)) = page.last() else { break };
         after = *last;

@@ -14,12 +14,14 @@
 
 mod access;
 mod analysis;
+mod contract;
 mod dashboard;
 mod docs;
 mod error;
 mod events;
 mod extract;
 mod figures;
+mod heavy;
 mod net;
 mod runs;
 mod wire;
@@ -72,14 +74,23 @@ pub struct ServerSettings {
     /// A connection with no request for this long is closed, s. Default 60.
     pub idle_timeout_s: u64,
     /// Connections held at once; beyond it the one idle the longest is closed, or, when
-    /// none is idle, the newcomer gets 503. Default 512.
+    /// none is idle, the oldest of the client holding the most beyond its share, or else
+    /// the newcomer gets 503. Default 1024.
     pub max_connections: usize,
-    /// What an SSE client may have buffered, bytes (store pages and events on their way);
-    /// a client that takes nothing for `sse_stall_s` while its buffer is full is dropped
-    /// (it resumes with `Last-Event-ID`). Default 1 MiB.
+    /// A client's share of `max_connections`: at the bound, a client holding fewer may take
+    /// the place of one holding more. A client is its address, or its token. Default 128.
+    pub max_connections_per_client: usize,
+    /// What an SSE client may have buffered, bytes (store pages and events on their way).
+    /// Default 256 KiB.
     pub sse_buffer_bytes: usize,
-    /// See `sse_buffer_bytes`, s. Default 30.
-    pub sse_stall_s: u64,
+    /// A response (an event stream too) whose client takes nothing for this long is dropped
+    /// with its connection, s; an event stream resumes with `Last-Event-ID`. Default 30.
+    pub write_timeout_s: u64,
+    /// Heavy requests (figures, evaluations) worked on at once. Default 2.
+    pub max_heavy: usize,
+    /// Heavy requests waiting for a turn; beyond it, 503 `busy` with `Retry-After`.
+    /// Default 8.
+    pub heavy_queue: usize,
     /// Tokens, `Host` names, the bounds of a request's head.
     pub access: AccessSettings,
 }
@@ -95,9 +106,12 @@ impl Default for ServerSettings {
             body_timeout_s: 30,
             header_timeout_s: 10,
             idle_timeout_s: 60,
-            max_connections: 512,
-            sse_buffer_bytes: 1 << 20,
-            sse_stall_s: 30,
+            max_connections: 1024,
+            max_connections_per_client: 128,
+            sse_buffer_bytes: 256 << 10,
+            write_timeout_s: 30,
+            max_heavy: 2,
+            heavy_queue: 8,
             access: AccessSettings::default(),
         }
     }
@@ -126,8 +140,16 @@ impl ServerSettings {
         v.check_count("header_timeout_s", secs(self.header_timeout_s), 1, 3600);
         v.check_count("idle_timeout_s", secs(self.idle_timeout_s), 1, 86_400);
         v.check_count("max_connections", self.max_connections, 4, 1_000_000);
+        v.check_count(
+            "max_connections_per_client",
+            self.max_connections_per_client,
+            1,
+            self.max_connections.max(1),
+        );
         v.check_count("sse_buffer_bytes", self.sse_buffer_bytes, 64 << 10, 1 << 30);
-        v.check_count("sse_stall_s", secs(self.sse_stall_s), 1, 3600);
+        v.check_count("write_timeout_s", secs(self.write_timeout_s), 1, 3600);
+        v.check_count("max_heavy", self.max_heavy, 1, 1024);
+        v.check_count("heavy_queue", self.heavy_queue, 0, 100_000);
         let a = &self.access;
         v.check_count("max_uri_bytes", a.max_uri_bytes, 256, 1 << 20);
         v.check_count("max_header_bytes", a.max_header_bytes, 1024, 1 << 20);
@@ -146,8 +168,11 @@ impl ServerSettings {
         ConnectionSettings {
             header_timeout_s: self.header_timeout_s,
             idle_timeout_s: self.idle_timeout_s,
+            write_timeout_s: self.write_timeout_s,
             max_connections: self.max_connections,
+            max_connections_per_client: self.max_connections_per_client,
             head_buffer_bytes: (self.access.max_header_bytes + self.access.max_uri_bytes) * 2,
+            head_max_headers: (self.access.max_headers * 2).max(1000),
         }
     }
 }
@@ -159,6 +184,12 @@ struct Inner {
     shutdown: watch::Sender<bool>,
     /// Compiled stakeholders of recently explained runs.
     programs: Mutex<HashMap<RunId, Arc<Program>>>,
+    /// The dashboard's sessions (its cookie for event streams).
+    sessions: access::Sessions,
+    /// Turns of heavy work (figures, evaluations).
+    heavy: heavy::Heavy,
+    /// Figures of ended runs, once drawn.
+    figures: figures::FigureCache,
 }
 
 /// Programs kept for `explain`; the cache is emptied when full (compiling takes a few ms).
@@ -177,9 +208,12 @@ impl AppState {
         Ok(AppState {
             inner: Arc::new(Inner {
                 runtime,
+                heavy: heavy::Heavy::new(settings.max_heavy, settings.heavy_queue),
                 settings,
                 shutdown,
                 programs: Mutex::new(HashMap::new()),
+                sessions: access::Sessions::default(),
+                figures: figures::FigureCache::default(),
             }),
         })
     }
@@ -190,6 +224,18 @@ impl AppState {
 
     pub fn settings(&self) -> &ServerSettings {
         &self.inner.settings
+    }
+
+    fn sessions(&self) -> &access::Sessions {
+        &self.inner.sessions
+    }
+
+    fn heavy(&self) -> &heavy::Heavy {
+        &self.inner.heavy
+    }
+
+    fn figures(&self) -> &figures::FigureCache {
+        &self.inner.figures
     }
 
     /// The request limits (the runtime's: one set for the server and the runs).
@@ -370,9 +416,22 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     spec
 }
 
-/// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
+/// The OpenAPI document as committed in `api/openapi.json` (a server without tokens):
+/// pretty JSON and a newline.
 pub fn openapi_json() -> String {
+    openapi_json_for(&AccessSettings::default())
+}
+
+/// The OpenAPI document of a server with `access`: where it needs a token, the operations
+/// require the bearer scheme.
+fn openapi_json_for(access: &AccessSettings) -> String {
     let mut doc = serde_json::to_value(openapi()).unwrap_or_default();
+    let tokens = !access.tokens.is_empty();
+    let auth = contract::Auth {
+        writes: tokens,
+        reads: tokens && access.auth_reads,
+    };
+    contract::complete(&mut doc, auth);
     let requests = request_schemas(&doc);
     if let Some(schemas) = doc
         .pointer_mut("/components/schemas")
@@ -460,6 +519,7 @@ pub fn router(state: AppState) -> Router {
     let trace = TraceLayer::new_for_http().on_failure(());
     router
         .merge(dashboard::routes())
+        .merge(access::routes())
         .merge(docs::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -533,10 +593,13 @@ pub async fn serve(
     let connections = state.settings().connections();
     let maintenance = tokio::spawn(maintain(state.clone()));
     let stopping = state.clone();
+    let identifying = state.clone();
+    let identify: net::Identify = Arc::new(move |headers| identifying.client_token(headers));
     net::serve_until(
         listener,
         app,
         connections,
+        identify,
         shutdown,
         async move { stopping.shut_down(grace).await },
         grace + std::time::Duration::from_secs(5),

@@ -1,22 +1,34 @@
 //! Connections: the accept loop (hyper's HTTP/1 server under the axum router), with a
-//! timeout for a request's head, an idle timeout between requests, and a bound on the
-//! connections held. At the bound, the connection idle the longest is closed to make room
-//! (a client that opens sockets and sends nothing cannot lock others out); when none is
-//! idle, the newcomer gets a 503 problem and is closed.
+//! timeout for a request's head, an idle timeout between requests, a write timeout on every
+//! response, and a bound on the connections held, shared fairly between clients.
+//!
+//! - At the bound, the connection idle the longest is closed to make room (a client that
+//!   opens sockets and sends nothing cannot lock others out). When none is idle, a newcomer
+//!   whose client holds less than its share (`max_connections_per_client`) takes the oldest
+//!   connection of the client holding the most, if that one holds more than its share; else
+//!   the newcomer gets a 503 problem. A client is its address, or the token its last request
+//!   presented (behind a proxy every client has the proxy's address).
+//! - A response whose client takes nothing for `write_timeout_s` (hyper holds a frame it
+//!   cannot write, and asks for no more) is dropped with its connection: a reader that never
+//!   reads holds a bounded buffer for a bounded time. Frames are at most [`FRAME_BYTES`], so
+//!   that what hyper holds of a response is bounded in bytes too.
 
 use std::collections::HashMap;
 use std::convert::Infallible;
 use std::future::Future;
+use std::net::IpAddr;
+use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
 use axum::Router;
-use axum::body::Body;
+use axum::body::{Body, Bytes};
 use axum::extract::Request;
+use axum::http::HeaderMap;
 use axum::response::{IntoResponse, Response};
-use http_body_util::BodyExt;
-use hyper::body::Incoming;
+use hyper::body::{Body as HttpBody, Frame, Incoming, SizeHint};
 use hyper_util::rt::{TokioIo, TokioTimer};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{Notify, watch};
@@ -24,27 +36,70 @@ use tower::ServiceExt;
 
 use super::error::{ApiError, TOO_MANY_CONNECTIONS};
 
-/// The connection settings (`--header-timeout-s`, `--idle-timeout-s`, `--max-connections`;
-/// the body timeout and the head's sizes are enforced by the router).
+/// The largest frame handed to hyper: a larger body is handed in slices of this size.
+pub(super) const FRAME_BYTES: usize = 64 << 10;
+
+/// The connection settings (`--header-timeout-s`, `--idle-timeout-s`, `--write-timeout-s`,
+/// `--max-connections`, `--max-connections-per-client`; the body timeout and the head's
+/// sizes are enforced by the router).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConnectionSettings {
     pub header_timeout_s: u64,
     pub idle_timeout_s: u64,
+    pub write_timeout_s: u64,
     pub max_connections: usize,
+    pub max_connections_per_client: usize,
     /// hyper's own buffer for a request's head (beyond it hyper answers 431 itself, with
     /// no body): above the router's `max_header_bytes`, so that the router answers first.
     pub head_buffer_bytes: usize,
+    /// The most headers hyper parses (beyond it, hyper's own empty 431): above the router's
+    /// `max_headers`, so that the router answers first.
+    pub head_max_headers: usize,
 }
+
+/// Who a connection belongs to, for the shares of the connection bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(super) enum ClientKey {
+    Address(IpAddr),
+    /// The index of the server's token its last request presented.
+    Token(usize),
+}
+
+/// The token a request presents, if it is one of the server's (its index): the
+/// connection's client from then on.
+pub(super) type Identify = Arc<dyn Fn(&HeaderMap) -> Option<usize> + Send + Sync>;
 
 /// One connection, as the accept loop sees it.
 #[derive(Debug)]
 struct Conn {
+    client: Mutex<ClientKey>,
+    /// When it was accepted, ms since the server started.
+    opened_ms: u64,
     /// Requests being answered (their response bodies included).
     in_flight: AtomicUsize,
     /// When the last request ended (or the connection opened), ms since the server started.
     idle_since_ms: AtomicU64,
+    /// Since when hyper holds a frame of a response it could not write yet (and asks for no
+    /// more), ms since the server started plus one; 0: it does not.
+    blocked_since_ms: AtomicU64,
     /// Closes the connection now.
     evict: Notify,
+}
+
+impl Conn {
+    fn client(&self) -> ClientKey {
+        *self
+            .client
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn set_client(&self, key: ClientKey) {
+        *self
+            .client
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = key;
+    }
 }
 
 #[derive(Debug, Default)]
@@ -59,8 +114,9 @@ impl Registry {
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    /// Makes room for one more: `false` when every connection is busy.
-    fn make_room(&self, max: usize) -> bool {
+    /// Makes room for one more connection of `newcomer` (see the module docs): `false` when
+    /// it must be refused.
+    fn make_room(&self, newcomer: ClientKey, max: usize, share: usize) -> bool {
         let mut conns = self.lock();
         if conns.len() < max {
             return true;
@@ -70,7 +126,25 @@ impl Registry {
             .filter(|(_, c)| c.in_flight.load(Ordering::SeqCst) == 0)
             .min_by_key(|(_, c)| c.idle_since_ms.load(Ordering::SeqCst))
             .map(|(id, _)| *id);
-        match oldest_idle.and_then(|id| conns.remove(&id)) {
+        let victim = oldest_idle.or_else(|| {
+            let mut held: HashMap<ClientKey, usize> = HashMap::new();
+            for c in conns.values() {
+                *held.entry(c.client()).or_default() += 1;
+            }
+            if held.get(&newcomer).copied().unwrap_or(0) >= share {
+                return None;
+            }
+            let (hog, n) = held.into_iter().max_by_key(|(_, n)| *n)?;
+            if n <= share {
+                return None;
+            }
+            conns
+                .iter()
+                .filter(|(_, c)| c.client() == hog)
+                .min_by_key(|(_, c)| c.opened_ms)
+                .map(|(id, _)| *id)
+        });
+        match victim.and_then(|id| conns.remove(&id)) {
             Some(conn) => {
                 conn.evict.notify_one();
                 true
@@ -98,6 +172,7 @@ impl InFlight {
 
 impl Drop for InFlight {
     fn drop(&mut self) {
+        self.conn.blocked_since_ms.store(0, Ordering::SeqCst);
         self.conn
             .idle_since_ms
             .store(ms_since(self.epoch), Ordering::SeqCst);
@@ -109,12 +184,73 @@ fn ms_since(epoch: Instant) -> u64 {
     u64::try_from(epoch.elapsed().as_millis()).unwrap_or(u64::MAX)
 }
 
+/// A response body as hyper takes it: in frames of at most [`FRAME_BYTES`], noting when
+/// hyper holds one it has not written (it asks for the next only once it has room), and
+/// marking the request in flight until the body is done.
+struct Tracked {
+    inner: Body,
+    /// The rest of a large data frame, handed on in slices.
+    rest: Bytes,
+    guard: InFlight,
+}
+
+impl Tracked {
+    fn hand(&mut self, mut data: Bytes) -> Frame<Bytes> {
+        if data.len() > FRAME_BYTES {
+            self.rest = data.split_off(FRAME_BYTES);
+        }
+        let conn = &self.guard.conn;
+        conn.blocked_since_ms
+            .store(ms_since(self.guard.epoch) + 1, Ordering::SeqCst);
+        Frame::data(data)
+    }
+}
+
+impl HttpBody for Tracked {
+    type Data = Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
+        // Asked for more: what was handed before is written (or buffered within bounds).
+        self.guard.conn.blocked_since_ms.store(0, Ordering::SeqCst);
+        if !self.rest.is_empty() {
+            let rest = std::mem::take(&mut self.rest);
+            return Poll::Ready(Some(Ok(self.hand(rest))));
+        }
+        match Pin::new(&mut self.inner).poll_frame(cx) {
+            Poll::Ready(Some(Ok(frame))) => match frame.into_data() {
+                Ok(data) => Poll::Ready(Some(Ok(self.hand(data)))),
+                Err(frame) => Poll::Ready(Some(Ok(frame))),
+            },
+            other => other,
+        }
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.rest.is_empty() && self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> SizeHint {
+        let mut hint = self.inner.size_hint();
+        let rest = self.rest.len() as u64;
+        hint.set_lower(hint.lower() + rest);
+        if let Some(upper) = hint.upper() {
+            hint.set_upper(upper + rest);
+        }
+        hint
+    }
+}
+
 /// Serves `app` on `listener` until `stop` turns `true`; then each connection finishes its
 /// request in flight and closes (within `drain`).
 pub(super) async fn accept_loop(
     listener: TcpListener,
     app: Router,
     settings: ConnectionSettings,
+    identify: Identify,
     mut stop: watch::Receiver<bool>,
     drain: Duration,
 ) {
@@ -128,8 +264,8 @@ pub(super) async fn accept_loop(
             a = listener.accept() => a,
             _ = stop.wait_for(|s| *s) => break,
         };
-        let stream = match accepted {
-            Ok((stream, _)) => stream,
+        let (stream, peer) = match accepted {
+            Ok(accepted) => accepted,
             Err(e) => {
                 // Out of file descriptors and the like: wait a little rather than spin.
                 tracing::warn!(error = %e, "accept failed");
@@ -140,23 +276,33 @@ pub(super) async fn accept_loop(
         let _ = stream.set_nodelay(true);
         // Reap finished connection tasks.
         while tasks.try_join_next().is_some() {}
-        if !registry.make_room(settings.max_connections) {
+        let client = ClientKey::Address(peer.ip());
+        if !registry.make_room(
+            client,
+            settings.max_connections,
+            settings.max_connections_per_client,
+        ) {
             refuse(stream, &overflow, settings);
             continue;
         }
         next_id += 1;
+        let now = ms_since(epoch);
         let conn = Arc::new(Conn {
+            client: Mutex::new(client),
+            opened_ms: now,
             in_flight: AtomicUsize::new(0),
-            idle_since_ms: AtomicU64::new(ms_since(epoch)),
+            idle_since_ms: AtomicU64::new(now),
+            blocked_since_ms: AtomicU64::new(0),
             evict: Notify::new(),
         });
         registry.lock().insert(next_id, conn.clone());
         let registry = registry.clone();
         let app = app.clone();
         let stop = stop.clone();
+        let identify = identify.clone();
         let id = next_id;
         tasks.spawn(async move {
-            serve_connection(stream, app, conn, epoch, settings, stop).await;
+            serve_connection(stream, app, conn, epoch, settings, identify, stop).await;
             registry.lock().remove(&id);
         });
     }
@@ -179,8 +325,10 @@ fn refuse(stream: TcpStream, overflow: &Arc<AtomicUsize>, settings: ConnectionSe
             let mut err = ApiError::new(
                 TOO_MANY_CONNECTIONS,
                 format!(
-                    "the server holds {} connections (`--max-connections`), none idle",
-                    settings.max_connections
+                    "the server holds {} connections (`--max-connections`), none idle, and this \
+                     client already holds its share ({}, `--max-connections-per-client`) or \
+                     no other client holds more than its share",
+                    settings.max_connections, settings.max_connections_per_client
                 ),
             );
             err.retry_after_s = Some(1);
@@ -190,7 +338,8 @@ fn refuse(stream: TcpStream, overflow: &Arc<AtomicUsize>, settings: ConnectionSe
         http.timer(TokioTimer::new())
             .keep_alive(false)
             .header_read_timeout(Duration::from_secs(settings.header_timeout_s.min(5)));
-        let _ = http.serve_connection(TokioIo::new(stream), service).await;
+        let served = http.serve_connection(TokioIo::new(stream), service);
+        let _ = tokio::time::timeout(Duration::from_secs(settings.write_timeout_s), served).await;
         overflow.fetch_sub(1, Ordering::SeqCst);
     });
 }
@@ -201,38 +350,49 @@ async fn serve_connection(
     conn: Arc<Conn>,
     epoch: Instant,
     settings: ConnectionSettings,
+    identify: Identify,
     mut stop: watch::Receiver<bool>,
 ) {
     let tracked = conn.clone();
     let service = hyper::service::service_fn(move |req: Request<Incoming>| {
+        if let Some(token) = identify(req.headers()) {
+            tracked.set_client(ClientKey::Token(token));
+        }
         let guard = InFlight::enter(&tracked, epoch);
         let app = app.clone();
         async move {
             let response = app.oneshot(req.map(Body::new)).await?;
             // The guard lives as long as the response body: a stream is a request in flight.
-            Ok::<Response, Infallible>(response.map(move |body| {
-                Body::new(body.map_frame(move |frame| {
-                    let _ = &guard;
-                    frame
-                }))
+            Ok::<Response, Infallible>(response.map(move |inner| {
+                Body::new(Tracked {
+                    inner,
+                    rest: Bytes::new(),
+                    guard,
+                })
             }))
         }
     });
     let mut http = hyper::server::conn::http1::Builder::new();
     http.timer(TokioTimer::new())
         .header_read_timeout(Duration::from_secs(settings.header_timeout_s))
-        .max_buf_size(settings.head_buffer_bytes.max(8192));
+        .max_buf_size(settings.head_buffer_bytes.max(8192))
+        .max_headers(settings.head_max_headers);
     let connection = http.serve_connection(TokioIo::new(stream), service);
     tokio::pin!(connection);
     let idle = Duration::from_secs(settings.idle_timeout_s);
+    let write_ms = settings.write_timeout_s.saturating_mul(1000);
     let mut closing = false;
     loop {
         let idle_for = Duration::from_millis(
             ms_since(epoch).saturating_sub(conn.idle_since_ms.load(Ordering::SeqCst)),
         );
-        let check_in = idle
-            .saturating_sub(idle_for)
-            .max(Duration::from_millis(100));
+        // While a response is in flight, its writes are checked every second.
+        let check_in = if conn.in_flight.load(Ordering::SeqCst) > 0 {
+            Duration::from_secs(1)
+        } else {
+            idle.saturating_sub(idle_for)
+        }
+        .max(Duration::from_millis(100));
         tokio::select! {
             result = connection.as_mut() => {
                 if let Err(e) = result {
@@ -241,7 +401,7 @@ async fn serve_connection(
                 return;
             }
             () = conn.evict.notified() => {
-                tracing::debug!("closed an idle connection to make room for a new one");
+                tracing::debug!("closed a connection to make room for another client's");
                 return;
             }
             _ = stop.wait_for(|s| *s), if !closing => {
@@ -249,8 +409,18 @@ async fn serve_connection(
                 connection.as_mut().graceful_shutdown();
             }
             () = tokio::time::sleep(check_in) => {
+                let now = ms_since(epoch);
+                let blocked = conn.blocked_since_ms.load(Ordering::SeqCst);
+                if blocked > 0 && now.saturating_sub(blocked - 1) >= write_ms {
+                    tracing::info!(
+                        write_timeout_s = settings.write_timeout_s,
+                        "dropped a response whose client took nothing for the write timeout \
+                         (an event stream resumes with Last-Event-ID)"
+                    );
+                    return;
+                }
                 let idle_now = conn.in_flight.load(Ordering::SeqCst) == 0
-                    && ms_since(epoch).saturating_sub(conn.idle_since_ms.load(Ordering::SeqCst))
+                    && now.saturating_sub(conn.idle_since_ms.load(Ordering::SeqCst))
                         >= u64::try_from(idle.as_millis()).unwrap_or(u64::MAX);
                 if idle_now {
                     tracing::debug!("closed a connection idle for the idle timeout");
@@ -267,6 +437,7 @@ pub(super) async fn serve_until<F>(
     listener: TcpListener,
     app: Router,
     settings: ConnectionSettings,
+    identify: Identify,
     shutdown: impl Future<Output = ()> + Send + 'static,
     on_shutdown: F,
     drain: Duration,
@@ -274,10 +445,55 @@ pub(super) async fn serve_until<F>(
     F: Future<Output = ()> + Send + 'static,
 {
     let (stop_tx, stop_rx) = watch::channel(false);
-    let server = tokio::spawn(accept_loop(listener, app, settings, stop_rx, drain));
+    let server = tokio::spawn(accept_loop(
+        listener, app, settings, identify, stop_rx, drain,
+    ));
     shutdown.await;
     tracing::info!("shutting down: stopping the runs");
     on_shutdown.await;
     let _ = stop_tx.send(true);
     let _ = server.await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn conn(client: ClientKey, opened_ms: u64, busy: bool) -> Arc<Conn> {
+        Arc::new(Conn {
+            client: Mutex::new(client),
+            opened_ms,
+            in_flight: AtomicUsize::new(usize::from(busy)),
+            idle_since_ms: AtomicU64::new(opened_ms),
+            blocked_since_ms: AtomicU64::new(0),
+            evict: Notify::new(),
+        })
+    }
+
+    #[test]
+    fn at_the_bound_a_newcomer_takes_the_place_of_the_client_holding_the_most() {
+        let hog = ClientKey::Address("127.0.0.2".parse().unwrap());
+        let other = ClientKey::Address("127.0.0.3".parse().unwrap());
+        let registry = Registry::default();
+        for i in 0..6 {
+            registry.lock().insert(i, conn(hog, i, true));
+        }
+        registry.lock().insert(6, conn(other, 6, true));
+        registry.lock().insert(7, conn(ClientKey::Token(0), 7, true));
+        // Below the bound: room.
+        assert!(registry.make_room(other, 9, 2));
+        // At the bound, none idle: a newcomer under its share takes the hog's oldest.
+        let newcomer = ClientKey::Address("127.0.0.1".parse().unwrap());
+        assert!(registry.make_room(newcomer, 8, 2));
+        assert!(!registry.lock().contains_key(&0));
+        assert_eq!(registry.lock().len(), 7);
+        // The hog itself is refused; so is anyone when nobody holds more than the share.
+        registry.lock().insert(8, conn(newcomer, 8, true));
+        assert!(!registry.make_room(hog, 8, 2));
+        assert!(!registry.make_room(newcomer, 8, 8));
+        // An idle connection goes first, whoever holds it.
+        registry.lock().get(&7).unwrap().in_flight.store(0, Ordering::SeqCst);
+        assert!(registry.make_room(hog, 8, 2));
+        assert!(!registry.lock().contains_key(&7));
+    }
 }

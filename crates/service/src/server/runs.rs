@@ -23,15 +23,15 @@ use super::extract::{
     negotiate,
 };
 use super::wire::{
-    CreateRunForm, CreateRunRequest, OverrideWire, PaceWire, RunCreated, RunPage, RunStatusWire,
-    RunView, StepPage,
+    CreateRunForm, CreateRunRequest, OverrideWire, PaceWire, PaceWord, RunCreated, RunPage,
+    RunStatusWire, RunView, StepPage,
 };
 use crate::limits::Limits;
 use crate::runtime::{CancelOutcome, Pace, RunSpec};
-use crate::store::{RunId, RunQuery, RunRow, RunStatus, Store};
+use crate::store::{RunId, RunQuery, RunRow, RunStatus, StepsPage, Store};
 use reasonable_base::settings::SettingError;
 use reasonable_base::text::{Diagnostic, Source};
-use reasonable_dsl::{SourceFiles, Vocabulary, compile, source_from_bytes};
+use reasonable_dsl::{SourceFiles, Vocabulary, check_source_size, compile, source_from_bytes};
 use reasonable_format::diagnostics::DiagnosticView;
 use reasonable_format::records::{ReplanView, StepView};
 use reasonable_format::table::steps_csv;
@@ -58,6 +58,48 @@ pub(super) struct RunInput {
     pub overrides: Vec<String>,
     /// Fields with bad values.
     pub errors: Vec<SettingError>,
+}
+
+/// A form's `pace`, exactly as the OpenAPI document's pattern has it: `max`, or a factor
+/// 0.01 ..= 1000 in decimal digits (leading zeros allowed, no sign, exponent or spaces).
+fn form_pace(text: &str) -> Result<Pace, SettingError> {
+    let refuse = || {
+        SettingError::new(
+            "pace",
+            format!(
+                "`{}` is neither `max` nor a factor 0.01 ..= 1000 in decimal digits",
+                text.chars().take(40).collect::<String>()
+            ),
+        )
+        .with_allowed("`max`, or a real-time factor 0.01 ..= 1000 (`1`, `0.5`)")
+    };
+    if text == "max" {
+        return Ok(Pace::Max);
+    }
+    let (int, frac) = match text.split_once('.') {
+        Some((int, frac)) => (int, Some(frac)),
+        None => (text, None),
+    };
+    let digits = |t: &str| t.bytes().all(|b| b.is_ascii_digit());
+    if !digits(int) || frac.is_some_and(|f| f.is_empty() || !digits(f)) {
+        return Err(refuse());
+    }
+    let int = int.trim_start_matches('0');
+    let frac = frac.unwrap_or("");
+    let in_range = match int.len() {
+        0 => {
+            let f = frac.as_bytes();
+            matches!(f.first(), Some(b'1'..=b'9'))
+                || (f.first() == Some(&b'0') && matches!(f.get(1), Some(b'1'..=b'9')))
+        }
+        1..=3 => true,
+        4 => int == "1000" && frac.bytes().all(|b| b == b'0'),
+        _ => false,
+    };
+    match text.parse::<f64>() {
+        Ok(f) if in_range => Ok(Pace::RealTime(f)),
+        _ => Err(refuse()),
+    }
 }
 
 /// Diagnostics name an override by its place in the request.
@@ -120,6 +162,9 @@ impl RunInput {
                 OverrideWire::Pair { key, value } => format!("{key}={}", value.text()),
             })
             .collect();
+        // The same bound as a file part's (a scenario sent as JSON text is a file too).
+        check_source_size(JSON_SCENARIO_NAME, body.scenario.len())
+            .map_err(|d| ApiError::invalid_scenario(&[*d], &[]))?;
         let mut input = RunInput {
             overrides,
             scenario: Some(Source::new(JSON_SCENARIO_NAME, body.scenario)),
@@ -136,10 +181,7 @@ impl RunInput {
                 Ok(p) => input.pace = Some(p),
                 Err(e) => input.errors.push(e),
             },
-            Some(PaceWire::Word(w)) => match Pace::parse(&w) {
-                Ok(p) => input.pace = Some(p),
-                Err(e) => input.errors.push(e),
-            },
+            Some(PaceWire::Word(PaceWord::Max)) => input.pace = Some(Pace::Max),
         }
         Ok(input)
     }
@@ -164,7 +206,7 @@ impl RunInput {
                         continue;
                     }
                     let name = limits
-                        .file_name(part.file_name.as_deref().unwrap_or(""), JSON_SCENARIO_NAME)?;
+                        .file_name(part.require_file_name()?, JSON_SCENARIO_NAME)?;
                     match source_from_bytes(&name, &part.bytes) {
                         Ok(s) => input.scenario = Some(s),
                         Err(rejected) => {
@@ -187,7 +229,7 @@ impl RunInput {
                             .with_allowed("supervised, baseline"),
                     ),
                 },
-                "pace" => match Pace::parse(part.text()?) {
+                "pace" => match form_pace(std::str::from_utf8(&part.bytes).unwrap_or("")) {
                     Ok(p) => input.pace = Some(p),
                     Err(e) => input.errors.push(e),
                 },
@@ -529,6 +571,7 @@ pub(super) async fn delete_run(
         )),
         Some(true) => {
             tracing::info!(run = id, "deleted the run");
+            app.runtime().reclaim();
             Ok(StatusCode::NO_CONTENT)
         }
     }
@@ -581,7 +624,6 @@ impl StepsParams {
             (String = "text/csv"),
         )),
         (status = 400, description = "A time that is not a number", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A reversed time range", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such run", body = Problem, content_type = "application/problem+json"),
         (status = 406, description = "Neither JSON nor CSV is acceptable (and no `format`)", body = Problem, content_type = "application/problem+json"),
     )
@@ -600,12 +642,14 @@ pub(super) async fn run_steps(
     if from_s.is_nan() || to_s.is_nan() {
         return Err(ApiError::malformed("`from_s` and `to_s` must be numbers"));
     }
-    if from_s > to_s {
-        return Err(ApiError::invalid("`from_s` must not be after `to_s`"));
-    }
+    // A reversed range holds no step: an empty page (the query does the same).
     let row = app.run_row(id).await?;
     // Half a microsecond of slack: recorded times are sums of `dt` and not exact decimals.
-    let range = (from_s - 5e-7, to_s + 5e-7);
+    let range = if from_s > to_s {
+        (f64::INFINITY, f64::NEG_INFINITY)
+    } else {
+        (from_s - 5e-7, to_s + 5e-7)
+    };
     // The steps recorded up to now: the count and the rows agree even while the run goes on.
     let max_seq = row.last_seq;
     let count = app.db(move |s| s.count_steps(id, range, max_seq)).await?;
@@ -613,22 +657,18 @@ pub(super) async fn run_steps(
         Representation::Csv => "text/csv; charset=utf-8",
         Representation::Json => "application/json",
     };
-    // Rows stream from the store a page at a time: the run is never whole in memory.
-    let (tx, rx) = mpsc::channel::<Result<Bytes, Infallible>>(4);
-    let store = app.store();
-    tokio::task::spawn_blocking(move || {
-        let stream = StepStream {
-            store: &store,
-            id,
-            range,
-            max_seq,
-            count,
-            representation,
-        };
-        if let Err(e) = stream.send(&tx) {
-            tracing::warn!(run = id, error = %e, "the steps response was cut short: store read failed");
-        }
-    });
+    // Rows stream from the store a page at a time: the run is never whole in memory, and a
+    // client that reads slowly (or never) holds a task, not a thread (the store is read a
+    // page at a time on the blocking pool), and a few chunks of bounded size.
+    let (tx, rx) = mpsc::channel::<Result<Bytes, Infallible>>(2);
+    let stream = StepStream {
+        id,
+        range,
+        max_seq,
+        count,
+        representation,
+    };
+    tokio::spawn(stream.send(app, tx));
     Ok((
         [(header::CONTENT_TYPE, content_type)],
         Body::from_stream(ReceiverStream::new(rx)),
@@ -636,12 +676,15 @@ pub(super) async fn run_steps(
         .into_response())
 }
 
-/// Rows of the store per chunk of a steps response.
-const STEPS_PAGE: u32 = 128;
+/// A page of a steps response: rows of the store read at once (at most this many, and
+/// about [`STEPS_PAGE_BYTES`] of stored data), encoded in chunks of about
+/// [`STEPS_CHUNK_BYTES`].
+const STEPS_PAGE: u32 = 256;
+const STEPS_PAGE_BYTES: usize = 64 << 10;
+const STEPS_CHUNK_BYTES: usize = 32 << 10;
 
-/// A steps response, written page by page to a channel (on a blocking thread).
-struct StepStream<'a> {
-    store: &'a Store,
+/// A steps response, written page by page to a channel.
+struct StepStream {
     id: RunId,
     range: (f64, f64),
     max_seq: u64,
@@ -649,63 +692,109 @@ struct StepStream<'a> {
     representation: Representation,
 }
 
-impl StepStream<'_> {
+/// One page, encoded: its chunks and the cursor of the next (`None`: the last page).
+type EncodedPage = (Vec<Bytes>, Option<u64>);
+
+impl StepStream {
     /// Stops quietly when the client is gone; a store error ends the body early (the
     /// client sees a truncated response, never a wrong one).
-    fn send(
-        &self,
-        tx: &mpsc::Sender<Result<Bytes, Infallible>>,
-    ) -> Result<(), crate::store::StoreError> {
+    async fn send(self, app: AppState, tx: mpsc::Sender<Result<Bytes, Infallible>>) {
         let json = self.representation == Representation::Json;
-        let mut after = 0;
-        let mut first = true;
-        if json
-            && tx
-                .blocking_send(Ok(Bytes::from(format!(
-                    "{{\"run\":{},\"count\":{},\"steps\":[",
-                    self.id, self.count
-                ))))
-                .is_err()
-        {
-            return Ok(());
+        if json {
+            let head = format!("{{\"run\":{},\"count\":{},\"steps\":[", self.id, self.count);
+            if tx.send(Ok(Bytes::from(head))).await.is_err() {
+                return;
+            }
         }
-        loop {
-            let page =
-                self.store
-                    .steps_page(self.id, self.range, after, self.max_seq, STEPS_PAGE)?;
-            let Some((last, _)) = page.last() else { break };
-            after = *last;
-            let mut chunk = Vec::new();
-            if json {
-                for (_, record) in &page {
-                    if !first {
-                        chunk.push(b',');
-                    }
-                    first = false;
-                    // Serialising the public view cannot fail (string keys only).
-                    let _ = serde_json::to_writer(&mut chunk, &StepView::from(record));
+        let mut after = Some(0);
+        let mut first = true;
+        while let Some(after_seq) = after {
+            let (id, range, max_seq, representation) =
+                (self.id, self.range, self.max_seq, self.representation);
+            let page = app
+                .db(move |s| encode_page(s, id, range, (after_seq, max_seq), representation, first))
+                .await;
+            let (chunks, next) = match page {
+                Ok(page) => page,
+                Err(e) => {
+                    tracing::warn!(run = id, error = %e.detail, "the steps response was cut short: store read failed");
+                    return;
                 }
-            } else {
-                let records: Vec<_> = page.into_iter().map(|(_, r)| r).collect();
-                let csv = steps_csv(&records);
-                // Every page repeats the header (the run's columns); keep the first.
-                let body = if first {
-                    csv.as_str()
-                } else {
-                    csv.split_once('\n').map_or("", |(_, rows)| rows)
-                };
-                first = false;
-                chunk.extend_from_slice(body.as_bytes());
+            };
+            for chunk in chunks {
+                if tx.send(Ok(chunk)).await.is_err() {
+                    return;
+                }
             }
-            if tx.blocking_send(Ok(Bytes::from(chunk))).is_err() {
-                return Ok(());
-            }
+            first = false;
+            after = next;
         }
         if json {
-            let _ = tx.blocking_send(Ok(Bytes::from_static(b"]}")));
+            let _ = tx.send(Ok(Bytes::from_static(b"]}"))).await;
         }
-        Ok(())
     }
+}
+
+/// Reads one page of steps after `seqs.0` (up to `seqs.1`) and encodes it: JSON rows
+/// (comma-separated, a comma first unless `first`), or CSV rows (the header on the first
+/// page only).
+fn encode_page(
+    store: &Store,
+    id: RunId,
+    range: (f64, f64),
+    seqs: (u64, u64),
+    representation: Representation,
+    first: bool,
+) -> Result<EncodedPage, crate::store::StoreError> {
+    let page = store.steps_page(
+        id,
+        range,
+        StepsPage {
+            after_seq: seqs.0,
+            max_seq: seqs.1,
+            limit: STEPS_PAGE,
+            max_bytes: STEPS_PAGE_BYTES,
+        },
+    )?;
+    let Some(&(last, _)) = page.last() else {
+        return Ok((Vec::new(), None));
+    };
+    let mut chunks = Vec::new();
+    let mut chunk = Vec::new();
+    match representation {
+        Representation::Json => {
+            for (i, (_, record)) in page.iter().enumerate() {
+                if !(first && i == 0) {
+                    chunk.push(b',');
+                }
+                // Serialising the public view cannot fail (string keys only).
+                let _ = serde_json::to_writer(&mut chunk, &StepView::from(record));
+                if chunk.len() >= STEPS_CHUNK_BYTES {
+                    chunks.push(Bytes::from(std::mem::take(&mut chunk)));
+                }
+            }
+        }
+        Representation::Csv => {
+            let records: Vec<_> = page.into_iter().map(|(_, r)| r).collect();
+            let csv = steps_csv(&records);
+            // Every page repeats the header (the run's columns); keep the first.
+            let body = if first {
+                csv.as_str()
+            } else {
+                csv.split_once('\n').map_or("", |(_, rows)| rows)
+            };
+            for line in body.split_inclusive('\n') {
+                chunk.extend_from_slice(line.as_bytes());
+                if chunk.len() >= STEPS_CHUNK_BYTES {
+                    chunks.push(Bytes::from(std::mem::take(&mut chunk)));
+                }
+            }
+        }
+    }
+    if !chunk.is_empty() {
+        chunks.push(Bytes::from(chunk));
+    }
+    Ok((chunks, Some(last)))
 }
 
 /// Why a run replanned, every time it did.
@@ -761,4 +850,37 @@ pub(super) async fn run_replan(
         )
     })?;
     Ok(Json(ReplanView::from(&replan)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_forms_pace_is_max_or_a_decimal_factor_in_range() {
+        for (text, pace) in [
+            ("max", Some(Pace::Max)),
+            ("1", Some(Pace::RealTime(1.0))),
+            ("0.5", Some(Pace::RealTime(0.5))),
+            (".01", Some(Pace::RealTime(0.01))),
+            ("0.01", Some(Pace::RealTime(0.01))),
+            ("007", Some(Pace::RealTime(7.0))),
+            ("999.999", Some(Pace::RealTime(999.999))),
+            ("1000.000", Some(Pace::RealTime(1000.0))),
+            ("0", None),
+            ("0.009", None),
+            ("0.00999999999999999999999", None),
+            ("1000.0000000000000000001", None),
+            ("1000.5", None),
+            ("1e1", None),
+            ("+5", None),
+            (" 5", None),
+            ("5.", None),
+            ("MAX", None),
+            ("inf", None),
+            ("", None),
+        ] {
+            assert_eq!(form_pace(text).ok(), pace, "{text:?}");
+        }
+    }
 }

@@ -17,19 +17,64 @@ use crate::store::{RunEnd, RunRow, RunStatus};
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub(super) struct SourceFile {
-    /// E.g. `driver.reasons`.
-    #[schema(example = "driver.reasons")]
+    /// E.g. `driver.reasons`: at most `--max-file-name-bytes` (255) bytes as sent; the
+    /// server keeps its last path component, without control characters.
+    #[schema(example = "driver.reasons", max_length = 255)]
     pub name: String,
+    /// The file's text: at most 1 MiB.
     pub text: String,
 }
 
 /// `"max"` (as fast as possible) or a real-time factor (`1` = real time, `2` = twice as
-/// fast), 0.01 ..= 1000.
-#[derive(Debug, Clone, PartialEq, Deserialize, ToSchema)]
+/// fast), 0.01 ..= 1000: a number, in a request and in a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub(super) enum PaceWire {
     Factor(f64),
-    Word(String),
+    Word(PaceWord),
+}
+
+/// As fast as the machine allows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub(super) enum PaceWord {
+    Max,
+}
+
+// By hand: the derive cannot bound the number of an untagged variant.
+impl utoipa::PartialSchema for PaceWire {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Type};
+        OneOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .minimum(Some(crate::runtime::Pace::MIN_FACTOR))
+                    .maximum(Some(crate::runtime::Pace::MAX_FACTOR)),
+            )
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(Type::String)
+                    .enum_values(Some(["max"])),
+            )
+            .description(Some(
+                "`\"max\"` (as fast as possible) or a real-time factor (`1` = real time, `2` = \
+                 twice as fast), 0.01 ..= 1000: a number, in a request and in a run.",
+            ))
+            .into()
+    }
+}
+
+impl ToSchema for PaceWire {}
+
+impl PaceWire {
+    /// The pace as the store records it (`max`, or the factor's shortest decimal).
+    fn from_stored(text: &str) -> PaceWire {
+        match text.parse::<f64>() {
+            Ok(f) => PaceWire::Factor(f),
+            Err(_) => PaceWire::Word(PaceWord::Max),
+        }
+    }
 }
 
 /// Start a run (JSON form).
@@ -38,9 +83,11 @@ pub(super) enum PaceWire {
 pub(super) struct CreateRunRequest {
     /// The scenario file's text (TOML, docs/scenario.md); diagnostics call it `scenario.toml`.
     pub scenario: String,
-    /// Stakeholder files (the DSL, docs/dsl.md). Left out or empty: the paper's three
-    /// (policymaker, cyclist, driver), and the response says so in `notes`.
+    /// Stakeholder files (the DSL, docs/dsl.md), at most `--max-stakeholders` (32). Left
+    /// out or empty: the paper's three (policymaker, cyclist, driver), and the response says
+    /// so in `notes`.
     #[serde(default)]
+    #[schema(max_items = 32)]
     pub stakeholders: Vec<SourceFile>,
     /// Default: `supervised`, unless the scenario sets `supervision.enabled = false`.
     pub mode: Option<ModeView>,
@@ -53,7 +100,7 @@ pub(super) struct CreateRunRequest {
     /// "value"}`, applied in order. At most `--max-overrides` of at most
     /// `--max-override-bytes` each. Recorded in the summary.
     #[serde(default)]
-    #[schema(example = json!(["driver.t_th=8s", {"key": "agents.c1.speed_kmh", "value": "12"}]))]
+    #[schema(example = json!(["driver.t_th=8s", {"key": "agents.c1.speed_kmh", "value": "12"}]), max_items = 64)]
     pub overrides: Vec<OverrideWire>,
 }
 
@@ -101,16 +148,16 @@ pub(super) struct CreateRunForm {
     pub scenario: Vec<u8>,
     /// A stakeholder file; repeat the part for each file. Its file name is used in
     /// diagnostics. None: the paper's three.
-    #[schema(value_type = Option<Vec<String>>, format = Binary, nullable = false)]
+    #[schema(value_type = Option<Vec<String>>, format = Binary, nullable = false, max_items = 32)]
     pub stakeholders: Option<Vec<Vec<u8>>>,
     /// `supervised` or `baseline`.
     #[schema(nullable = false)]
     pub mode: Option<ModeView>,
-    /// `max` or a real-time factor.
-    #[schema(nullable = false)]
+    /// `max` or a real-time factor 0.01 ..= 1000, in decimal digits (`1`, `0.5`).
+    #[schema(nullable = false, pattern = r"^(max|0*(1000(\.0+)?|[1-9][0-9]{0,2}(\.[0-9]+)?|\.(0[1-9]|[1-9])[0-9]*))$")]
     pub pace: Option<String>,
-    /// One `KEY=VALUE` override; repeat the part for each (as `--set`).
-    #[schema(nullable = false)]
+    /// One `KEY=VALUE` override; repeat the part for each (as `--set`), at most 64.
+    #[schema(nullable = false, max_items = 64)]
     pub overrides: Option<Vec<String>>,
 }
 
@@ -118,8 +165,8 @@ pub(super) struct CreateRunForm {
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub(super) struct CheckRequest {
-    /// One or more files.
-    #[schema(min_items = 1)]
+    /// One or more files, at most `--max-stakeholders` (32).
+    #[schema(min_items = 1, max_items = 32)]
     pub stakeholders: Vec<SourceFile>,
 }
 
@@ -129,7 +176,7 @@ pub(super) struct CheckRequest {
 #[serde(deny_unknown_fields)]
 #[allow(dead_code)] // Documents the form.
 pub(super) struct CheckForm {
-    #[schema(value_type = Vec<String>, format = Binary, min_items = 1)]
+    #[schema(value_type = Vec<String>, format = Binary, min_items = 1, max_items = 32)]
     pub stakeholders: Vec<Vec<u8>>,
 }
 
@@ -177,9 +224,8 @@ pub(super) struct RunView {
     pub id: u64,
     pub status: RunStatusWire,
     pub mode: ModeView,
-    /// `max` or the real-time factor.
-    #[schema(example = "max")]
-    pub pace: String,
+    /// `max` or the real-time factor (a number, as it was sent).
+    pub pace: PaceWire,
     /// RFC 3339, UTC.
     pub created_at: String,
     pub updated_at: String,
@@ -263,7 +309,7 @@ impl From<&RunRow> for RunView {
             id: r.id,
             status: r.status.into(),
             mode: r.mode.into(),
-            pace: r.pace.clone(),
+            pace: PaceWire::from_stored(&r.pace),
             created_at: rfc3339(r.created_ms),
             updated_at: rfc3339(r.updated_ms),
             scenario: r.scenario_name.clone(),
@@ -442,8 +488,9 @@ pub(super) struct EvaluateRequest {
     /// The scenario (TOML) for the road, the ego's body, the goal and the replan policy.
     /// Default: the paper's experiment.
     pub scenario: Option<String>,
-    /// Stakeholder files. Default: the paper's three.
+    /// Stakeholder files, at most `--max-stakeholders` (32). Default: the paper's three.
     #[serde(default)]
+    #[schema(max_items = 32)]
     pub stakeholders: Vec<SourceFile>,
     /// The states over time (at most 100 000 points).
     #[schema(min_items = 1, max_items = 100_000)]

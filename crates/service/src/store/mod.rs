@@ -218,6 +218,19 @@ pub struct RunQuery {
     pub status: Option<RunStatus>,
 }
 
+/// Which page of a run's steps to read ([`Store::steps_page`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepsPage {
+    /// After this sequence number (the previous page's last).
+    pub after_seq: u64,
+    /// Up to this one (the run's last event when the reading began).
+    pub max_seq: u64,
+    /// At most this many rows.
+    pub limit: u32,
+    /// About this many bytes of stored data at most (at least one row).
+    pub max_bytes: usize,
+}
+
 /// How big the database may grow, and what it keeps back for bad days.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StoreSettings {
@@ -302,10 +315,19 @@ impl Store {
         self.db.close_failed(id, end, progress)
     }
 
-    /// Deletes an ended run: its row, files and log (its id is never reused). `None`: no
-    /// such run; `Err(NotRunning)` is never returned, a running run is `Some(false)`.
+    /// Deletes an ended run (its id is never reused): at once it is gone for every reader
+    /// and its files are deleted; its log is deleted by [`Store::purge_deleted`], in small
+    /// transactions (a large run never holds the writer for long, and deleting needs little
+    /// room on a full disk). `None`: no such run; `Err(NotRunning)` is never returned, a
+    /// running run is `Some(false)`.
     pub fn delete_run(&self, id: RunId) -> Result<Option<bool>, StoreError> {
         self.db.delete_run(id)
+    }
+
+    /// Deletes one batch of the logs of deleted runs; `true` while more remain. Call it
+    /// again until `false`, on a blocking thread (each call holds the writer briefly).
+    pub fn purge_deleted(&self) -> Result<bool, StoreError> {
+        self.db.purge_deleted()
     }
 
     /// Deletes the ended runs beyond the newest `keep_runs` ended ones and those that ended
@@ -372,23 +394,27 @@ impl Store {
 
     /// The step records with `from_s <= t_s <= to_s`, in order.
     pub fn steps(&self, id: RunId, from_s: f64, to_s: f64) -> Result<Vec<StepRecord>, StoreError> {
+        let page = StepsPage {
+            after_seq: 0,
+            max_seq: u64::MAX,
+            limit: u32::MAX,
+            max_bytes: usize::MAX,
+        };
         self.db
-            .steps(id, from_s, to_s, 0, u64::MAX, u32::MAX)
+            .steps(id, from_s, to_s, page)
             .map(|rows| rows.into_iter().map(|(_, r)| r).collect())
     }
 
     /// One page of [`Store::steps`]: those with `after_seq < seq <= max_seq`, at most
-    /// `limit`, with their sequence numbers (the cursor of the next page).
+    /// `limit` and about `max_bytes` of stored data (at least one), with their sequence
+    /// numbers (the cursor of the next page).
     pub fn steps_page(
         &self,
         id: RunId,
         range: (f64, f64),
-        after_seq: u64,
-        max_seq: u64,
-        limit: u32,
+        page: StepsPage,
     ) -> Result<Vec<(u64, StepRecord)>, StoreError> {
-        self.db
-            .steps(id, range.0, range.1, after_seq, max_seq, limit)
+        self.db.steps(id, range.0, range.1, page)
     }
 
     /// How many step records [`Store::steps_page`] would give for `seq <= max_seq`.

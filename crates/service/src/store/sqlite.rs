@@ -5,7 +5,7 @@
 //! An in-memory database is private to its connection, so it uses the writer for reads too.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -13,7 +13,7 @@ use rusqlite::{Connection, ErrorCode, OptionalExtension, Row, params};
 
 use super::{
     Event, EventData, Location, NewRun, Progress, RunEnd, RunId, RunQuery, RunRow, RunSources,
-    RunStatus, StoreError, StoreSettings, StoreUsage,
+    RunStatus, StepsPage, StoreError, StoreSettings, StoreUsage,
 };
 use reasonable_base::text::Source;
 use reasonable_supervisor::Mode;
@@ -82,6 +82,14 @@ CREATE INDEX IF NOT EXISTS events_by_kind ON events (run_id, kind, t_s);
 
 const READERS_FOR_FILE: usize = 3;
 
+/// The status of a run being deleted: no reader sees it (every query leaves it out) while
+/// its log is deleted in batches ([`Db::purge_deleted`]), so that deleting a large run
+/// neither holds the writer for long nor needs much room on a full disk.
+const DELETED: &str = "deleted";
+
+/// Events deleted per transaction of a purge.
+const PURGE_BATCH: i64 = 512;
+
 #[derive(Debug)]
 pub(super) struct Db {
     writer: Mutex<Connection>,
@@ -99,6 +107,8 @@ pub(super) struct Db {
     /// (the space left, and the reserve, are kept for the ends of failing runs) until
     /// [`Db::restore_reserve`] finds room again.
     full: AtomicBool,
+    /// When a write refused while `full` last looked for room, ms since the epoch.
+    room_checked_ms: AtomicU64,
 }
 
 fn db_err(e: rusqlite::Error) -> StoreError {
@@ -206,6 +216,7 @@ impl Db {
             page_size,
             reserve_released: AtomicBool::new(false),
             full: AtomicBool::new(false),
+            room_checked_ms: AtomicU64::new(0),
             reserve,
         };
         db.set_max_pages(max_pages)?;
@@ -306,8 +317,26 @@ impl Db {
         (self.settings.max_db_bytes / 100).max(1 << 20)
     }
 
-    /// Refuses at once while full (see `full`); notes a write that failed for want of space.
+    /// Refuses at once while full (see `full`), looking for room again at most once a
+    /// second; notes a write that failed for want of space.
     fn guarded<T>(&self, write: impl FnOnce() -> Result<T, StoreError>) -> Result<T, StoreError> {
+        if self.full.load(Ordering::SeqCst) {
+            let now = u64::try_from(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_millis()),
+            )
+            .unwrap_or(u64::MAX);
+            let last = self.room_checked_ms.load(Ordering::SeqCst);
+            if now.saturating_sub(last) >= 1000
+                && self
+                    .room_checked_ms
+                    .compare_exchange(last, now, Ordering::SeqCst, Ordering::SeqCst)
+                    .is_ok()
+            {
+                self.restore_reserve();
+            }
+        }
         if self.full.load(Ordering::SeqCst) {
             return Err(StoreError::Full(
                 "the disk or the database was full at the last write; waiting for room".into(),
@@ -463,15 +492,20 @@ impl Db {
         self.with_reserve(|| self.append_unguarded(id, &[end], progress))
     }
 
+    /// Marks the run deleted (readers no longer see it) and deletes its files: one small
+    /// transaction, which the reserve covers on a full disk. Its log goes in
+    /// [`Db::purge_deleted`].
     pub(super) fn delete_run(&self, id: RunId) -> Result<Option<bool>, StoreError> {
         let sql_id = to_sql_id(id);
-        let deleted = self.with_reserve(|| {
+        self.with_reserve(|| {
             let mut conn = lock(&self.writer);
             let tx = conn.transaction().map_err(db_err)?;
             let status: Option<String> = tx
-                .query_row("SELECT status FROM runs WHERE id = ?1", [sql_id], |r| {
-                    r.get(0)
-                })
+                .query_row(
+                    "SELECT status FROM runs WHERE id = ?1 AND status != ?2",
+                    params![sql_id, DELETED],
+                    |r| r.get(0),
+                )
                 .optional()
                 .map_err(db_err)?;
             match status.as_deref() {
@@ -479,20 +513,55 @@ impl Db {
                 Some(s) if s == RunStatus::Running.as_str() => return Ok(Some(false)),
                 Some(_) => {}
             }
-            tx.execute("DELETE FROM events WHERE run_id = ?1", [sql_id])
-                .map_err(db_err)?;
+            tx.execute(
+                "UPDATE runs SET status = ?2 WHERE id = ?1",
+                params![sql_id, DELETED],
+            )
+            .map_err(db_err)?;
             tx.execute("DELETE FROM sources WHERE run_id = ?1", [sql_id])
-                .map_err(db_err)?;
-            tx.execute("DELETE FROM runs WHERE id = ?1", [sql_id])
                 .map_err(db_err)?;
             tx.commit().map_err(db_err)?;
             Ok(Some(true))
+        })
+    }
+
+    /// Deletes up to [`PURGE_BATCH`] events of a run marked deleted (its row once its log
+    /// is gone), in one transaction; `true` while more remain. Once none remain, the free
+    /// pages go back to the file system and room is looked for again.
+    pub(super) fn purge_deleted(&self) -> Result<bool, StoreError> {
+        let more = self.with_reserve(|| {
+            let mut conn = lock(&self.writer);
+            let tx = conn.transaction().map_err(db_err)?;
+            let id: Option<i64> = tx
+                .query_row(
+                    "SELECT id FROM runs WHERE status = ?1 ORDER BY id LIMIT 1",
+                    [DELETED],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(db_err)?;
+            let Some(id) = id else {
+                return Ok(false);
+            };
+            let deleted = tx
+                .execute(
+                    "DELETE FROM events WHERE run_id = ?1 AND seq IN \
+                     (SELECT seq FROM events WHERE run_id = ?1 ORDER BY seq LIMIT ?2)",
+                    params![id, PURGE_BATCH],
+                )
+                .map_err(db_err)?;
+            if (deleted as i64) < PURGE_BATCH {
+                tx.execute("DELETE FROM runs WHERE id = ?1", [id])
+                    .map_err(db_err)?;
+            }
+            tx.commit().map_err(db_err)?;
+            Ok(true)
         })?;
-        if deleted == Some(true) {
+        if !more {
             self.vacuum_some();
             self.restore_reserve();
         }
-        Ok(deleted)
+        Ok(more)
     }
 
     /// Gives free pages back to the file system (databases created with incremental
@@ -517,7 +586,8 @@ impl Db {
                 .prepare_cached(
                     "SELECT id FROM (SELECT id, updated_ms, \
                      ROW_NUMBER() OVER (ORDER BY id DESC) AS rank FROM runs \
-                     WHERE status != 'running') WHERE rank > ?1 OR updated_ms < ?2 ORDER BY id",
+                     WHERE status NOT IN ('running', 'deleted')) \
+                     WHERE rank > ?1 OR updated_ms < ?2 ORDER BY id",
                 )
                 .map_err(db_err)?;
             stmt.query_map(params![keep, before], |r| r.get(0))
@@ -527,7 +597,7 @@ impl Db {
         };
         let mut pruned = Vec::new();
         for id in ids {
-            // One run per transaction: the writer is never held for long.
+            // Marked one run per transaction; their logs go in the purge.
             if self.delete_run(id as RunId)? == Some(true) {
                 pruned.push(id as RunId);
             }
@@ -631,7 +701,9 @@ impl Db {
     pub(super) fn run(&self, id: RunId) -> Result<Option<RunRow>, StoreError> {
         let conn = self.reader();
         let mut stmt = conn
-            .prepare_cached(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1"))
+            .prepare_cached(&format!(
+                "SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1 AND status != 'deleted'"
+            ))
             .map_err(db_err)?;
         let raw = stmt
             .query_row([to_sql_id(id)], RawRun::from_row)
@@ -647,7 +719,7 @@ impl Db {
         let mut stmt = conn
             .prepare_cached(&format!(
                 "SELECT {RUN_COLUMNS} FROM runs WHERE id < ?1 AND (?2 IS NULL OR status = ?2) \
-                 ORDER BY id DESC LIMIT ?3"
+                 AND status != 'deleted' ORDER BY id DESC LIMIT ?3"
             ))
             .map_err(db_err)?;
         let raws: Vec<RawRun> = stmt
@@ -732,9 +804,7 @@ impl Db {
         id: RunId,
         from_s: f64,
         to_s: f64,
-        after_seq: u64,
-        max_seq: u64,
-        limit: u32,
+        page: StepsPage,
     ) -> Result<Vec<(u64, StepRecord)>, StoreError> {
         let rows: Vec<(i64, i64, Vec<u8>)> = {
             let conn = self.reader();
@@ -745,20 +815,30 @@ impl Db {
                      ORDER BY seq LIMIT ?6",
                 )
                 .map_err(db_err)?;
-            stmt.query_map(
-                params![
-                    to_sql_id(id),
-                    to_sql_id(after_seq),
-                    to_sql_id(max_seq),
-                    from_s,
-                    to_s,
-                    i64::from(limit)
-                ],
-                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
-            )
-            .map_err(db_err)?
-            .collect::<Result<_, _>>()
-            .map_err(db_err)?
+            let rows = stmt
+                .query_map(
+                    params![
+                        to_sql_id(id),
+                        to_sql_id(page.after_seq),
+                        to_sql_id(page.max_seq),
+                        from_s,
+                        to_s,
+                        i64::from(page.limit)
+                    ],
+                    |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+                )
+                .map_err(db_err)?;
+            let mut out = Vec::new();
+            let mut bytes = 0usize;
+            for row in rows {
+                let row: (i64, i64, Vec<u8>) = row.map_err(db_err)?;
+                bytes = bytes.saturating_add(row.2.len());
+                out.push(row);
+                if bytes >= page.max_bytes {
+                    break;
+                }
+            }
+            out
         };
         rows.iter()
             .map(|(seq, v, d)| Ok((*seq as u64, decode(*v, d, "step record")?)))
@@ -823,7 +903,8 @@ impl Db {
         let conn = self.reader();
         let head: Option<(String, String, Option<String>)> = conn
             .query_row(
-                "SELECT scenario_file, scenario_text, overrides FROM runs WHERE id = ?1",
+                "SELECT scenario_file, scenario_text, overrides FROM runs WHERE id = ?1 \
+                 AND status != 'deleted'",
                 [to_sql_id(id)],
                 |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
             )

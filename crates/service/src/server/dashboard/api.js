@@ -46,20 +46,30 @@ export function token() {
 }
 
 /**
- * Keeps the token for this server: sent as `Authorization: Bearer` by `api`, and as the
- * cookie `reasonable_token` for the event streams (an EventSource cannot set headers; the
- * server accepts the cookie for reads only).
+ * Keeps the token for this server (in this origin's storage, which pages of other ports
+ * cannot read): sent as `Authorization: Bearer` by `api`. For the event streams (an
+ * EventSource cannot set headers) the server is asked for a session cookie: it sets it
+ * `HttpOnly` and `SameSite=Strict` (no script reads it), and it holds a random id good for
+ * reads only, not the token. An empty value ends the session.
  */
-export function setToken(value) {
+export async function setToken(value) {
   const t = (value || "").trim();
+  const before = token();
   try {
     if (t) localStorage.setItem(TOKEN_KEY, t); else localStorage.removeItem(TOKEN_KEY);
   } catch (_) {
     // Storage refused (private mode): the token lasts for this page only.
   }
-  document.cookie = t
-    ? `${TOKEN_KEY}=${encodeURIComponent(t)}; path=/; SameSite=Strict`
-    : `${TOKEN_KEY}=; path=/; max-age=0; SameSite=Strict`;
+  const bearer = t || before;
+  const init = {
+    method: t ? "POST" : "DELETE",
+    headers: bearer ? { Authorization: `Bearer ${bearer}` } : {},
+  };
+  try {
+    await fetch("/dashboard/session", init);
+  } catch (_) {
+    // The server cannot be reached: the next request says so.
+  }
 }
 
 /** JSON from `path` (GET unless `init` says otherwise); throws ApiProblem. */

@@ -919,9 +919,10 @@ async function boot() {
   const field = document.getElementById("token");
   if (field) {
     field.value = token();
-    setToken(field.value);
-    field.addEventListener("change", () => {
-      setToken(field.value);
+    // A session for the event streams first (a restarted server forgot the last one).
+    if (field.value) await setToken(field.value);
+    field.addEventListener("change", async () => {
+      await setToken(field.value);
       loadRuns();
     });
   }

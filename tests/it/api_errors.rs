@@ -324,7 +324,9 @@ async fn errors_about_a_runs_parts() {
         "not-found",
     )
     .await;
-    // explain: `t` missing or not a number (400), outside the run or a bad horizon (422).
+    // explain: `t` missing or not a number (400), a bad horizon (422); a `t` outside the
+    // recorded run is explained at the nearest step (the schema allows any number: it was
+    // 422 until the contract had to accept every schema-valid request).
     problem(
         http.get(format!("{run}/explain")).send().await.unwrap(),
         400,
@@ -340,16 +342,18 @@ async fn errors_about_a_runs_parts() {
         "malformed-request",
     )
     .await;
-    let p = problem(
-        http.get(format!("{run}/explain?t=99"))
+    for (t, nearest) in [("99", 2.0), ("-5", 0.0)] {
+        let r = http
+            .get(format!("{run}/explain?t={t}"))
             .send()
             .await
-            .unwrap(),
-        422,
-        "invalid-request",
-    )
-    .await;
-    assert!(p["detail"].as_str().unwrap().contains("outside"), "{p}");
+            .unwrap();
+        assert_eq!(r.status(), 200, "t = {t}");
+        let e: serde_json::Value = r.json().await.unwrap();
+        assert_eq!(e["requested_t_s"], t.parse::<f64>().unwrap(), "{e}");
+        let t_s = e["t_s"].as_f64().unwrap();
+        assert!((t_s - nearest).abs() < 0.15, "t = {t}: explained at {t_s} s");
+    }
     problem(
         http.get(format!("{run}/explain?t=1&horizon_s=0"))
             .send()
@@ -359,18 +363,18 @@ async fn errors_about_a_runs_parts() {
         "invalid-request",
     )
     .await;
-    // steps: a reversed range (422: the query is well formed, its range is not; it was 400
-    // until the contract had to agree with the OpenAPI document for every schema-valid
-    // request), an unacceptable representation (406).
-    problem(
-        http.get(format!("{run}/steps?from_s=2&to_s=1"))
-            .send()
-            .await
-            .unwrap(),
-        422,
-        "invalid-request",
-    )
-    .await;
+    // steps: a reversed range holds no step (an empty page, as the query would give: it
+    // was 422 until the contract had to accept every schema-valid request), an
+    // unacceptable representation (406).
+    let r = http
+        .get(format!("{run}/steps?from_s=2&to_s=1"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let page: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(page["count"], 0, "{page}");
+    assert_eq!(page["steps"], serde_json::json!([]), "{page}");
     let r = http
         .get(format!("{run}/steps"))
         .header("accept", "text/html")

@@ -51,12 +51,40 @@ fn every_operation_is_documented_with_its_errors() {
                     assert!(responses.contains_key(status), "{where_}: {status}");
                 }
             }
+            // What every request may get before a handler runs; a token on `/v1`.
+            let mut sent_by_all = vec!["400", "414", "421", "431", "500", "503"];
+            if path.starts_with("/v1/") {
+                sent_by_all.push("401");
+                assert!(op["security"].is_array(), "{where_}: security");
+            }
+            if method != "get" {
+                sent_by_all.push("403");
+            }
+            if op["requestBody"].is_object() {
+                sent_by_all.push("408");
+            }
+            for status in sent_by_all {
+                assert!(responses.contains_key(status), "{where_}: {status}");
+            }
             for (status, r) in responses {
                 if status.starts_with('4') || status.starts_with('5') {
-                    assert!(
-                        r["content"]["application/problem+json"].is_object(),
-                        "{where_}: {status} is problem+json"
-                    );
+                    let r = resolve(&spec, r);
+                    let schema = &r["content"]["application/problem+json"]["schema"];
+                    assert!(schema.is_object(), "{where_}: {status} is problem+json");
+                    // Its problem types, each one the service has.
+                    let types = schema["allOf"][1]["properties"]["type"]["enum"]
+                        .as_array()
+                        .unwrap_or_else(|| panic!("{where_}: {status} names its problem types"));
+                    assert!(!types.is_empty(), "{where_}: {status}");
+                    for t in types {
+                        let slug = t.as_str().unwrap().trim_start_matches("/docs#problem-");
+                        assert!(
+                            reasonable_service::server::PROBLEMS
+                                .iter()
+                                .any(|p| p.slug == slug && p.status.as_str() == status),
+                            "{where_}: {status} names `{slug}`, not a problem of that status"
+                        );
+                    }
                 }
             }
         }
@@ -64,4 +92,33 @@ fn every_operation_is_documented_with_its_errors() {
     // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes);
     // 16: `GET /v1/runs/{id}/figures/{file}`.
     assert_eq!(operations, 16);
+    assert_eq!(spec["components"]["securitySchemes"]["bearer"]["scheme"], "bearer");
+    // No reference points nowhere (the figures' `compare` once named a schema `u64`).
+    every_ref_resolves(&spec, &spec);
+}
+
+/// `r`, or what its `$ref` names.
+fn resolve<'a>(spec: &'a serde_json::Value, r: &'a serde_json::Value) -> &'a serde_json::Value {
+    match r["$ref"].as_str() {
+        Some(target) => spec
+            .pointer(target.trim_start_matches('#'))
+            .unwrap_or_else(|| panic!("{target} does not exist")),
+        None => r,
+    }
+}
+
+fn every_ref_resolves(spec: &serde_json::Value, at: &serde_json::Value) {
+    match at {
+        serde_json::Value::Object(map) => {
+            if let Some(target) = map.get("$ref").and_then(|t| t.as_str()) {
+                assert!(
+                    spec.pointer(target.trim_start_matches('#')).is_some(),
+                    "a dangling reference: {target}"
+                );
+            }
+            map.values().for_each(|v| every_ref_resolves(spec, v));
+        }
+        serde_json::Value::Array(items) => items.iter().for_each(|v| every_ref_resolves(spec, v)),
+        _ => {}
+    }
 }

@@ -48,7 +48,8 @@ fn huge_run() -> Value {
     let terms: String = (0..64)
         .map(|i| {
             format!(
-                "    reason a_rather_long_reason_name_to_make_every_step_event_larger_{i:02} = 1\n"
+                "    reason a_rather_long_reason_name_to_make_every_step_event_larger_{i:02} \
+                 \"term {i}\" = 1\n"
             )
         })
         .collect();
@@ -56,7 +57,7 @@ fn huge_run() -> Value {
         .map(|i| format!("a_rather_long_reason_name_to_make_every_step_event_larger_{i:02}"))
         .collect();
     let text = format!(
-        "stakeholder wide {{\n    threshold 0.5\n{terms}    score = product({})\n}}\n",
+        "stakeholder wide \"a wide one\" {{\n    threshold 0.5\n{terms}    score = product({})\n}}\n",
         names.join(", ")
     );
     json!({

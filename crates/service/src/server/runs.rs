@@ -206,7 +206,7 @@ impl RunInput {
                         continue;
                     }
                     let name = limits
-                        .file_name(part.require_file_name()?, JSON_SCENARIO_NAME)?;
+                        .file_name(part.file_name.as_deref().unwrap_or(""), JSON_SCENARIO_NAME)?;
                     match source_from_bytes(&name, &part.bytes) {
                         Ok(s) => input.scenario = Some(s),
                         Err(rejected) => {

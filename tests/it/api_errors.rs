@@ -349,7 +349,7 @@ async fn errors_about_a_runs_parts() {
             .await
             .unwrap();
         assert_eq!(r.status(), 200, "t = {t}");
-        let e: serde_json::Value = r.json().await.unwrap();
+        let e: Value = r.json().await.unwrap();
         assert_eq!(e["requested_t_s"], t.parse::<f64>().unwrap(), "{e}");
         let t_s = e["t_s"].as_f64().unwrap();
         assert!((t_s - nearest).abs() < 0.15, "t = {t}: explained at {t_s} s");
@@ -372,7 +372,7 @@ async fn errors_about_a_runs_parts() {
         .await
         .unwrap();
     assert_eq!(r.status(), 200);
-    let page: serde_json::Value = r.json().await.unwrap();
+    let page: Value = r.json().await.unwrap();
     assert_eq!(page["count"], 0, "{page}");
     assert_eq!(page["steps"], serde_json::json!([]), "{page}");
     let r = http

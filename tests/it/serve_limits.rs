@@ -327,10 +327,10 @@ async fn slow_readers_and_many_streams_lock_nobody_out_within_1_gb() {
     assert!(server.wait().await.success());
 }
 
-/// 40 000 points of the car following the cyclist: about 7 MB, within the body limit.
+/// 35 000 points of the car following the cyclist: about 8 MB, within the 8 MiB body limit.
 fn long_trajectory() -> Value {
     let v = 5.0 / 3.6;
-    let points: Vec<Value> = (0..40_000)
+    let points: Vec<Value> = (0..35_000)
         .map(|i| {
             let t = f64::from(i) * 0.1;
             json!({

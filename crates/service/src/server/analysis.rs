@@ -213,7 +213,13 @@ impl FromRequest<AppState> for EvaluateInput {
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
         body_kind(req.headers(), &[BodyKind::Json])?;
-        let turn = state.heavy().turn("an evaluation").await?;
+        let turn = match state.heavy().turn("an evaluation").await {
+            Ok(turn) => turn,
+            Err(busy) => {
+                super::extract::discard_body(req, state).await;
+                return Err(busy);
+            }
+        };
         Ok(EvaluateInput(json_body(req, state).await?, turn))
     }
 }

@@ -223,7 +223,7 @@ async fn feed(
         loop {
             let after = last;
             let page = match app
-                .db(move |s| s.events_after(id, after, STORE_PAGE, page_bytes))
+                .bulk_db(move |s| s.events_after(id, after, STORE_PAGE, page_bytes))
                 .await
             {
                 Ok(page) => page,

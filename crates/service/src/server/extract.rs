@@ -91,6 +91,26 @@ async fn body_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
     .await
 }
 
+/// Reads the body and throws it away (at most `--max-body-bytes` of it, within the body
+/// timeout): a request refused before its body was read (503 `busy`) then gets its answer,
+/// rather than a reset connection while it is still sending. Nothing is kept.
+pub(super) async fn discard_body(req: Request, state: &AppState) {
+    use http_body_util::BodyExt;
+    let max = state.settings().max_body_bytes;
+    let mut body = req.into_body();
+    let _ = in_time(state, async {
+        let mut seen = 0usize;
+        while let Some(Ok(frame)) = body.frame().await {
+            seen = seen.saturating_add(frame.data_ref().map_or(0, Bytes::len));
+            if seen > max {
+                break;
+            }
+        }
+        Ok(())
+    })
+    .await;
+}
+
 /// Parses a JSON body: 400 with line and column when it is not JSON, 422 when it is JSON of
 /// the wrong shape.
 pub(super) async fn json_body<T: DeserializeOwned>(

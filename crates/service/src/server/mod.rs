@@ -190,7 +190,13 @@ struct Inner {
     heavy: heavy::Heavy,
     /// Figures of ended runs, once drawn.
     figures: figures::FigureCache,
+    /// Turns of the pages of streamed responses ([`AppState::bulk_db`]).
+    bulk: tokio::sync::Semaphore,
 }
+
+/// Pages of streamed responses read from the store at once (the store has three readers:
+/// one is always left for other requests).
+const BULK_READS: usize = 2;
 
 /// Programs kept for `explain`; the cache is emptied when full (compiling takes a few ms).
 const PROGRAM_CACHE: usize = 64;
@@ -214,6 +220,7 @@ impl AppState {
                 programs: Mutex::new(HashMap::new()),
                 sessions: access::Sessions::default(),
                 figures: figures::FigureCache::default(),
+                bulk: tokio::sync::Semaphore::new(BULK_READS),
             }),
         })
     }
@@ -257,6 +264,23 @@ impl AppState {
             .await
             .map_err(|e| ApiError::internal(format!("store task failed: {e}")))?
             .map_err(ApiError::from)
+    }
+
+    /// [`AppState::db`] for the pages of a streamed response (`/steps`, an event stream's
+    /// stored events): [`BULK_READS`] at once, the others waiting their turn without a
+    /// thread, so that hundreds of streams never take every reader of the store and every
+    /// thread of the blocking pool from the requests of other clients.
+    async fn bulk_db<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Store) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let _turn = self
+            .inner
+            .bulk
+            .acquire()
+            .await
+            .map_err(|e| ApiError::internal(format!("bulk reads closed: {e}")))?;
+        self.db(f).await
     }
 
     /// Runs CPU-bound work (compiling, scoring) on the blocking pool.

@@ -2,11 +2,13 @@
 //! timeout for a request's head, an idle timeout between requests, a write timeout on every
 //! response, and a bound on the connections held, shared fairly between clients.
 //!
-//! - At the bound, the connection idle the longest is closed to make room (a client that
-//!   opens sockets and sends nothing cannot lock others out). When none is idle, a newcomer
-//!   whose client holds less than its share (`max_connections_per_client`) takes the oldest
-//!   connection of the client holding the most, if that one holds more than its share; else
-//!   the newcomer gets a 503 problem. A client is its address, or the token its last request
+//! - At the bound, a newcomer whose client holds less than its share
+//!   (`max_connections_per_client`) takes the place of the connection idle the longest (one
+//!   of a client beyond its share first: a client that opens sockets and sends nothing
+//!   cannot lock others out), or, when none is idle, of the oldest connection of the client
+//!   holding the most, if that one holds more than its share. A newcomer whose client holds
+//!   its share already only replaces an idle connection of its own. Else it gets a 503
+//!   problem. A client is its address, or the token its last request
 //!   presented (behind a proxy every client has the proxy's address).
 //! - A response whose client takes nothing for `write_timeout_s` (hyper holds a frame it
 //!   cannot write, and asks for no more) is dropped with its connection: a reader that never
@@ -121,29 +123,43 @@ impl Registry {
         if conns.len() < max {
             return true;
         }
-        let oldest_idle = conns
-            .iter()
-            .filter(|(_, c)| c.in_flight.load(Ordering::SeqCst) == 0)
-            .min_by_key(|(_, c)| c.idle_since_ms.load(Ordering::SeqCst))
-            .map(|(id, _)| *id);
-        let victim = oldest_idle.or_else(|| {
-            let mut held: HashMap<ClientKey, usize> = HashMap::new();
-            for c in conns.values() {
-                *held.entry(c.client()).or_default() += 1;
-            }
-            if held.get(&newcomer).copied().unwrap_or(0) >= share {
-                return None;
-            }
-            let (hog, n) = held.into_iter().max_by_key(|(_, n)| *n)?;
-            if n <= share {
-                return None;
-            }
+        let mut held: HashMap<ClientKey, usize> = HashMap::new();
+        for c in conns.values() {
+            *held.entry(c.client()).or_default() += 1;
+        }
+        let holds = |key: &ClientKey| held.get(key).copied().unwrap_or(0);
+        let idle = |c: &Conn| c.in_flight.load(Ordering::SeqCst) == 0;
+        // The oldest idle connection among those `keep` allows.
+        let oldest_idle = |keep: &dyn Fn(&Conn) -> bool| {
             conns
                 .iter()
-                .filter(|(_, c)| c.client() == hog)
-                .min_by_key(|(_, c)| c.opened_ms)
+                .filter(|(_, c)| idle(c) && keep(c))
+                .min_by_key(|(_, c)| c.idle_since_ms.load(Ordering::SeqCst))
                 .map(|(id, _)| *id)
-        });
+        };
+        let victim = if holds(&newcomer) >= share {
+            // A client at its share only ever replaces an idle connection of its own (a
+            // flood of new connections cannot close another client's, even one whose
+            // request has not arrived yet).
+            oldest_idle(&|c| c.client() == newcomer)
+        } else {
+            // Idle connections of clients beyond their share first, then anyone's idle one
+            // (sockets that send nothing lock nobody out), then the oldest of the client
+            // holding the most, if that is beyond its share.
+            oldest_idle(&|c| holds(&c.client()) > share)
+                .or_else(|| oldest_idle(&|_| true))
+                .or_else(|| {
+                    let (hog, n) = held.iter().max_by_key(|(_, n)| **n)?;
+                    if *n <= share {
+                        return None;
+                    }
+                    conns
+                        .iter()
+                        .filter(|(_, c)| c.client() == *hog)
+                        .min_by_key(|(_, c)| c.opened_ms)
+                        .map(|(id, _)| *id)
+                })
+        };
         match victim.and_then(|id| conns.remove(&id)) {
             Some(conn) => {
                 conn.evict.notify_one();
@@ -491,9 +507,20 @@ mod tests {
         registry.lock().insert(8, conn(newcomer, 8, true));
         assert!(!registry.make_room(hog, 8, 2));
         assert!(!registry.make_room(newcomer, 8, 8));
-        // An idle connection goes first, whoever holds it.
+        // An idle connection goes first; but a client at its share replaces only its own
+        // (the hog cannot close a newcomer's connection whose request has not come yet).
         registry.lock().get(&7).unwrap().in_flight.store(0, Ordering::SeqCst);
+        assert!(!registry.make_room(hog, 8, 2));
+        assert!(registry.lock().contains_key(&7));
+        registry.lock().get(&3).unwrap().in_flight.store(0, Ordering::SeqCst);
         assert!(registry.make_room(hog, 8, 2));
-        assert!(!registry.lock().contains_key(&7));
+        assert!(!registry.lock().contains_key(&3));
+        assert!(registry.lock().contains_key(&7));
+        // A client under its share takes an idle connection of one beyond it first.
+        registry.lock().insert(3, conn(hog, 3, false));
+        registry.lock().get(&3).unwrap().idle_since_ms.store(100, Ordering::SeqCst);
+        assert!(registry.make_room(other, 8, 2));
+        assert!(!registry.lock().contains_key(&3), "the hog's idle one, not the older idle 7");
+        assert!(registry.lock().contains_key(&7));
     }
 }

@@ -712,7 +712,9 @@ impl StepStream {
             let (id, range, max_seq, representation) =
                 (self.id, self.range, self.max_seq, self.representation);
             let page = app
-                .db(move |s| encode_page(s, id, range, (after_seq, max_seq), representation, first))
+                .bulk_db(move |s| {
+                    encode_page(s, id, range, (after_seq, max_seq), representation, first)
+                })
                 .await;
             let (chunks, next) = match page {
                 Ok(page) => page,

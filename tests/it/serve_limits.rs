@@ -182,6 +182,30 @@ fn closed_by_server(s: &mut TcpStream) -> bool {
     }
 }
 
+/// Whether the server has closed `s`: what the kernel still holds on its way is read (a
+/// closed socket's buffers are delivered before its end), then its end comes, within 10 s
+/// and 32 MiB (a response still being sent is longer).
+async fn drained_to_end(s: TcpStream) -> bool {
+    use tokio::io::AsyncReadExt;
+    s.set_nonblocking(true).unwrap();
+    let mut s = tokio::net::TcpStream::from_std(s).unwrap();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut total = 0usize;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        match tokio::time::timeout_at(deadline, s.read(&mut buf)).await {
+            Ok(Ok(0) | Err(_)) => return true,
+            Ok(Ok(n)) => {
+                total += n;
+                if total > 32 << 20 {
+                    return false;
+                }
+            }
+            Err(_) => return false,
+        }
+    }
+}
+
 /// A client of its own address (127.0.0.2: another loopback address is another client),
 /// a new connection for every request.
 fn fresh_client() -> reqwest::Client {
@@ -296,9 +320,16 @@ async fn slow_readers_and_many_streams_lock_nobody_out_within_1_gb() {
         peak_kib = peak_kib.max(server.memory_kib().0);
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
-    // The never-read responses were dropped after the write timeout (30 s).
-    let dropped = silent.iter_mut().map(closed_by_server).filter(|&c| c).count();
-    drop(silent);
+    // The never-read responses were dropped after the write timeout (30 s): each ends
+    // once what the kernel still held for it is read.
+    let mut drains = tokio::task::JoinSet::new();
+    for s in silent {
+        drains.spawn(drained_to_end(s));
+    }
+    let mut dropped = 0;
+    while let Some(ended) = drains.join_next().await {
+        dropped += usize::from(ended.unwrap());
+    }
     let read_bytes: u64 = {
         let mut total = 0;
         // The live run ends at 70 s; its streams end with it.
@@ -311,7 +342,7 @@ async fn slow_readers_and_many_streams_lock_nobody_out_within_1_gb() {
     let (_, hwm_kib) = server.memory_kib();
     eprintln!(
         "slow readers: {probes} probes over 60 s beside 700 never-read /steps ({refused} of the \
-         last 300 refused, {dropped} dropped by the write timeout) and 400 event streams \
+         last 300 refused, {dropped} of 700 closed by the server) and 400 event streams \
          ({} MB read): worst /healthz {worst_health_s:.3} s, worst new run {worst_run_s:.3} s; \
          after: {health_after_s:.3} s and {run_after_s:.3} s; resident memory at most {} MB \
          sampled, peak {} MB",
@@ -320,7 +351,8 @@ async fn slow_readers_and_many_streams_lock_nobody_out_within_1_gb() {
         hwm_kib / 1024
     );
     assert!(refused > 0, "the bound was never reached");
-    assert!(dropped >= 400, "{dropped} never-read responses dropped");
+    // Every never-read response: those refused or made room for were closed too.
+    assert_eq!(dropped, 700, "{dropped} of 700 never-read responses dropped");
     assert!(read_bytes > 0);
     assert!(hwm_kib < 1024 * 1024, "peak {} MB", hwm_kib / 1024);
     server.signal("TERM");

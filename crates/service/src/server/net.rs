@@ -41,6 +41,10 @@ use super::error::{ApiError, TOO_MANY_CONNECTIONS};
 /// The largest frame handed to hyper: a larger body is handed in slices of this size.
 pub(super) const FRAME_BYTES: usize = 64 << 10;
 
+/// The kernel's send buffer of a connection, as asked for (Linux doubles it): enough for
+/// tens of MB/s to a client 10 ms away, little for a thousand clients that do not read.
+const SEND_BUFFER_BYTES: usize = 128 << 10;
+
 /// The connection settings (`--header-timeout-s`, `--idle-timeout-s`, `--write-timeout-s`,
 /// `--max-connections`, `--max-connections-per-client`; the body timeout and the head's
 /// sizes are enforced by the router).
@@ -290,6 +294,10 @@ pub(super) async fn accept_loop(
             }
         };
         let _ = stream.set_nodelay(true);
+        // The kernel's buffer for what the client has not taken yet, bounded (it grows to
+        // megabytes on its own): a reader that never reads then stalls the response within
+        // a few pages, and the write timeout drops it.
+        let _ = socket2::SockRef::from(&stream).set_send_buffer_size(SEND_BUFFER_BYTES);
         // Reap finished connection tasks.
         while tasks.try_join_next().is_some() {}
         let client = ClientKey::Address(peer.ip());

@@ -168,7 +168,12 @@ async fn with_auth_reads_run_data_needs_the_token_or_the_dashboards_session() {
         .await
         .unwrap();
     assert_eq!(r.status(), 204);
-    assert!(r.headers()["set-cookie"].to_str().unwrap().contains("Max-Age=0"));
+    assert!(
+        r.headers()["set-cookie"]
+            .to_str()
+            .unwrap()
+            .contains("Max-Age=0")
+    );
     let r = http
         .get(server.url("/v1/runs"))
         .header("cookie", session)

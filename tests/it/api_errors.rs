@@ -352,7 +352,10 @@ async fn errors_about_a_runs_parts() {
         let e: Value = r.json().await.unwrap();
         assert_eq!(e["requested_t_s"], t.parse::<f64>().unwrap(), "{e}");
         let t_s = e["t_s"].as_f64().unwrap();
-        assert!((t_s - nearest).abs() < 0.15, "t = {t}: explained at {t_s} s");
+        assert!(
+            (t_s - nearest).abs() < 0.15,
+            "t = {t}: explained at {t_s} s"
+        );
     }
     problem(
         http.get(format!("{run}/explain?t=1&horizon_s=0"))

@@ -92,7 +92,10 @@ fn every_operation_is_documented_with_its_errors() {
     // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes);
     // 16: `GET /v1/runs/{id}/figures/{file}`.
     assert_eq!(operations, 16);
-    assert_eq!(spec["components"]["securitySchemes"]["bearer"]["scheme"], "bearer");
+    assert_eq!(
+        spec["components"]["securitySchemes"]["bearer"]["scheme"],
+        "bearer"
+    );
     // No reference points nowhere (the figures' `compare` once named a schema `u64`).
     every_ref_resolves(&spec, &spec);
 }

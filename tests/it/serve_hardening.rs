@@ -629,7 +629,11 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             .unwrap();
         if r.status() == 507 {
             // When to try again (the store looks for room at most once a second).
-            let retry: u64 = r.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+            let retry: u64 = r.headers()["retry-after"]
+                .to_str()
+                .unwrap()
+                .parse()
+                .unwrap();
             assert!((1..=60).contains(&retry), "Retry-After: {retry}");
             limit_problem(r, 507, None).await;
             refused += 1;

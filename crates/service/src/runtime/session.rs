@@ -278,7 +278,10 @@ fn step_until_end(
                     "max_run_bytes",
                     max_run_bytes,
                     run_bytes,
-                    format!("bytes of the run's step events at t = {} s", outcome.record.t_s),
+                    format!(
+                        "bytes of the run's step events at t = {} s",
+                        outcome.record.t_s
+                    ),
                 ));
             }
             Ok(())

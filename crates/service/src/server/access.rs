@@ -382,7 +382,10 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
 /// `POST /dashboard/session` (with the token, as every write) sets the session cookie;
 /// `DELETE` ends the session. Without tokens there is nothing to hold: 204, no cookie.
 pub(super) fn routes() -> Router<AppState> {
-    Router::new().route("/dashboard/session", post(open_session).delete(close_session))
+    Router::new().route(
+        "/dashboard/session",
+        post(open_session).delete(close_session),
+    )
 }
 
 async fn open_session(State(app): State<AppState>, headers: HeaderMap) -> Response {

@@ -163,7 +163,10 @@ pub(super) async fn explain_run(
         .db(move |s| Ok((s.step_nearest(id, t)?, s.replans(id)?)))
         .await?;
     let record = record.ok_or_else(|| {
-        ApiError::new(NO_STEPS_YET, format!("run {id} has no step yet: nothing to explain"))
+        ApiError::new(
+            NO_STEPS_YET,
+            format!("run {id} has no step yet: nothing to explain"),
+        )
     })?;
     let dt_s = row.dt_s;
     let replan = replans.into_iter().find(|r| r.step == record.step);

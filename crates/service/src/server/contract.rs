@@ -13,7 +13,12 @@ use super::error::{PROBLEMS, ProblemType};
 
 /// A response the service sends before a handler runs: its status, the name of its entry
 /// in `components/responses`, what it means, its problem types.
-type Common = (&'static str, &'static str, &'static str, &'static [&'static str]);
+type Common = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static [&'static str],
+);
 
 /// The responses every operation may get.
 const EVERY_OPERATION: &[Common] = &[
@@ -143,9 +148,10 @@ pub(super) fn complete(doc: &mut Value, auth: Auth) {
              problem, with `Allow` listing the methods it has."
         ));
     }
-    for (status, name, description, slugs) in EVERY_OPERATION
-        .iter()
-        .chain([&UNAUTHORIZED, &CROSS_SITE, &REQUEST_TIMEOUT])
+    for (status, name, description, slugs) in
+        EVERY_OPERATION
+            .iter()
+            .chain([&UNAUTHORIZED, &CROSS_SITE, &REQUEST_TIMEOUT])
     {
         let mut response = json!({ "description": description });
         describe(&mut response, status, slugs);
@@ -262,7 +268,9 @@ mod tests {
 
     #[test]
     fn every_problem_type_named_in_the_contract_exists() {
-        for status in ["400", "404", "406", "409", "413", "415", "422", "503", "507"] {
+        for status in [
+            "400", "404", "406", "409", "413", "415", "422", "503", "507",
+        ] {
             for (method, path) in [
                 ("post", "/v1/runs"),
                 ("post", "/v1/evaluate"),
@@ -276,9 +284,10 @@ mod tests {
                 }
             }
         }
-        for (_, _, _, slugs) in EVERY_OPERATION
-            .iter()
-            .chain([&UNAUTHORIZED, &CROSS_SITE, &REQUEST_TIMEOUT])
+        for (_, _, _, slugs) in
+            EVERY_OPERATION
+                .iter()
+                .chain([&UNAUTHORIZED, &CROSS_SITE, &REQUEST_TIMEOUT])
         {
             for slug in *slugs {
                 assert!(problem(slug).is_some(), "{slug}");

@@ -106,8 +106,8 @@ impl Heavy {
     /// average duration of a turn, shared by the slots.
     fn busy(&self, what: &str, why: String, ahead: usize) -> ApiError {
         let mean_s = self.mean_ms.load(Ordering::Relaxed) as f64 / 1000.0;
-        let wait_s = (ahead.saturating_sub(self.max_heavy) + 1) as f64 * mean_s
-            / self.max_heavy as f64;
+        let wait_s =
+            (ahead.saturating_sub(self.max_heavy) + 1) as f64 * mean_s / self.max_heavy as f64;
         let mut err = ApiError::new(BUSY, format!("{what} was refused: {why}"));
         err.retry_after_s = Some(wait_s.ceil().clamp(1.0, 60.0) as u64);
         err
@@ -143,7 +143,10 @@ mod tests {
         assert!(err.retry_after_s.is_some_and(|s| (1..=60).contains(&s)));
         assert!(err.detail.contains("--heavy-queue"), "{}", err.detail);
         drop(first);
-        queued.await.unwrap().expect("the queued request gets its turn");
+        queued
+            .await
+            .unwrap()
+            .expect("the queued request gets its turn");
         // Every admission was given back.
         assert_eq!(heavy.admitted.load(Ordering::SeqCst), 0);
     }

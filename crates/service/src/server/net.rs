@@ -503,7 +503,9 @@ mod tests {
             registry.lock().insert(i, conn(hog, i, true));
         }
         registry.lock().insert(6, conn(other, 6, true));
-        registry.lock().insert(7, conn(ClientKey::Token(0), 7, true));
+        registry
+            .lock()
+            .insert(7, conn(ClientKey::Token(0), 7, true));
         // Below the bound: room.
         assert!(registry.make_room(other, 9, 2));
         // At the bound, none idle: a newcomer under its share takes the hog's oldest.
@@ -517,18 +519,36 @@ mod tests {
         assert!(!registry.make_room(newcomer, 8, 8));
         // An idle connection goes first; but a client at its share replaces only its own
         // (the hog cannot close a newcomer's connection whose request has not come yet).
-        registry.lock().get(&7).unwrap().in_flight.store(0, Ordering::SeqCst);
+        registry
+            .lock()
+            .get(&7)
+            .unwrap()
+            .in_flight
+            .store(0, Ordering::SeqCst);
         assert!(!registry.make_room(hog, 8, 2));
         assert!(registry.lock().contains_key(&7));
-        registry.lock().get(&3).unwrap().in_flight.store(0, Ordering::SeqCst);
+        registry
+            .lock()
+            .get(&3)
+            .unwrap()
+            .in_flight
+            .store(0, Ordering::SeqCst);
         assert!(registry.make_room(hog, 8, 2));
         assert!(!registry.lock().contains_key(&3));
         assert!(registry.lock().contains_key(&7));
         // A client under its share takes an idle connection of one beyond it first.
         registry.lock().insert(3, conn(hog, 3, false));
-        registry.lock().get(&3).unwrap().idle_since_ms.store(100, Ordering::SeqCst);
+        registry
+            .lock()
+            .get(&3)
+            .unwrap()
+            .idle_since_ms
+            .store(100, Ordering::SeqCst);
         assert!(registry.make_room(other, 8, 2));
-        assert!(!registry.lock().contains_key(&3), "the hog's idle one, not the older idle 7");
+        assert!(
+            !registry.lock().contains_key(&3),
+            "the hog's idle one, not the older idle 7"
+        );
         assert!(registry.lock().contains_key(&7));
     }
 }

@@ -154,7 +154,10 @@ pub(super) struct CreateRunForm {
     #[schema(nullable = false)]
     pub mode: Option<ModeView>,
     /// `max` or a real-time factor 0.01 ..= 1000, in decimal digits (`1`, `0.5`).
-    #[schema(nullable = false, pattern = r"^(max|0*(1000(\.0+)?|[1-9][0-9]{0,2}(\.[0-9]+)?|\.(0[1-9]|[1-9])[0-9]*))$")]
+    #[schema(
+        nullable = false,
+        pattern = r"^(max|0*(1000(\.0+)?|[1-9][0-9]{0,2}(\.[0-9]+)?|\.(0[1-9]|[1-9])[0-9]*))$"
+    )]
     pub pace: Option<String>,
     /// One `KEY=VALUE` override; repeat the part for each (as `--set`), at most 64.
     #[schema(nullable = false, max_items = 64)]

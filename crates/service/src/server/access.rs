@@ -472,8 +472,8 @@ mod tests {
     #[test]
     fn sessions_are_random_ids_for_a_token_and_expire() {
         let sessions = Sessions::default();
-        let a = sessions.open(0).unwrap();
-        let b = sessions.open(1).unwrap();
+        let a = sessions.open(0).expect("a session");
+        let b = sessions.open(1).expect("a session");
         assert_eq!(a.len(), 64);
         assert_ne!(a, b);
         assert_eq!(sessions.token(&a), Some(0));
@@ -486,7 +486,7 @@ mod tests {
         let mut headers = HeaderMap::new();
         headers.insert(
             header::COOKIE,
-            HeaderValue::from_str(&format!("a=1; reasonable_session={b}")).unwrap(),
+            HeaderValue::from_str(&format!("a=1; reasonable_session={b}")).expect("a session"),
         );
         assert_eq!(session_id(&headers), Some(b.as_str()));
     }

@@ -145,7 +145,7 @@ mod tests {
         drop(first);
         queued
             .await
-            .unwrap()
+            .expect("the queued turn")
             .expect("the queued request gets its turn");
         // Every admission was given back.
         assert_eq!(heavy.admitted.load(Ordering::SeqCst), 0);

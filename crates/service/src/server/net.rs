@@ -496,8 +496,8 @@ mod tests {
 
     #[test]
     fn at_the_bound_a_newcomer_takes_the_place_of_the_client_holding_the_most() {
-        let hog = ClientKey::Address("127.0.0.2".parse().unwrap());
-        let other = ClientKey::Address("127.0.0.3".parse().unwrap());
+        let hog = ClientKey::Address("127.0.0.2".parse().expect("an address"));
+        let other = ClientKey::Address("127.0.0.3".parse().expect("an address"));
         let registry = Registry::default();
         for i in 0..6 {
             registry.lock().insert(i, conn(hog, i, true));
@@ -509,7 +509,7 @@ mod tests {
         // Below the bound: room.
         assert!(registry.make_room(other, 9, 2));
         // At the bound, none idle: a newcomer under its share takes the hog's oldest.
-        let newcomer = ClientKey::Address("127.0.0.1".parse().unwrap());
+        let newcomer = ClientKey::Address("127.0.0.1".parse().expect("an address"));
         assert!(registry.make_room(newcomer, 8, 2));
         assert!(!registry.lock().contains_key(&0));
         assert_eq!(registry.lock().len(), 7);
@@ -522,7 +522,7 @@ mod tests {
         registry
             .lock()
             .get(&7)
-            .unwrap()
+            .expect("a test connection")
             .in_flight
             .store(0, Ordering::SeqCst);
         assert!(!registry.make_room(hog, 8, 2));
@@ -530,7 +530,7 @@ mod tests {
         registry
             .lock()
             .get(&3)
-            .unwrap()
+            .expect("a test connection")
             .in_flight
             .store(0, Ordering::SeqCst);
         assert!(registry.make_room(hog, 8, 2));
@@ -541,7 +541,7 @@ mod tests {
         registry
             .lock()
             .get(&3)
-            .unwrap()
+            .expect("a test connection")
             .idle_since_ms
             .store(100, Ordering::SeqCst);
         assert!(registry.make_room(other, 8, 2));

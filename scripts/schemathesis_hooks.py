@@ -92,6 +92,18 @@ def _pace(generated):
     return generated
 
 
+# The schema's bounds on counts: a case beyond them is a negative one whatever its mode
+# says (the coverage phase's near-boundary arrays), and is left as generated.
+MAX_STAKEHOLDERS = 32
+MAX_OVERRIDES = 64
+
+
+def _beyond_counts(body):
+    return len(body.get("stakeholders") or []) > MAX_STAKEHOLDERS or len(
+        body.get("overrides") or []
+    ) > MAX_OVERRIDES
+
+
 def _run_json(body):
     body["scenario"] = _pick(body.get("scenario"), SCENARIOS)
     if body.get("stakeholders"):
@@ -142,6 +154,8 @@ def before_call(context, case, kwargs):
     if key not in RUN_PATHS:
         return
     generated = case.body
+    if _beyond_counts(generated):
+        return
     body = copy.deepcopy(generated)
     if key == ("POST", "/v1/evaluate"):
         _evaluate(body)

@@ -150,6 +150,9 @@ def before_call(context, case, kwargs):
     meta = case.meta
     if meta is None or not meta.generation.mode.is_positive or not isinstance(case.body, dict):
         return
+    # A component generated negative (the coverage phase marks it there) is left alone.
+    if any(not c.mode.is_positive for c in (meta.components or {}).values()):
+        return
     key = (case.operation.method.upper(), case.operation.path)
     if key not in RUN_PATHS:
         return

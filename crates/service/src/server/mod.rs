@@ -144,7 +144,7 @@ impl ServerSettings {
             "max_connections_per_client",
             self.max_connections_per_client,
             1,
-            self.max_connections.max(1),
+            1_000_000,
         );
         v.check_count("sse_buffer_bytes", self.sse_buffer_bytes, 64 << 10, 1 << 30);
         v.check_count("write_timeout_s", secs(self.write_timeout_s), 1, 3600);
@@ -170,7 +170,8 @@ impl ServerSettings {
             idle_timeout_s: self.idle_timeout_s,
             write_timeout_s: self.write_timeout_s,
             max_connections: self.max_connections,
-            max_connections_per_client: self.max_connections_per_client,
+            // A share beyond the bound is the bound.
+            max_connections_per_client: self.max_connections_per_client.min(self.max_connections),
             head_buffer_bytes: (self.access.max_header_bytes + self.access.max_uri_bytes) * 2,
             head_max_headers: (self.access.max_headers * 2).max(1000),
         }

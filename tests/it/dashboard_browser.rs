@@ -22,10 +22,23 @@ use serde_json::{Value, json};
 /// A scenario of every default but the paper's single response (the paper's experiment).
 const PAPER_POLICY: &str = "[supervision.decision]\npolicy = \"paper\"\n";
 
-/// One Chromium page load, at most.
+/// One browser test at a time: each starts its own Chromium, and two at once on a small
+/// machine would slow each other down and blur the times they print.
+static ONE_BROWSER: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// The machine's load average (1 min) and cores, printed beside a measured time: the tests
+/// print times (BENCHMARKS.md records them) but never assert them, as the machine is shared.
+fn load_and_cores() -> (f64, usize) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let load: f64 = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split(' ').next()?.parse().ok())
+        .unwrap_or(0.0);
+    (load, cores)
+}
+
+/// One Chromium page load, at most (a hang guard, not a measure).
 const LOAD_TIMEOUT: Duration = Duration::from_secs(30);
-/// The whole test, at most.
-const TEST_BUDGET: Duration = Duration::from_secs(60);
 
 /// `CHROMIUM`, else `/usr/bin/chromium`, else `chromium` or `chromium-browser` on the PATH
 /// (the names scripts/setup.sh accepts); `None` (the test is skipped, and says so) when
@@ -238,10 +251,11 @@ async fn get_json(http: &reqwest::Client, url: String) -> Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
-    let began = Instant::now();
     if chromium().is_none() {
         return;
     }
+    let _one = ONE_BROWSER.lock().await;
+    let began = Instant::now(); // Once this test has the browser.
     let server = TestServer::start().await;
     let http = client();
 
@@ -309,15 +323,16 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
         live.replans
     );
 
-    // The road: centre line, goal, both bodies, the path followed, the initial and new plans.
+    // The scene: centre line, goal, both bodies, the path followed, the plan in force, where
+    // the car predicts the cyclist.
     for layer in [
         "centre-line",
         "goal",
         "vru",
         "ego-main",
         "trace-main",
-        "initial-path-main",
-        "replan-path-main-1",
+        "plan-main",
+        "predicted-c1",
     ] {
         assert!(live.layers.contains(layer), "{layer} in {:?}", live.layers);
     }
@@ -420,11 +435,7 @@ async fn the_dashboard_runs_replays_compares_and_explains_in_a_browser() {
     );
 
     server.stop().await;
-    assert!(
-        began.elapsed() < TEST_BUDGET,
-        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
-        began.elapsed()
-    );
+    eprintln!("dashboard: the browser test took {:?}", began.elapsed());
 }
 
 // ---------------------------------------------------------------- driving the page
@@ -438,7 +449,10 @@ struct Browser {
     next_id: u64,
     /// Every URL the page requested since `Network.enable` (read as calls go by).
     requests: Vec<String>,
-    _chromium: tokio::process::Child,
+    /// Every error the page logged since `Runtime.enable` and `Log.enable` (a console
+    /// error, an uncaught exception, a Content-Security-Policy violation).
+    console: Vec<String>,
+    chromium: tokio::process::Child,
     _profile: tempfile::TempDir,
 }
 
@@ -506,9 +520,19 @@ impl Browser {
             ws,
             next_id: 0,
             requests: Vec::new(),
-            _chromium: chromium,
+            console: Vec::new(),
+            chromium,
             _profile: profile,
         }
+    }
+
+    /// The CPU time Chromium has used so far, ms: its browser process and every process
+    /// under it (the renderer, the GPU and utility processes), user and system, from
+    /// `/proc` (`None` off Linux). Unlike wall times it hardly depends on what else the
+    /// machine runs, so the tests print it beside them.
+    fn cpu_ms(&self) -> Option<f64> {
+        let root = self.chromium.id()?;
+        cpu_ms_of_tree(root)
     }
 
     /// Calls a DevTools method and returns its result (events in between are skipped).
@@ -536,6 +560,19 @@ impl Browser {
             if answer["method"] == "Network.requestWillBeSent" {
                 let url = answer["params"]["request"]["url"].as_str().unwrap_or("");
                 self.requests.push(url.to_owned());
+            }
+            let params = &answer["params"];
+            match answer["method"].as_str() {
+                Some("Runtime.consoleAPICalled") if params["type"] == "error" => {
+                    self.console.push(params["args"].to_string());
+                }
+                Some("Runtime.exceptionThrown") => {
+                    self.console.push(params["exceptionDetails"].to_string());
+                }
+                Some("Log.entryAdded") if params["entry"]["level"] == "error" => {
+                    self.console.push(params["entry"]["text"].to_string());
+                }
+                _ => {}
             }
             if answer["id"] == id {
                 assert!(answer.get("error").is_none(), "{method}: {answer}");
@@ -653,6 +690,14 @@ impl Browser {
         .await;
     }
 
+    /// The viewport as a PNG, as it is now (not scrolled).
+    async fn capture(&mut self) -> Vec<u8> {
+        let shot = self
+            .call("Page.captureScreenshot", json!({"format": "png"}))
+            .await;
+        base64_decode(shot["data"].as_str().unwrap())
+    }
+
     /// With `DASHBOARD_SCREENSHOTS=<dir>`, saves the viewport as `<dir>/<name>.png`, to look
     /// at the layout by eye (nothing is asserted about it).
     async fn screenshot(&mut self, name: &str) {
@@ -707,10 +752,11 @@ fn base64_decodes_the_rfc_4648_examples() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
-    let began = Instant::now();
     if chromium().is_none() {
         return;
     }
+    let _one = ONE_BROWSER.lock().await;
+    let began = Instant::now(); // Once this test has the browser.
     let server = TestServer::start().await;
     let mut page = Browser::launch().await;
 
@@ -768,7 +814,8 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
         .eval("(() => { const r = document.querySelector('#answer-body .answer-card').getBoundingClientRect(); return [r.top, r.bottom, innerHeight, document.activeElement.tagName]; })()")
         .await;
     assert!(
-        card[0].as_f64().unwrap() >= 0.0 && card[1].as_f64().unwrap() <= card[2].as_f64().unwrap(),
+        card[0].as_f64().unwrap() >= 0.0
+            && card[0].as_f64().unwrap() < card[2].as_f64().unwrap() - 30.0,
         "the answer is in view: {card}"
     );
     assert_ne!(card[3], "BUTTON", "{card}");
@@ -846,10 +893,10 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
     .unwrap();
     page.choose_files("#stakeholder-files", &[broken]).await;
     page.click("#start-button", 0.5).await;
-    page.wait_for("document.querySelector('#errors .diagnostic')")
+    page.wait_for("document.querySelector('#start-errors .diagnostic')")
         .await;
     page.screenshot("diagnostic").await;
-    let shown = page.text("#errors").await;
+    let shown = page.text("#start-errors").await;
     for needle in [
         "The stakeholder files have errors (422)",
         "driver.reasons:2:34",
@@ -859,8 +906,10 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
         assert!(shown.contains(needle), "`{needle}` in: {shown}");
     }
     assert!(
-        page.eval("document.querySelector('#errors .diagnostic pre').textContent.includes('^')")
-            .await
+        page.eval(
+            "document.querySelector('#start-errors .diagnostic pre').textContent.includes('^')"
+        )
+        .await
             == json!(true),
         "the caret rendering is shown"
     );
@@ -885,11 +934,7 @@ async fn the_dashboard_answers_clicks_keys_and_chosen_files() {
 
     drop(page);
     server.stop().await;
-    assert!(
-        began.elapsed() < TEST_BUDGET,
-        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
-        began.elapsed()
-    );
+    eprintln!("dashboard: the browser test took {:?}", began.elapsed());
 }
 
 // ---------------------------------------------------------------- issue 13's controls
@@ -1043,10 +1088,11 @@ fn hex_rgb(hex: &str) -> [u8; 3] {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
-    let began = Instant::now();
     if chromium().is_none() {
         return;
     }
+    let _one = ONE_BROWSER.lock().await;
+    let began = Instant::now(); // Once this test has the browser.
     let server = TestServer::start().await;
     let http = client();
     let start = |mode: &'static str, pace: Value| {
@@ -1072,34 +1118,18 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     let mut page = Browser::launch().await;
     let idle = "document.getElementById('main').dataset.state === 'idle'";
 
-    // 1. The page loads in under 0.5 s and asks nothing of any other host. The first load
-    //    also starts Chromium's renderer (and the machine may be busy): the median of three
+    // 1. The page loads, draws the run and asks nothing of any other host. Its load time
+    //    is printed, not asserted (the machine is shared; BENCHMARKS.md records it on a quiet
+    //    one): the first load also starts Chromium's renderer, so the median of the three
     //    loads after it is the page's own time.
     page.call("Network.enable", json!({})).await;
-    let mut loads = Vec::new();
-    for _ in 0..4 {
-        page.eval("window.oldPage = true").await;
-        page.open(&server.url(&format!("/?run={id}"))).await;
-        page.wait_for(&format!("!window.oldPage && {idle}")).await;
-        let timing = page
-            .eval(
-                "(() => { const n = performance.getEntriesByType('navigation')[0];
-                   return [n.domContentLoadedEventEnd, n.loadEventEnd, performance.now()]; })()",
-            )
-            .await;
-        let [dom, load, drawn] = [0, 1, 2].map(|i| timing[i].as_f64().unwrap());
-        eprintln!(
-            "dashboard: DOMContentLoaded {dom:.0} ms, load {load:.0} ms, the run drawn by {drawn:.0} ms"
-        );
-        assert!(load > 0.0, "{timing}");
-        loads.push(load);
-    }
-    let mut warm = loads[1..].to_vec();
-    warm.sort_by(f64::total_cmp);
-    assert!(
-        warm[1] < 500.0,
-        "the page loads in {:.0} ms (median; all: {loads:?})",
-        warm[1]
+    let loads = time_page_loads(&mut page, &server.url(&format!("/?run={id}")), 4).await;
+    report_page_loads(
+        &format!(
+            "run {id} (the paper's policy, {} steps)",
+            steps_of(&http, &server, id).await
+        ),
+        &loads,
     );
     page.eval("1").await; // Reads the network events that came in meanwhile.
     let origin = server.url("/");
@@ -1211,22 +1241,31 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     assert!(answer.contains("held back"), "{answer}");
 
     // 5. Playback at 5x moves the road; pausing stops it.
-    let ego = "(() => { const e = document.querySelector('[data-layer=ego-main]'); return [Number(e.dataset.t), e.getAttribute('points'), performance.now()]; })()";
+    // The car's box on the screen, and the scene's centre (which moves while following); the
+    // playback clock's reading of the last frame (the time shown, the wall time, ms).
+    let ego = "(() => { const e = document.querySelector('[data-layer=ego-main]'); return [Number(e.dataset.t), e.getAttribute('points') + ' @ ' + e.ownerSVGElement.dataset.centre, document.getElementById('playback').dataset.clock || '']; })()";
     page.eval("(() => { const s = document.getElementById('speed'); s.value = '5'; s.dispatchEvent(new Event('change')); })()")
         .await;
     // From 2 s (a finished run opens at its end).
     page.eval("(() => { const s = document.getElementById('scrub'); s.value = '2'; s.dispatchEvent(new Event('input')); })()")
         .await;
     page.click("#play", 0.5).await;
+    page.wait_for("document.getElementById('play').textContent === 'Pause'")
+        .await;
     let a = page.eval(ego).await;
-    tokio::time::sleep(Duration::from_millis(1000)).await;
+    // Some frames later (however long the machine takes to draw them).
+    page.wait_for(&format!(
+        "(document.getElementById('playback').dataset.clock || '') !== {} && Number(document.querySelector('[data-layer=ego-main]').dataset.t) > {} + 0.25",
+        a[2], a[0]
+    ))
+    .await;
     let b = page.eval(ego).await;
     page.click("#play", 0.5).await; // Pause.
-    let rate = (b[0].as_f64().unwrap() - a[0].as_f64().unwrap())
-        / ((b[2].as_f64().unwrap() - a[2].as_f64().unwrap()) / 1000.0);
+    // The clock plays 5 s of the run per second of wall time between any two frames.
+    let rate = clock_rate(&a[2], &b[2]);
     assert!(
-        (3.5..=6.5).contains(&rate),
-        "5x plays {rate:.2} s per second ({a} .. {b})"
+        (rate - 5.0).abs() < 1e-6,
+        "5x plays {rate} s per second ({a} .. {b})"
     );
     assert_ne!(a[1], b[1], "the car moved on the road");
     let paused = page.eval(ego).await;
@@ -1297,7 +1336,7 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
             "(() => {{ const d = new DOMParser().parseFromString({}, 'image/svg+xml');
                const r = d.documentElement;
                return [r.namespaceURI, r.getAttribute('width'), r.getAttribute('height'), d.getElementsByTagName('parsererror').length,
-                       [...d.querySelectorAll('path[data-series^=\"score:\"]')].map(p => [p.dataset.series, p.getAttribute('style').includes('stroke:'), p.getAttribute('d').length > 100])]; }})()",
+                       [...d.querySelectorAll('path[data-series^=\"score:\"]')].map(p => [p.dataset.series, /^#|^rgb/.test(p.getAttribute('stroke') || ''), p.getAttribute('d').length > 100])]; }})()",
             json!(svg_text)
         ))
         .await;
@@ -1371,7 +1410,7 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     let shared = page.eval("location.href").await;
     let shared = shared.as_str().unwrap().to_owned();
     assert!(
-        shared.ends_with(&format!("/?run={id}&compare={base_id}&t=12.3")),
+        shared.contains(&format!("/?run={id}&compare={base_id}&t=12.3")),
         "{shared}"
     );
     page.screenshot("playback-compare").await;
@@ -1510,39 +1549,64 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     let crowd_id = r.json::<Value>().await.unwrap()["id"].as_u64().unwrap();
     page.open(&server.url(&format!("/?run={crowd_id}"))).await;
     page.wait_for(idle).await;
+    // Every agent drawn, its trail if it moved, and labelled when it is in view (zoomed out
+    // from the default, which follows the car on a long road).
+    for _ in 0..3 {
+        page.click("#scene-zoom-out", 0.5).await;
+    }
     let drawn = page
         .eval(
-            "[...document.querySelectorAll('svg.road [data-agent-label]')].map(t => [t.dataset.agentLabel, t.textContent,
-               !!document.querySelector(`svg.road polygon[data-agent='${t.dataset.agentLabel}']`),
-               !!document.querySelector(`svg.road [data-layer='trail-${t.dataset.agentLabel}']`)])",
+            "(() => { const svg = document.querySelector('#road svg.road'); const w = svg.viewBox.baseVal;
+               return [...svg.querySelectorAll('polygon[data-agent]')].map(p => { const id = p.dataset.agent;
+                 const pts = p.getAttribute('points').split(' ').map(q => q.split(',').map(Number));
+                 const cx = pts.reduce((a, q) => a + q[0], 0) / pts.length, cy = pts.reduce((a, q) => a + q[1], 0) / pts.length;
+                 const inView = cx > 40 && cx < w.width - 40 && cy > 20 && cy < w.height - 30;
+                 const label = svg.querySelector(`[data-agent-label='${id}']`);
+                 return [id, !!svg.querySelector(`[data-layer='trail-${id}']`), inView, inView ? (label ? label.textContent : null) : 'out of view']; }); })()",
         )
         .await;
-    assert_eq!(
-        drawn,
-        json!([
-            ["c1", "cyclist c1", true, true],
-            ["car1", "car car1", true, true],
-            ["p1", "pedestrian p1", true, true],
-            ["box", "obstacle box", true, false]
-        ]),
-        "a static obstacle leaves no trail"
-    );
-    // A 300 m road is not squeezed into a strip: the view keeps the road readable and
-    // shows the stretch around the car.
-    let road = page
-        .eval("(() => { const r = document.querySelector('svg.road'); return [r.dataset.window, r.getBoundingClientRect().height]; })()")
-        .await;
-    let window: Vec<f64> = road[0]
-        .as_str()
+    let ids: Vec<&str> = drawn
+        .as_array()
         .unwrap()
-        .split(' ')
-        .map(|v| v.parse().unwrap())
+        .iter()
+        .map(|d| d[0].as_str().unwrap())
         .collect();
+    assert_eq!(ids, ["c1", "car1", "p1", "box"], "{drawn}");
+    for d in drawn.as_array().unwrap() {
+        let id = d[0].as_str().unwrap();
+        assert_eq!(
+            d[1],
+            id != "box",
+            "a static obstacle leaves no trail: {drawn}"
+        );
+        if d[2] == true {
+            assert!(
+                d[3].as_str()
+                    .is_some_and(|l| l.ends_with(&format!(" {id}"))),
+                "{id} labelled: {drawn}"
+            );
+        }
+    }
     assert!(
-        window.len() == 2 && window[1] - window[0] < 200.0 && window[0] < -5.0,
-        "{road}"
+        drawn
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|d| d[2] == true)
+            .count()
+            >= 2,
+        "{drawn}"
     );
-    assert!(road[1].as_f64().unwrap() >= 150.0, "{road}");
+    // A 300 m road is not squeezed into a strip: the default view (Fit) keeps the road
+    // readable, follows the car, and its axes say where it is.
+    page.click("#scene-fit", 0.5).await;
+    let road = page
+        .eval("(() => { const r = document.querySelector('#road svg.road'); return [r.dataset.follow, Number(r.dataset.scale), r.getBoundingClientRect().height, r.querySelector('[data-layer=axes]').textContent]; })()")
+        .await;
+    assert_eq!(road[0], "true", "{road}");
+    assert!(road[1].as_f64().unwrap() > 8.0, "px per metre: {road}");
+    assert!(road[2].as_f64().unwrap() >= 300.0, "{road}");
+    assert!(road[3].as_str().unwrap().contains("y (m)"), "{road}");
     page.screenshot("crowd").await;
 
     // 12. A live run: a click holds a time, "Follow live" follows again, "Stop" stops it.
@@ -1592,11 +1656,6 @@ async fn the_dashboard_plays_back_exports_shares_and_reads_well() {
     drop(page);
     server.stop().await;
     eprintln!("dashboard: the playback test took {:?}", began.elapsed());
-    assert!(
-        began.elapsed() < TEST_BUDGET,
-        "the browser test took {:?}, over its {TEST_BUDGET:?} budget",
-        began.elapsed()
-    );
 }
 
 /// Standard base64 with padding (to hand bytes to the page).
@@ -1629,4 +1688,1052 @@ fn base64_encoding_inverts_decoding() {
     }
     assert_eq!(base64_encode(b"foobar"), "Zm9vYmFy");
     assert_eq!(base64_encode(b"fo"), "Zm8=");
+}
+
+// ---------------------------------------------------------------- the scene player (issue 23)
+
+/// The screenshots of docs/dashboard.md, taken below (`UPDATE_DASHBOARD_SCREENSHOTS=1`
+/// writes them into docs/img/; otherwise they are taken and checked non-blank only).
+const DOC_SCREENSHOTS: [&str; 4] = [
+    "dashboard-player",
+    "dashboard-decision",
+    "dashboard-compare",
+    "dashboard-800px",
+];
+
+/// In the page: an exported SVG (text) parsed as a standalone document: parse errors, its
+/// title, the title line drawn, the legend's labels, how many marks it draws, and whether
+/// it leans on anything outside itself (a class, a style attribute, an external reference).
+const SVG_FILE_JS: &str = r##"((text) => {
+  const d = new DOMParser().parseFromString(text, "image/svg+xml");
+  const r = d.documentElement;
+  const all = [...d.querySelectorAll("*")];
+  return {
+    ns: r.namespaceURI,
+    errors: d.getElementsByTagName("parsererror").length,
+    title: d.querySelector("title")?.textContent || "",
+    drawnTitle: d.querySelector("[data-role=title]")?.textContent || "",
+    legend: [...d.querySelectorAll("[data-role=legend] text")].map((t) => t.textContent),
+    texts: [...d.querySelectorAll("text")].map((t) => t.textContent).join(" | "),
+    marks: d.querySelectorAll("path, polygon, line, circle, rect").length,
+    outside: all.filter((e) => e.hasAttribute("class") || e.hasAttribute("style") || /^(https?:|\/)/.test(e.getAttribute("href") || e.getAttribute("xlink:href") || "")).length,
+    width: Number(r.getAttribute("width")),
+    height: Number(r.getAttribute("height")),
+    titleBand: (r.getAttribute("data-title-band") || "").split(" ").map(Number),
+    legendBand: (r.getAttribute("data-legend-band") || "").split(" ").map(Number),
+  };
+})"##;
+
+/// The playback speed between two readings of the page's playback clock (`"t_s wall_ms"`, as
+/// `#playback[data-clock]` gives them): run seconds per wall second.
+fn clock_rate(a: &Value, b: &Value) -> f64 {
+    let read = |v: &Value| -> [f64; 2] {
+        let text = v.as_str().unwrap_or_default();
+        let mut parts = text
+            .split(' ')
+            .map(|p| p.parse::<f64>().unwrap_or(f64::NAN));
+        [
+            parts.next().unwrap_or(f64::NAN),
+            parts.next().unwrap_or(f64::NAN),
+        ]
+    };
+    let ([ta, wa], [tb, wb]) = (read(a), read(b));
+    assert!(wb > wa, "two frames apart: {a} .. {b}");
+    (tb - ta) / ((wb - wa) / 1000.0)
+}
+
+/// The CPU time, ms, of process `root` and of every process under it (user and system time,
+/// `/proc/PID/stat`'s fields 14 and 15, in Linux's USER_HZ of 100 ticks a second); `None`
+/// when `/proc` cannot be read.
+fn cpu_ms_of_tree(root: u32) -> Option<f64> {
+    // pid -> (parent, ticks)
+    let mut procs: BTreeMap<u32, (u32, u64)> = BTreeMap::new();
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Some(pid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|n| n.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+            continue; // Gone meanwhile.
+        };
+        // "pid (comm) state ppid ...": the command may hold spaces and parentheses.
+        let Some(after) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
+            continue;
+        };
+        let fields: Vec<&str> = after.split_whitespace().collect();
+        // After the command: state (3), ppid (4), ..., utime (14), stime (15).
+        let field = |n: usize| fields.get(n - 3).and_then(|f| f.parse::<u64>().ok());
+        if let (Some(ppid), Some(utime), Some(stime)) = (field(4), field(14), field(15)) {
+            procs.insert(pid, (ppid as u32, utime + stime));
+        }
+    }
+    procs.get(&root)?;
+    let under = |mut pid: u32| -> bool {
+        for _ in 0..64 {
+            if pid == root {
+                return true;
+            }
+            match procs.get(&pid) {
+                Some(&(parent, _)) if parent != pid && parent != 0 => pid = parent,
+                _ => return false,
+            }
+        }
+        false
+    };
+    let ticks: u64 = procs
+        .iter()
+        .filter(|&(&pid, _)| under(pid))
+        .map(|(_, &(_, t))| t)
+        .sum();
+    Some(ticks as f64 * 10.0)
+}
+
+#[test]
+fn the_cpu_time_of_a_process_tree_grows_while_it_works() {
+    let before = cpu_ms_of_tree(std::process::id()).expect("/proc is readable");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut x = 0u64;
+    let after = loop {
+        for _ in 0..100_000 {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+        let now = cpu_ms_of_tree(std::process::id()).unwrap();
+        if now > before || Instant::now() > deadline {
+            break now;
+        }
+    };
+    assert!(after > before, "{before} .. {after} ms");
+    assert_eq!(cpu_ms_of_tree(u32::MAX), None, "no such process");
+}
+
+/// One load of the dashboard, on the page's own clock, ms from the navigation's start.
+#[derive(Debug, Clone, Copy)]
+struct PageLoad {
+    /// The document parsed and its modules run (`DOMContentLoaded` handled).
+    dom_ms: f64,
+    /// Everything the page loads, loaded (`load` handled).
+    load_ms: f64,
+    /// Everything shown in and drawn: the run's records streamed and drawn, no stream open
+    /// (the page's `dashboard:ready` mark).
+    ready_ms: f64,
+    /// Chromium's CPU time from the navigation until then, ms (all its processes).
+    cpu_ms: Option<f64>,
+}
+
+/// `n` loads of the dashboard at `url`, each a new navigation waited for until the page is
+/// ready (the first of them also starts Chromium's renderer, so it is the cold one).
+async fn time_page_loads(page: &mut Browser, url: &str, n: usize) -> Vec<PageLoad> {
+    let mut loads = Vec::new();
+    for _ in 0..n {
+        page.eval("window.oldPage = true").await;
+        let cpu_before = page.cpu_ms();
+        page.open(url).await;
+        page.wait_for("!window.oldPage && performance.getEntriesByName('dashboard:ready').length === 1 && performance.getEntriesByType('navigation')[0].loadEventEnd > 0")
+            .await;
+        let cpu_ms = page.cpu_ms().zip(cpu_before).map(|(b, a)| b - a);
+        let timing = page
+            .eval(
+                "(() => { const n = performance.getEntriesByType('navigation')[0];
+                   return [n.domContentLoadedEventEnd, n.loadEventEnd, performance.getEntriesByName('dashboard:ready')[0].startTime]; })()",
+            )
+            .await;
+        let [dom_ms, load_ms, ready_ms] = [0, 1, 2].map(|i| timing[i].as_f64().unwrap());
+        assert!(
+            0.0 < dom_ms && dom_ms <= load_ms && ready_ms > 0.0,
+            "{timing}"
+        );
+        loads.push(PageLoad {
+            dom_ms,
+            load_ms,
+            ready_ms,
+            cpu_ms,
+        });
+    }
+    loads
+}
+
+/// The median of `xs` (the upper one of an even count).
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+/// The warm loads' medians (all but the first): `load` handled, and the run drawn, ms.
+fn warm_medians(loads: &[PageLoad]) -> (f64, f64) {
+    let warm = &loads[1.min(loads.len() - 1)..];
+    (
+        median(warm.iter().map(|l| l.load_ms).collect()),
+        median(warm.iter().map(|l| l.ready_ms).collect()),
+    )
+}
+
+/// Prints the page's load times (BENCHMARKS.md records them), with the machine's load.
+fn report_page_loads(what: &str, loads: &[PageLoad]) {
+    let (load_ms, ready_ms) = warm_medians(loads);
+    let (load, cores) = load_and_cores();
+    let all: Vec<String> = loads
+        .iter()
+        .map(|l| format!("{:.0}/{:.0}/{:.0}", l.dom_ms, l.load_ms, l.ready_ms))
+        .collect();
+    let cpu: Vec<f64> = loads[1.min(loads.len() - 1)..]
+        .iter()
+        .filter_map(|l| l.cpu_ms)
+        .collect();
+    let cpu = if cpu.is_empty() {
+        "unknown".to_owned()
+    } else {
+        format!("{:.0} ms", median(cpu))
+    };
+    eprintln!(
+        "dashboard: the page of {what} loads in {load_ms:.0} ms and has drawn the run by {ready_ms:.0} ms, using {cpu} of Chromium's CPU time (warm medians of {}; each load DOMContentLoaded/load/drawn, ms: {}; load average {load:.1} on {cores} cores)",
+        loads.len().saturating_sub(1).max(1),
+        all.join(", ")
+    );
+}
+
+/// Playback measured in the page.
+#[derive(Debug, Clone, Copy)]
+struct Played {
+    /// The scene's frames drawn between the two readings.
+    frames: f64,
+    /// The wall time between them, s (the playback clock's, of those frames).
+    wall_s: f64,
+    /// The script's time a frame, ms (the page's average since the playback started).
+    script_ms: f64,
+    /// Chromium's CPU time between the two readings, ms (all its processes).
+    cpu_ms: Option<f64>,
+}
+
+impl Played {
+    fn fps(&self) -> f64 {
+        self.frames / self.wall_s
+    }
+}
+
+/// Plays the run at `url` from its start at `speed`, and reads the page twice, `over` apart
+/// (and then at least three frames later, however long a busy machine takes to draw them).
+/// Checks what does not depend on the machine: every frame draws the scene at the time the
+/// playback clock says, and the clock plays `speed` s of the run per second of wall time.
+/// `over` must end before the playback does.
+async fn measure_playback(page: &mut Browser, url: &str, speed: f64, over: Duration) -> Played {
+    page.open(url).await;
+    page.wait_for("document.getElementById('main').dataset.state === 'idle'")
+        .await;
+    page.eval(&format!("(() => {{ const s = document.getElementById('speed'); s.value = '{speed}'; s.dispatchEvent(new Event('change')); const r = document.getElementById('scrub'); r.value = '0'; r.dispatchEvent(new Event('input')); }})()"))
+        .await;
+    // The scene's frames drawn, the playback clock's last reading ("t_s wall_ms"), the
+    // script's time a frame, ms, the time the scene shows, and the play button's label.
+    let frames = "[Number(document.querySelector('#road svg.road').dataset.frames), document.getElementById('playback').dataset.clock || '', document.getElementById('playback').dataset.frameMs, Number(document.querySelector('#road svg.road').dataset.t), document.getElementById('play').textContent]";
+    page.click("#play", 0.5).await;
+    page.wait_for("document.getElementById('play').textContent === 'Pause'")
+        .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let a = page.eval(frames).await;
+    let cpu_a = page.cpu_ms();
+    tokio::time::sleep(over).await;
+    page.wait_for(&format!(
+        "Number(document.querySelector('#road svg.road').dataset.frames) >= {} + 3",
+        a[0]
+    ))
+    .await;
+    let b = page.eval(frames).await;
+    let cpu_b = page.cpu_ms();
+    page.click("#play", 0.5).await; // Pause.
+    assert_eq!(
+        (&a[4], &b[4]),
+        (&json!("Pause"), &json!("Pause")),
+        "both readings while playing (the playback had not ended): {a} .. {b}"
+    );
+    let rate = clock_rate(&a[1], &b[1]);
+    assert!(
+        (rate - speed).abs() < 1e-6,
+        "{speed}x plays {rate} s per second ({a} .. {b})"
+    );
+    for r in [&a, &b] {
+        let clock_t: f64 = r[1]
+            .as_str()
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(
+            (r[3].as_f64().unwrap() - clock_t).abs() <= 0.1 + 1e-6,
+            "the scene shows the clock's time: {r}"
+        );
+    }
+    let wall_ms = |r: &Value| -> f64 {
+        r[1].as_str()
+            .unwrap()
+            .split(' ')
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    Played {
+        frames: b[0].as_f64().unwrap() - a[0].as_f64().unwrap(),
+        wall_s: (wall_ms(&b) - wall_ms(&a)) / 1000.0,
+        script_ms: b[2].as_str().unwrap().parse().unwrap(),
+        cpu_ms: cpu_b.zip(cpu_a).map(|(b, a)| b - a),
+    }
+}
+
+/// Prints a playback's frames a second (BENCHMARKS.md records them), with the machine's load.
+fn report_playback(what: &str, speed: f64, played: &Played) {
+    let (load, cores) = load_and_cores();
+    let cpu = played.cpu_ms.map_or("unknown".to_owned(), |ms| {
+        format!("{:.1} ms", ms / played.frames)
+    });
+    eprintln!(
+        "dashboard: playback at {speed}x of {what}: {:.1} frames/s ({} frames in {:.2} s), {:.2} ms of script and {cpu} of Chromium's CPU time a frame; load average {load:.1} on {cores} cores",
+        played.fps(),
+        played.frames,
+        played.wall_s,
+        played.script_ms
+    );
+}
+
+/// The issue's speed targets, checked on request only (a quiet machine: nothing else running),
+/// never in the normal suite, as times depend on the machine's load:
+///
+/// ```sh
+/// cargo test --locked --test it dashboard_speed -- --ignored --nocapture
+/// ```
+///
+/// The page of the paper's run loads in under 0.3 s (warm median of ten), and playback at 5x
+/// of the library's longest run draws at least 30 frames a second.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "a measurement for a quiet machine: --ignored"]
+async fn dashboard_speed_on_a_quiet_machine() {
+    if chromium().is_none() {
+        return;
+    }
+    let _one = ONE_BROWSER.lock().await;
+    let server = TestServer::start().await;
+    let http = client();
+    let mut ids = Vec::new();
+    for scenario in [
+        read("scenarios/cyclist_overtake.toml"),
+        read("scenarios/oncoming_car.toml"),
+    ] {
+        let r = http
+            .post(server.url("/v1/runs"))
+            .json(&json!({"scenario": scenario, "mode": "supervised", "pace": "max"}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201);
+        let id = r.json::<Value>().await.unwrap()["id"].as_u64().unwrap();
+        wait_ended(&http, &server.url(&format!("/v1/runs/{id}"))).await;
+        ids.push(id);
+    }
+    let (paper, largest) = (ids[0], ids[1]);
+    let mut page = Browser::launch().await;
+    let loads = time_page_loads(&mut page, &server.url(&format!("/?run={paper}")), 11).await;
+    let what = format!(
+        "run {paper} (cyclist_overtake, {} steps)",
+        steps_of(&http, &server, paper).await
+    );
+    report_page_loads(&what, &loads);
+    let big = time_page_loads(&mut page, &server.url(&format!("/?run={largest}")), 11).await;
+    let big_what = format!(
+        "run {largest} (oncoming_car, {} steps)",
+        steps_of(&http, &server, largest).await
+    );
+    report_page_loads(&big_what, &big);
+    // 35.8 s at 5x lasts 7.2 s: measured over 5 s of it.
+    let played = measure_playback(
+        &mut page,
+        &server.url(&format!("/?run={largest}")),
+        5.0,
+        Duration::from_secs(5),
+    )
+    .await;
+    report_playback(&big_what, 5.0, &played);
+    let (load_ms, _) = warm_medians(&loads);
+    assert!(
+        load_ms < 300.0,
+        "the page loads in {load_ms:.0} ms (target: under 300)"
+    );
+    assert!(
+        played.fps() >= 30.0,
+        "{:.1} frames/s at 5x (target: at least 30)",
+        played.fps()
+    );
+    drop(page);
+    server.stop().await;
+}
+
+/// In the page: a PNG (base64) decoded, its size, the share of pixels not white, and the dark
+/// pixels (text) within two bands of rows (the title's and the legend's, in PNG pixels).
+const PNG_BANDS_JS: &str = r##"(async (b64, bands) => {
+  const img = new Image();
+  img.src = "data:image/png;base64," + b64;
+  await img.decode();
+  const c = document.createElement("canvas");
+  c.width = img.naturalWidth;
+  c.height = img.naturalHeight;
+  const g = c.getContext("2d");
+  g.drawImage(img, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  let ink = 0;
+  const dark = bands.map(() => 0);
+  for (let i = 0; i < d.length; i += 4) {
+    const y = Math.floor(i / 4 / c.width);
+    if (d[i] < 235 || d[i + 1] < 235 || d[i + 2] < 235) ink++;
+    if (d[i] + d[i + 1] + d[i + 2] < 300) bands.forEach(([a, b], k) => { if (y >= a && y < b) dark[k]++; });
+  }
+  return { width: c.width, height: c.height, ink: ink / (c.width * c.height), dark };
+})"##;
+
+/// The `tEXt` chunks of a PNG, keyword to text.
+fn png_text(png: &[u8]) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    let mut at = 8;
+    while at + 8 <= png.len() {
+        let len = u32::from_be_bytes([png[at], png[at + 1], png[at + 2], png[at + 3]]) as usize;
+        let kind = &png[at + 4..at + 8];
+        let data = &png[at + 8..(at + 8 + len).min(png.len())];
+        if kind == b"tEXt"
+            && let Some(nul) = data.iter().position(|b| *b == 0)
+        {
+            let latin1 = |b: &[u8]| b.iter().map(|&c| c as char).collect::<String>();
+            out.insert(latin1(&data[..nul]), latin1(&data[nul + 1..]));
+        }
+        at += 12 + len;
+    }
+    out
+}
+
+/// The files in `dir` with extension `ext`, by name.
+fn files_with(dir: &std::path::Path, ext: &str) -> BTreeSet<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(&format!(".{ext}")))
+        .collect()
+}
+
+/// Presses an export button pair (`within` its container) and checks both files: the SVG
+/// stands alone, its title (containing `what`) and legend (each of `legend`) are there; the
+/// PNG is that figure at twice the size, not blank, with text drawn in the title's and the
+/// legend's bands, and the title in its text chunks.
+async fn check_export(
+    page: &mut Browser,
+    dir: &std::path::Path,
+    within: &str,
+    what: &str,
+    legend: &[&str],
+) {
+    let mut found = Vec::new();
+    for ext in ["svg", "png"] {
+        let before = files_with(dir, ext);
+        page.click(&format!("{within} button[data-export={ext}]"), 0.5)
+            .await;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let name = loop {
+            let now = files_with(dir, ext);
+            if let Some(n) = now.difference(&before).next() {
+                break n.clone();
+            }
+            if Instant::now() > deadline {
+                page.eval("1").await;
+                panic!("no {ext} from {within}: {:?}", page.console);
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        found.push(downloaded(dir, &name).await);
+    }
+    let svg_text = String::from_utf8(found[0].clone()).expect("the SVG is UTF-8");
+    assert!(svg_text.starts_with("<?xml"), "{within}");
+    let f = page
+        .eval(&format!("({SVG_FILE_JS})({})", json!(svg_text)))
+        .await;
+    assert_eq!(f["ns"], "http://www.w3.org/2000/svg", "{within}: {f}");
+    assert_eq!(f["errors"], 0, "{within}: the SVG parses: {f}");
+    assert_eq!(f["outside"], 0, "{within}: stands alone: {f}");
+    let title = f["title"].as_str().unwrap();
+    assert!(
+        title.contains(what) && f["drawnTitle"] == title,
+        "{within}: {f}"
+    );
+    let labels: Vec<&str> = f["legend"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l.as_str().unwrap())
+        .collect();
+    for want in legend {
+        assert!(
+            labels.iter().any(|l| l.contains(want)),
+            "{within}: `{want}` in the legend {labels:?}"
+        );
+    }
+    assert!(f["marks"].as_u64().unwrap() > 10, "{within}: drawn: {f}");
+    let png = &found[1];
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{within}: a PNG");
+    assert_eq!(png_text(png).get("Title").map(String::as_str), Some(title));
+    let band = |key: &str| -> [f64; 2] {
+        let b = &f[key];
+        [b[0].as_f64().unwrap() * 2.0, b[1].as_f64().unwrap() * 2.0]
+    };
+    let decoded = page
+        .eval(&format!(
+            "({PNG_BANDS_JS})({}, {})",
+            json!(base64_encode(png)),
+            json!([band("titleBand"), band("legendBand")])
+        ))
+        .await;
+    assert_eq!(
+        (
+            decoded["width"].as_f64().unwrap(),
+            decoded["height"].as_f64().unwrap()
+        ),
+        (
+            f["width"].as_f64().unwrap() * 2.0,
+            f["height"].as_f64().unwrap() * 2.0
+        ),
+        "{within}: twice the SVG's size"
+    );
+    let ink = decoded["ink"].as_f64().unwrap();
+    assert!(
+        ink > 0.02 && ink < 0.7,
+        "{within}: drawn, on white: {decoded}"
+    );
+    let dark = &decoded["dark"];
+    assert!(
+        dark[0].as_u64().unwrap() > 150 && dark[1].as_u64().unwrap() > 150,
+        "{within}: the title's and the legend's text drawn dark, no blob: {decoded}"
+    );
+}
+
+/// How many steps run `id` recorded.
+async fn steps_of(http: &reqwest::Client, server: &TestServer, id: u64) -> u64 {
+    get_json(http, server.url(&format!("/v1/runs/{id}"))).await["steps"]
+        .as_u64()
+        .unwrap()
+}
+
+/// The step of a steps page at time `t_s` (to 0.05 s).
+fn step_at(steps: &[Value], t_s: f64) -> &Value {
+    steps
+        .iter()
+        .find(|s| (s["t_s"].as_f64().unwrap() - t_s).abs() < 0.05)
+        .unwrap_or_else(|| panic!("no step at {t_s} s"))
+}
+
+/// The distance from point `p` to the polyline `line`, m.
+fn to_polyline(p: [f64; 2], line: &[[f64; 2]]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let ([ax, ay], [bx, by]) = (w[0], w[1]);
+            let (dx, dy) = (bx - ax, by - ay);
+            let len2 = dx * dx + dy * dy;
+            let f = if len2 > 0.0 {
+                (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            (p[0] - ax - f * dx).hypot(p[1] - ay - f * dy)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The world points a scene layer carries in `data-points` ("x,y x,y ...").
+fn points_of(v: &Value) -> Vec<[f64; 2]> {
+    v.as_str()
+        .unwrap_or("")
+        .split(' ')
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (x, y) = p.split_once(',').unwrap();
+            [x.parse().unwrap(), y.parse().unwrap()]
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_plays_a_scene_reads_a_decision_exports_figures_and_compares_runs() {
+    if chromium().is_none() {
+        return;
+    }
+    let _one = ONE_BROWSER.lock().await;
+    let began = Instant::now(); // Once this test has the browser.
+    let server = TestServer::start().await;
+    let http = client();
+    let start = |scenario: String, mode: &'static str| {
+        let http = http.clone();
+        let url = server.url("/v1/runs");
+        async move {
+            let r = http
+                .post(url)
+                .json(&json!({"scenario": scenario, "mode": mode, "pace": "max"}))
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 201);
+            r.json::<Value>().await.unwrap()["id"].as_u64().unwrap()
+        }
+    };
+    // The judged policy (the default) on the paper's road; the paper's; its baseline; a
+    // pedestrian on a route; and the library's longest run (oncoming_car: 35.8 s, two agents, a 150 m road).
+    let judged = start(String::new(), "supervised").await;
+    let paper = start(PAPER_POLICY.to_owned(), "supervised").await;
+    let baseline = start(PAPER_POLICY.to_owned(), "baseline").await;
+    let crossing = start(read("scenarios/pedestrian_crossing.toml"), "supervised").await;
+    let largest = start(read("scenarios/oncoming_car.toml"), "supervised").await;
+    for run in [judged, paper, baseline, crossing, largest] {
+        wait_ended(&http, &server.url(&format!("/v1/runs/{run}"))).await;
+    }
+    let mut page = Browser::launch().await;
+    page.call("Runtime.enable", json!({})).await;
+    page.call("Log.enable", json!({})).await;
+    let downloads = tempfile::tempdir().unwrap();
+    page.call(
+        "Page.setDownloadBehavior",
+        json!({"behavior": "allow", "downloadPath": downloads.path().display().to_string()}),
+    )
+    .await;
+    let metrics =
+        |w: u32| json!({"width": w, "height": 900, "deviceScaleFactor": 1, "mobile": false});
+    page.call("Emulation.setDeviceMetricsOverride", metrics(1400))
+        .await;
+    let idle = "document.getElementById('main').dataset.state === 'idle'";
+    let mut shots: BTreeMap<&str, Vec<u8>> = BTreeMap::new();
+
+    // 1. The scene at a chosen time: the plan in force and where the car predicts the
+    //    pedestrian, against the steps API.
+    let t = 4.0;
+    page.open(&server.url(&format!("/?run={crossing}&t={t}")))
+        .await;
+    page.wait_for(&format!(
+        "{idle} && document.querySelector('#road svg.road')?.dataset.t === '{t:.1}'"
+    ))
+    .await;
+    let steps = get_json(
+        &http,
+        server.url(&format!("/v1/runs/{crossing}/steps?format=json")),
+    )
+    .await;
+    let steps = steps["steps"].as_array().unwrap();
+    let now = step_at(steps, t);
+    let in_force = steps
+        .iter()
+        .take_while(|s| s["t_s"].as_f64().unwrap() <= t + 1e-9)
+        .filter(|s| s["reference"]["plan"].is_array())
+        .last()
+        .expect("the first step gives the initial plan");
+    assert_eq!(in_force["reference"]["path"], now["reference"]["path"]);
+    let drawn = page
+        .eval("(() => { const p = document.querySelector('#road [data-layer=plan-main]'); return [p.dataset.path, p.getAttribute('d').split(/[ML]/).length - 1]; })()")
+        .await;
+    assert_eq!(drawn[0], now["reference"]["path"].to_string(), "{drawn}");
+    assert_eq!(
+        drawn[1].as_u64().unwrap() as usize,
+        in_force["reference"]["plan"].as_array().unwrap().len(),
+        "every point of the plan in force"
+    );
+    let predicted = points_of(
+        &page
+            .eval("document.querySelector('#road [data-layer=predicted-p1]').dataset.points")
+            .await,
+    );
+    // A route is predicted as scripted: where the pedestrian then was, step by step, lies on
+    // the path drawn (to the 1 mm the layer's points are written to), and the path starts
+    // where it is now.
+    let here = [
+        now["agents"][0]["x_m"].as_f64().unwrap(),
+        now["agents"][0]["y_m"].as_f64().unwrap(),
+    ];
+    assert!(
+        (predicted[0][0] - here[0]).abs() < 2e-3 && (predicted[0][1] - here[1]).abs() < 2e-3,
+        "{predicted:?}"
+    );
+    let mut checked = 0;
+    for s in steps.iter().filter(|s| {
+        let ts = s["t_s"].as_f64().unwrap();
+        ts > t && ts <= t + 7.0
+    }) {
+        let p = [
+            s["agents"][0]["x_m"].as_f64().unwrap(),
+            s["agents"][0]["y_m"].as_f64().unwrap(),
+        ];
+        assert!(
+            to_polyline(p, &predicted) < 3e-3,
+            "at {} s: {p:?} off {predicted:?}",
+            s["t_s"]
+        );
+        checked += 1;
+    }
+    assert!(checked >= 30, "{checked} later steps checked");
+    // The car and the pedestrian carry velocity arrows; the scene has its axes in metres.
+    for layer in ["velocity-ego-main", "velocity-p1", "axes", "goal"] {
+        assert!(
+            page.eval(&format!(
+                "!!document.querySelector('#road [data-layer={layer}]')"
+            ))
+            .await
+                == json!(true),
+            "{layer}"
+        );
+    }
+
+    // 2. One screen at 1400 x 900: the scrubber, the scores and the scene together.
+    let together = page
+        .eval(
+            "(() => { const bar = document.getElementById('playback').getBoundingClientRect().height;
+               window.scrollTo(0, document.getElementById('player').getBoundingClientRect().top + scrollY - bar - 16);
+               return [...['#scrub', '#score-chart svg', '#road svg.road']].map((s) => { const r = document.querySelector(s).getBoundingClientRect(); return [r.top, r.bottom, r.height]; }); })()",
+        )
+        .await;
+    for r in together.as_array().unwrap() {
+        assert!(
+            r[0].as_f64().unwrap() >= 0.0
+                && r[1].as_f64().unwrap() <= 900.0
+                && r[2].as_f64().unwrap() > 10.0,
+            "in one screen: {together}"
+        );
+    }
+    shots.insert("dashboard-player", page.capture().await);
+
+    // 3. A judged decision as a table: one row per candidate, the winner marked; a row drawn.
+    let replans = get_json(&http, server.url(&format!("/v1/runs/{judged}/replans"))).await;
+    let replans = replans["replans"]
+        .as_array()
+        .or(replans.as_array())
+        .unwrap()
+        .clone();
+    let rp = replans
+        .iter()
+        .find(|r| r["decision"].is_object())
+        .expect("a judged decision");
+    let decision = &rp["decision"];
+    let at = rp["t_s"].as_f64().unwrap() + 0.5;
+    page.open(&server.url(&format!("/?run={judged}&t={at:.1}")))
+        .await;
+    page.wait_for(&format!(
+        "{idle} && document.querySelector('#decision table.candidates')"
+    ))
+    .await;
+    let table = page
+        .eval("[...document.querySelectorAll('#decision table.candidates tbody tr')].map(r => [r.dataset.candidate, r.classList.contains('chosen'), r.textContent])")
+        .await;
+    let names: Vec<&str> = decision["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    let rows = table.as_array().unwrap();
+    assert_eq!(
+        rows.iter()
+            .map(|r| r[0].as_str().unwrap())
+            .collect::<Vec<_>>(),
+        names
+    );
+    let winners: Vec<&Value> = rows.iter().filter(|r| r[1] == true).collect();
+    assert_eq!(winners.len(), 1, "{table}");
+    assert_eq!(winners[0][0], decision["chosen"]);
+    assert!(
+        winners[0][2].as_str().unwrap().contains("✔ chosen"),
+        "{table}"
+    );
+    for (row, c) in rows.iter().zip(decision["candidates"].as_array().unwrap()) {
+        let text = row[2].as_str().unwrap();
+        assert!(text.contains(c["description"].as_str().unwrap()), "{text}");
+        if let Some(why) = c["why_not"].as_str() {
+            assert!(text.contains(why), "why it lost: {text}");
+        }
+    }
+    // Only that replan's candidates are drawn; selecting another row draws it, labelled.
+    let other = decision["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["chosen"] == false && c["path"].as_array().is_some_and(|p| p.len() > 1))
+        .expect("a planned candidate that lost");
+    let other = other["name"].as_str().unwrap();
+    page.click(&format!("#decision tr[data-candidate='{other}']"), 0.3)
+        .await;
+    page.wait_for(&format!(
+        "document.querySelector(\"#road [data-candidate-label='{other}']\") && document.querySelector(\"#road path.candidate.selected[data-candidate='{other}']\")"
+    ))
+    .await;
+    let layers = page
+        .eval("[...document.querySelectorAll('#road path[data-candidate]')].map(p => p.dataset.layer)")
+        .await;
+    let prefix = format!("candidate-{}-", rp["index"]);
+    assert!(
+        layers
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|l| l.as_str().unwrap().starts_with(&prefix)),
+        "{layers}"
+    );
+    page.eval("document.getElementById('decision-box').scrollIntoView()")
+        .await;
+    shots.insert("dashboard-decision", page.capture().await);
+
+    // 4. Figures: every export is titled, has its legend, reads standalone, and is drawn.
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#score-exports",
+        "stakeholders' scores",
+        &["driver", "threshold", "replan"],
+    )
+    .await;
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#speed-exports",
+        "speed",
+        &[&format!("run {judged}")],
+    )
+    .await;
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#distance-exports",
+        "clearance",
+        &[&format!("run {judged}")],
+    )
+    .await;
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#road-exports",
+        "the scene at",
+        &[
+            "the plan in force",
+            "cyclist",
+            "predicted",
+            "selected candidate",
+        ],
+    )
+    .await;
+    page.click("input[name=score-layout][value=panels]", 0.5)
+        .await;
+    page.wait_for("document.querySelectorAll('#score-panels .panel').length === 3")
+        .await;
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#score-exports",
+        "one panel each",
+        &["policymaker", "cyclist[c1]", "driver"],
+    )
+    .await;
+    check_export(
+        &mut page,
+        downloads.path(),
+        "#score-panels .panel[data-stakeholder=driver]",
+        ": driver's score",
+        &["driver", "threshold"],
+    )
+    .await;
+    page.click("input[name=score-layout][value=overlay]", 0.5)
+        .await;
+
+    // 5. Four runs compared: scores overlaid, an outcome table with differences, and the
+    //    whole view in the address, reopened in a fresh page.
+    for other in [paper, baseline, crossing] {
+        page.click(
+            &format!("#runs-list li[data-run='{other}'] button.compare"),
+            0.5,
+        )
+        .await;
+        page.wait_for(&format!("document.querySelector(\"#runs-list li[data-run='{other}'] button.compare\").getAttribute('aria-pressed') === 'true'"))
+            .await;
+    }
+    page.wait_for(&format!(
+        "{idle} && ['compare', 'compare-2', 'compare-3'].every(k => document.querySelector(`#score-chart path[data-run=${{k}}][data-series^='score:']`)) && document.querySelectorAll('#comparison table thead th[data-run]').length === 4"
+    ))
+    .await;
+    let outcome = page
+        .eval("[document.querySelectorAll('#comparison td.differs').length, document.querySelector('#comparison table').textContent]")
+        .await;
+    assert!(outcome[0].as_u64().unwrap() >= 3, "{outcome}");
+    for row in [
+        "goal reached at",
+        "collision",
+        "replans, by whom",
+        "least clearance to c1",
+    ] {
+        assert!(
+            outcome[1].as_str().unwrap().contains(row),
+            "{row}: {outcome}"
+        );
+    }
+    page.eval("(() => { const f = document.getElementById('explain-t'); f.value = '9.0'; })()")
+        .await;
+    page.click("#explain-form button[type=submit]", 0.5).await;
+    page.click(
+        "#score-legend li[data-stakeholder=policymaker] button.toggle",
+        0.5,
+    )
+    .await;
+    page.click("#zoom-in", 0.5).await;
+    page.eval("(() => { const s = document.getElementById('speed'); s.value = '2'; s.dispatchEvent(new Event('change')); })()").await;
+    page.click("#scene-zoom-in", 0.5).await;
+    page.click("#scenes-side", 0.5).await;
+    page.click("input[name=score-layout][value=panels]", 0.5)
+        .await;
+    let view = "JSON.stringify({
+        run: document.getElementById('main').dataset.run,
+        compared: [...document.querySelectorAll('#runs-list button.compare[aria-pressed=true]')].map(b => b.closest('li').dataset.run),
+        t: document.getElementById('scrub').value,
+        hidden: [...document.querySelectorAll('#score-legend button.toggle[aria-pressed=false]')].map(b => b.closest('li').dataset.stakeholder),
+        panels: [...document.querySelectorAll('#score-panels .panel')].map(p => p.dataset.stakeholder),
+        window: document.querySelector('#score-panels svg.chart')?.dataset.window,
+        speed: document.getElementById('speed').value,
+        side: document.getElementById('scenes-side').checked,
+        scenes: [...document.querySelectorAll('#scenes figure')].map(f => f.dataset.run),
+        scale: document.querySelector('#scenes svg.road')?.dataset.scale,
+      })";
+    page.wait_for("document.querySelectorAll('#scenes svg.road').length === 4 && document.querySelector('#explain .explanation')?.dataset.t === '9.0'")
+        .await;
+    let before = page.eval(view).await;
+    let shared = page
+        .eval("location.href")
+        .await
+        .as_str()
+        .unwrap()
+        .to_owned();
+    for key in [
+        "compare=",
+        "t=9.0",
+        "hide=policymaker",
+        "window=",
+        "speed=2",
+        "zoom=",
+        "scenes=side",
+        "layout=panels",
+    ] {
+        assert!(shared.contains(key), "{key} in {shared}");
+    }
+    shots.insert("dashboard-compare", {
+        page.eval("window.scrollTo(0, 0)").await;
+        page.capture().await
+    });
+    page.eval("window.oldPage = true").await;
+    page.open(&shared).await;
+    page.wait_for(&format!(
+        "!window.oldPage && {idle} && document.querySelectorAll('#scenes svg.road').length === 4 && ({view}) === {}",
+        json!(before)
+    ))
+    .await;
+
+    // 6. At 800 x 900: stacked, the scene at least 300 px tall, and a refused upload's error
+    //    beside the button that sent it, in view.
+    page.open(&server.url(&format!("/?run={crossing}&t=4.0")))
+        .await;
+    page.wait_for(idle).await;
+    page.call("Emulation.setDeviceMetricsOverride", metrics(800))
+        .await;
+    page.wait_for("Math.abs(document.querySelector('#road svg.road').getBoundingClientRect().width - document.querySelector('#road svg.road').viewBox.baseVal.width) < 1 && document.querySelector('#road svg.road').getBoundingClientRect().width < 790")
+        .await;
+    let stacked = page
+        .eval("(() => { const a = document.querySelector('#score-chart svg').getBoundingClientRect(); const b = document.querySelector('#road svg.road').getBoundingClientRect(); return [a.bottom, b.top, b.height, document.documentElement.scrollWidth]; })()")
+        .await;
+    assert!(
+        stacked[1].as_f64().unwrap() >= stacked[0].as_f64().unwrap(),
+        "stacked: {stacked}"
+    );
+    assert!(stacked[2].as_f64().unwrap() >= 300.0, "{stacked}");
+    assert!(stacked[3].as_f64().unwrap() <= 800.0, "{stacked}");
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("driver.reasons");
+    std::fs::write(
+        &broken,
+        "stakeholder driver \"the driver\" {\n    score = nonsense(\n}\n",
+    )
+    .unwrap();
+    page.choose_files("#stakeholder-files", &[broken]).await;
+    page.click("#start-button", 0.5).await;
+    page.wait_for("document.querySelector('#start-errors .problem')")
+        .await;
+    tokio::time::sleep(Duration::from_millis(300)).await; // The scroll settles.
+    let seen = page
+        .eval("(() => { const r = document.querySelector('#start-errors .problem').getBoundingClientRect(); return [r.top, r.bottom, innerHeight]; })()")
+        .await;
+    assert!(
+        seen[0].as_f64().unwrap() >= 0.0
+            && seen[0].as_f64().unwrap() < seen[2].as_f64().unwrap() - 40.0,
+        "the error is in view: {seen}"
+    );
+    shots.insert("dashboard-800px", page.capture().await);
+    page.call("Emulation.setDeviceMetricsOverride", metrics(1400))
+        .await;
+
+    // 7. Smooth: playback at 5x on the library's longest run draws every frame at the
+    //    clock's time, 5 s of the run per second; its frames a second are printed (the issue's
+    //    target is 30), not asserted: `dashboard_speed_on_a_quiet_machine` checks them.
+    let played = measure_playback(
+        &mut page,
+        &server.url(&format!("/?run={largest}")),
+        5.0,
+        Duration::from_millis(2000),
+    )
+    .await;
+    report_playback(
+        &format!(
+            "run {largest} (oncoming_car, {} steps)",
+            steps_of(&http, &server, largest).await
+        ),
+        5.0,
+        &played,
+    );
+
+    // 8. Nothing logged an error (an export's CSP violation, an exception) along the way.
+    // (The refused upload's 422 is the one the browser logs as a failed load.)
+    page.eval("1").await;
+    let refused = "Failed to load resource: the server responded with a status of 422";
+    let errors: Vec<&String> = page
+        .console
+        .iter()
+        .filter(|e| !e.contains(refused))
+        .collect();
+    assert_eq!(errors, Vec::<&String>::new(), "console errors");
+    assert_eq!(
+        page.console.len(),
+        1,
+        "the refused upload's: {:?}",
+        page.console
+    );
+
+    // The screenshots of docs/dashboard.md: taken here, written on request.
+    let docs = read("docs/dashboard.md");
+    for name in DOC_SCREENSHOTS {
+        let png = &shots[name];
+        assert!(
+            png.len() > 20_000 && &png[..8] == b"\x89PNG\r\n\x1a\n",
+            "{name}"
+        );
+        let path = format!("docs/img/{name}.png");
+        assert!(
+            docs.contains(&format!("img/{name}.png")),
+            "docs/dashboard.md shows {path}"
+        );
+        if std::env::var_os("UPDATE_DASHBOARD_SCREENSHOTS").is_some() {
+            std::fs::write(crate::support::repo().join(&path), png).unwrap();
+        }
+        assert!(
+            crate::support::repo().join(&path).exists(),
+            "{path} (UPDATE_DASHBOARD_SCREENSHOTS=1 writes it)"
+        );
+    }
+
+    drop(page);
+    server.stop().await;
+    eprintln!(
+        "dashboard: the scene player test took {:?}",
+        began.elapsed()
+    );
 }

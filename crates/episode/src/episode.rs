@@ -81,6 +81,8 @@ pub struct Episode {
     world: World,
     /// The ego's driving stack: its path, reference and tracker.
     driver: Driver,
+    /// The index of the path the records last gave the points of (`None`: none yet).
+    path_recorded: Option<u32>,
     /// The stakeholders' supervisor, when the run has any.
     supervisor: Option<Supervisor>,
     signal_writer: SignalWriter,
@@ -144,6 +146,7 @@ impl Episode {
             mode,
             world,
             driver,
+            path_recorded: None,
             supervisor,
             signal_writer: SignalWriter::new(agent_count),
             rollout_mpc,
@@ -278,6 +281,12 @@ impl Episode {
         let mut record = self.record(&signals, decision, Some(&outcome), Some(&info));
         record.step = record_before_step;
         record.input = self.world.applied;
+        let path_index = self.driver.path_index();
+        if self.path_recorded != Some(path_index) {
+            // The path changed (or this is the first step): its points, once.
+            record.reference.plan = Some(sample_path(self.driver.path()));
+            self.path_recorded = Some(path_index);
+        }
         Some(StepOutcome {
             timing: StepTiming {
                 step: record.step,
@@ -474,6 +483,7 @@ impl Episode {
                 lateral_error_m: i.lateral_error_m,
                 stop_at_m: i.stop_at_m,
                 conflict_predicted: i.conflict_predicted,
+                plan: None,
             },
             None => ReferenceRecord {
                 path: path_index,
@@ -481,6 +491,7 @@ impl Episode {
                 lateral_error_m: f64::NAN,
                 stop_at_m: f64::NAN,
                 conflict_predicted: false,
+                plan: None,
             },
         };
         StepRecord {

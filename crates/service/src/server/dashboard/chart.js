@@ -17,6 +17,17 @@ export function svg(tag, attrs = {}, text) {
   return e;
 }
 
+/**
+ * A label on a light backing box (a halo drawn with `paint-order` exports as a white blob):
+ * `anchor` start, middle or end; the box's width is estimated from the text's length.
+ */
+export function backedLabel(parent, x, y, text, cls, anchor = "start", attrs = {}) {
+  const w = text.length * 7 + 6;
+  const left = anchor === "end" ? x - w + 3 : anchor === "middle" ? x - w / 2 : x - 3;
+  parent.append(svg("rect", { x: left.toFixed(1), y: (y - 12).toFixed(1), width: w.toFixed(1), height: 16, rx: 2, class: "label-bg" }));
+  parent.append(svg("text", { x, y, class: cls, "text-anchor": anchor, ...attrs }, text));
+}
+
 /** About `count` round tick values covering [lo, hi]. */
 export function ticks(lo, hi, count) {
   const span = hi - lo;
@@ -102,6 +113,13 @@ export class Chart {
     figure.append(this.box);
     this.data = null;
     this.width = 0;
+    // The box's width, read once per change of its size: reading it at every draw would
+    // make the browser lay the page out again each time (a streamed run draws every frame).
+    this.measured = null;
+    new ResizeObserver(() => {
+      this.measured = null;
+      this.resize();
+    }).observe(figure);
     this.cursorT = null;
     this.hoverT = null;
     this.press = null;
@@ -227,8 +245,13 @@ export class Chart {
 
   /** The box's pixel width (what the chart is drawn at). */
   measure() {
-    const w = Math.round(this.figure.clientWidth || this.box.clientWidth || 0);
-    return w > 0 ? Math.max(w, 280) : 900;
+    if (this.measured === null) {
+      const w = Math.round(this.figure.clientWidth || this.box.clientWidth || 0);
+      // Not cached while the box is not laid out (hidden): it is read again once shown.
+      if (w <= 0) return 900;
+      this.measured = Math.max(w, 280);
+    }
+    return this.measured;
   }
 
   /**
@@ -354,7 +377,7 @@ export class Chart {
     const notes = svg("g", { class: "levels" });
     for (const l of levels) {
       if (!(l.v >= sc.lo && l.v <= sc.hi)) continue;
-      notes.append(svg("text", { x: MARGIN.left + 6, y: y(l.v) + (l.below ? 14 : -5), class: "level-label" }, l.text));
+      backedLabel(notes, MARGIN.left + 6, y(l.v) + (l.below ? 14 : -5), l.text, "level-label");
     }
     root.append(notes);
 
@@ -400,7 +423,7 @@ export class Chart {
       const cx = x(t);
       layer.append(svg("line", { x1: cx, x2: cx, y1: MARGIN.top - 2, y2: height - MARGIN.bottom, class: "cursor" }));
       const right = cx > width - MARGIN.right - 60;
-      layer.append(svg("text", { x: right ? cx - 4 : cx + 4, y: height - MARGIN.bottom - 5, class: "cursor-label", "text-anchor": right ? "end" : "start" }, `${t.toFixed(1)} s`));
+      backedLabel(layer, right ? cx - 4 : cx + 4, height - MARGIN.bottom - 5, `${t.toFixed(1)} s`, "cursor-label", right ? "end" : "start");
     }
     this.showReadout();
   }

@@ -275,7 +275,8 @@ async fn each_amplification_is_refused_or_bounded_within_300_mb() {
         let last = last_complete_id(&String::from_utf8_lossy(&raw));
         assert!(
             last < total,
-            "reader {i} got all {total} events: never stalled"
+            "reader {i} got all {total} events ({} bytes): never stalled",
+            raw.len()
         );
         let rest = events(&http, &format!("{run}/events"), Some(last), None).await;
         let ids: Vec<u64> = rest.iter().map(|e| e.id).collect();

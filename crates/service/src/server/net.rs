@@ -10,10 +10,13 @@
 //!   its share already only replaces an idle connection of its own. Else it gets a 503
 //!   problem. A client is its address, or the token its last request
 //!   presented (behind a proxy every client has the proxy's address).
-//! - A response whose client takes nothing for `write_timeout_s` (hyper holds a frame it
-//!   cannot write, and asks for no more) is dropped with its connection: a reader that never
-//!   reads holds a bounded buffer for a bounded time. Frames are at most [`FRAME_BYTES`], so
-//!   that what hyper holds of a response is bounded in bytes too.
+//! - A response whose client takes nothing for `write_timeout_s` (a write to the socket
+//!   found the kernel's send buffer full, and no byte was taken since) is dropped with its
+//!   connection: a reader that never reads holds a bounded buffer for a bounded time. This is
+//!   watched at the socket, not at the body: hyper takes small frames (SSE events) into its
+//!   own buffer and asks for more while its earlier bytes are still unwritten, so "hyper asks
+//!   for no more" misses a stalled stream of small events. Frames are at most
+//!   [`FRAME_BYTES`], so that what hyper holds of a response is bounded in bytes too.
 
 use std::collections::HashMap;
 use std::convert::Infallible;
@@ -85,8 +88,8 @@ struct Conn {
     in_flight: AtomicUsize,
     /// When the last request ended (or the connection opened), ms since the server started.
     idle_since_ms: AtomicU64,
-    /// Since when hyper holds a frame of a response it could not write yet (and asks for no
-    /// more), ms since the server started plus one; 0: it does not.
+    /// Since when a write to the socket finds the kernel's send buffer full (no byte taken
+    /// since), ms since the server started plus one; 0: the last write was taken.
     blocked_since_ms: AtomicU64,
     /// Closes the connection now.
     evict: Notify,
@@ -192,7 +195,6 @@ impl InFlight {
 
 impl Drop for InFlight {
     fn drop(&mut self) {
-        self.conn.blocked_since_ms.store(0, Ordering::SeqCst);
         self.conn
             .idle_since_ms
             .store(ms_since(self.epoch), Ordering::SeqCst);
@@ -204,14 +206,14 @@ fn ms_since(epoch: Instant) -> u64 {
     u64::try_from(epoch.elapsed().as_millis()).unwrap_or(u64::MAX)
 }
 
-/// A response body as hyper takes it: in frames of at most [`FRAME_BYTES`], noting when
-/// hyper holds one it has not written (it asks for the next only once it has room), and
-/// marking the request in flight until the body is done.
+/// A response body as hyper takes it: in frames of at most [`FRAME_BYTES`], marking the
+/// request in flight until the body is done.
 struct Tracked {
     inner: Body,
     /// The rest of a large data frame, handed on in slices.
     rest: Bytes,
-    guard: InFlight,
+    /// Held (dropped with the body) only.
+    _guard: InFlight,
 }
 
 impl Tracked {
@@ -219,9 +221,6 @@ impl Tracked {
         if data.len() > FRAME_BYTES {
             self.rest = data.split_off(FRAME_BYTES);
         }
-        let conn = &self.guard.conn;
-        conn.blocked_since_ms
-            .store(ms_since(self.guard.epoch) + 1, Ordering::SeqCst);
         Frame::data(data)
     }
 }
@@ -234,8 +233,6 @@ impl HttpBody for Tracked {
         mut self: Pin<&mut Self>,
         cx: &mut Context<'_>,
     ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-        // Asked for more: what was handed before is written (or buffered within bounds).
-        self.guard.conn.blocked_since_ms.store(0, Ordering::SeqCst);
         if !self.rest.is_empty() {
             let rest = std::mem::take(&mut self.rest);
             return Poll::Ready(Some(Ok(self.hand(rest))));
@@ -261,6 +258,79 @@ impl HttpBody for Tracked {
             hint.set_upper(upper + rest);
         }
         hint
+    }
+}
+
+/// A connection's socket as hyper uses it, noting when a write finds the kernel's send
+/// buffer full (and clearing that when a write is taken): what the write timeout watches.
+struct WatchedIo {
+    inner: TokioIo<TcpStream>,
+    conn: Arc<Conn>,
+    epoch: Instant,
+}
+
+impl WatchedIo {
+    fn note<T>(
+        &self,
+        polled: Poll<std::io::Result<T>>,
+        taken: impl Fn(&T) -> bool,
+    ) -> Poll<std::io::Result<T>> {
+        match &polled {
+            Poll::Pending => {
+                // Blocked from the first refused write on, until one is taken.
+                let _ = self.conn.blocked_since_ms.compare_exchange(
+                    0,
+                    ms_since(self.epoch) + 1,
+                    Ordering::SeqCst,
+                    Ordering::SeqCst,
+                );
+            }
+            Poll::Ready(Ok(v)) if taken(v) => self.conn.blocked_since_ms.store(0, Ordering::SeqCst),
+            Poll::Ready(_) => {}
+        }
+        polled
+    }
+}
+
+impl hyper::rt::Read for WatchedIo {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: hyper::rt::ReadBufCursor<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_read(cx, buf)
+    }
+}
+
+impl hyper::rt::Write for WatchedIo {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        let polled = Pin::new(&mut self.inner).poll_write(cx, buf);
+        self.note(polled, |n| *n > 0)
+    }
+
+    fn poll_write_vectored(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[std::io::IoSlice<'_>],
+    ) -> Poll<std::io::Result<usize>> {
+        let polled = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
+        self.note(polled, |n| *n > 0)
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.inner.is_write_vectored()
+    }
+
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_shutdown(cx)
     }
 }
 
@@ -378,6 +448,11 @@ async fn serve_connection(
     mut stop: watch::Receiver<bool>,
 ) {
     let tracked = conn.clone();
+    let io = WatchedIo {
+        inner: TokioIo::new(stream),
+        conn: conn.clone(),
+        epoch,
+    };
     let service = hyper::service::service_fn(move |req: Request<Incoming>| {
         if let Some(token) = identify(req.headers()) {
             tracked.set_client(ClientKey::Token(token));
@@ -391,7 +466,7 @@ async fn serve_connection(
                 Body::new(Tracked {
                     inner,
                     rest: Bytes::new(),
-                    guard,
+                    _guard: guard,
                 })
             }))
         }
@@ -401,7 +476,7 @@ async fn serve_connection(
         .header_read_timeout(Duration::from_secs(settings.header_timeout_s))
         .max_buf_size(settings.head_buffer_bytes.max(8192))
         .max_headers(settings.head_max_headers);
-    let connection = http.serve_connection(TokioIo::new(stream), service);
+    let connection = http.serve_connection(io, service);
     tokio::pin!(connection);
     let idle = Duration::from_secs(settings.idle_timeout_s);
     let write_ms = settings.write_timeout_s.saturating_mul(1000);
@@ -410,13 +485,11 @@ async fn serve_connection(
         let idle_for = Duration::from_millis(
             ms_since(epoch).saturating_sub(conn.idle_since_ms.load(Ordering::SeqCst)),
         );
-        // While a response is in flight, its writes are checked every second.
-        let check_in = if conn.in_flight.load(Ordering::SeqCst) > 0 {
-            Duration::from_secs(1)
-        } else {
-            idle.saturating_sub(idle_for)
-        }
-        .max(Duration::from_millis(100));
+        // Checked at least every second: a request may come (and its response stall) while
+        // this waits, and the wait is not renewed until it ends.
+        let check_in = idle
+            .saturating_sub(idle_for)
+            .clamp(Duration::from_millis(100), Duration::from_secs(1));
         tokio::select! {
             result = connection.as_mut() => {
                 if let Err(e) = result {

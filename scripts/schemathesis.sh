@@ -4,7 +4,7 @@
 # Two passes: a server without tokens, and one with a token for writes and reads (the token
 # sent, and every request tried without it too). The hooks (scripts/schemathesis_hooks.py)
 # give valid requests what a JSON Schema cannot say. Bounded: a fixed seed and a number of
-# examples per operation, printed; any failure fails.
+# examples per operation, printed; every pass runs, and any failure fails.
 #   SCHEMATHESIS_SEED (default 20261215), SCHEMATHESIS_EXAMPLES (default 150).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -54,7 +54,8 @@ pass() {
   if [ "$status" -ne 0 ]; then
     echo "schemathesis ($name): FAILED (exit $status); the report:"
     cat "$dir/$name.out"
-    exit 1
+    failed="$failed $name"
+    return 0
   fi
   local n
   n=$(grep -Eo '[0-9]+ generated' "$dir/$name.out" | head -1 | grep -Eo '[0-9]+')
@@ -63,9 +64,15 @@ pass() {
 }
 
 cases=0
+failed=""
 # Without tokens: every request is anyone's.
 pass open
 # With a token for writes and reads (`--auth-reads`): schemathesis sends it, and its
 # `ignored_auth` check sends each request without it too (a 401 must come back).
 pass token --token-file "$dir/tokens.txt" --auth-reads -- -H "Authorization: Bearer $token"
+# Every pass runs; any failed pass fails the script.
+if [ -n "$failed" ]; then
+  echo "schemathesis: FAILED in pass(es):$failed (seed $seed)"
+  exit 1
+fi
 echo "schemathesis: 0 failures, $cases cases in all, seed $seed"

@@ -18,6 +18,9 @@ import hashlib
 import pathlib
 
 import schemathesis
+from schemathesis.core.parameters import ParameterLocation
+from schemathesis.generation.meta import ComponentInfo
+from schemathesis.generation.modes import GenerationMode
 from schemathesis.transport.serialization import Binary
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -173,6 +176,20 @@ def before_call(context, case, kwargs):
         serialized = case.operation.schema.transport.serialize_case(case)
     finally:
         object.__setattr__(case, "body", generated)
+    # schemathesis rechecks a case's components right after this hook, against the generated
+    # body (it cannot see the body sent here), and its JSON Schema validator takes a body of
+    # file parts for invalid whatever it holds: a positive form (31 files where 32 are
+    # allowed) was judged negative after the server rightly accepted the valid one sent.
+    # The recheck is done here, and the body, which is a valid one, kept positive (every
+    # other component was positive above, and is left as it is).
+    case._check_modifications()
+    if case._meta.is_dirty():
+        case._revalidate_metadata()
+    if ParameterLocation.BODY in case._meta.components:
+        # (The examples phase tracks no body component, and nothing to recheck.)
+        case._meta.components[ParameterLocation.BODY] = ComponentInfo(mode=GenerationMode.POSITIVE)
+    if all(c.mode.is_positive for c in case._meta.components.values()):
+        case._meta.generation.mode = GenerationMode.POSITIVE
     for part in ("json", "data", "files"):
         if part in serialized:
             kwargs[part] = serialized[part]

@@ -51,9 +51,10 @@ fn every_operation_is_documented_with_its_errors() {
                     assert!(responses.contains_key(status), "{where_}: {status}");
                 }
             }
-            // What every request may get before a handler runs; a token on `/v1`.
+            // What every request may get before a handler runs; a token on `/v1` and on
+            // every write (`/dashboard/session` too).
             let mut sent_by_all = vec!["400", "414", "421", "431", "500", "503"];
-            if path.starts_with("/v1/") {
+            if path.starts_with("/v1/") || method != "get" {
                 sent_by_all.push("401");
                 assert!(op["security"].is_array(), "{where_}: security");
             }
@@ -90,14 +91,48 @@ fn every_operation_is_documented_with_its_errors() {
         }
     }
     // 15: `POST /v1/runs/{id}/cancel` joined the 14 (`DELETE /v1/runs/{id}` now deletes);
-    // 16: `GET /v1/runs/{id}/figures/{file}`.
-    assert_eq!(operations, 16);
+    // 16: `GET /v1/runs/{id}/figures/{file}`; 18: `POST` and `DELETE /dashboard/session`.
+    assert_eq!(operations, 18);
     assert_eq!(
         spec["components"]["securitySchemes"]["bearer"]["scheme"],
         "bearer"
     );
     // No reference points nowhere (the figures' `compare` once named a schema `u64`).
     every_ref_resolves(&spec, &spec);
+}
+
+/// The dashboard's session is part of the contract: opening it needs the token (401 without
+/// one on a server with tokens) and sets the cookie, documented as `Set-Cookie` on its 204;
+/// ending it clears the cookie.
+#[test]
+fn the_dashboard_session_is_in_the_contract() {
+    let spec: serde_json::Value =
+        serde_json::from_str(&reasonable_service::server::openapi_json()).unwrap();
+    let item = &spec["paths"]["/dashboard/session"];
+    for method in ["post", "delete"] {
+        let op = &item[method];
+        assert!(op.is_object(), "{method} /dashboard/session is documented");
+        assert_eq!(
+            op["security"][0]["bearer"],
+            serde_json::json!([]),
+            "{method}"
+        );
+        let responses = op["responses"].as_object().unwrap();
+        assert!(
+            responses["204"]["headers"]["Set-Cookie"].is_object(),
+            "{method}: the cookie it sets"
+        );
+        for status in ["401", "403"] {
+            assert!(responses.contains_key(status), "{method}: {status}");
+        }
+        assert!(op.get("requestBody").is_none(), "{method}: no body");
+    }
+    assert!(
+        item["post"]["description"]
+            .as_str()
+            .is_some_and(|d| d.contains("HttpOnly") && d.contains("SameSite=Strict")),
+        "the cookie's attributes are said"
+    );
 }
 
 /// `r`, or what its `$ref` names.

@@ -10,7 +10,9 @@ use std::net::TcpStream;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use crate::support::{ServeProcess, Sse, client, events, get_json, problem_document, read};
+use crate::support::{
+    ServeProcess, Sse, client, events, get_json, problem_document, read, stream_client,
+};
 use reqwest::multipart::{Form, Part};
 use serde_json::{Value, json};
 
@@ -572,6 +574,132 @@ async fn beyond_loopback_without_tokens_the_server_warns_loudly() {
     assert!(!warned(&loopback), "{loopback:?}");
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn beyond_loopback_with_tokens_for_writes_only_the_server_warns_of_public_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = |n: u32| dir.path().join(format!("runs{n}.db"));
+    let tokens = dir.path().join("tokens.txt");
+    std::fs::write(&tokens, "ops-token-0123456789abcdef\n").unwrap();
+    let tokens = tokens.to_str().unwrap();
+    let warning = |log: &[String]| {
+        log.iter()
+            .find(|l| l.contains("WARN") && l.contains("PUBLIC READS"))
+            .cloned()
+    };
+    // Every Host answered (the default beyond loopback): the warning names the rebinding.
+    let any_host =
+        log_until_serving(&db(1), &["--addr", "0.0.0.0:0", "--token-file", tokens]).await;
+    let line = warning(&any_host).unwrap_or_else(|| panic!("{any_host:?}"));
+    assert!(line.contains("--auth-reads"), "{line}");
+    assert!(
+        line.contains("any_host=true") && line.contains("--allowed-hosts"),
+        "{line}"
+    );
+    // Hosts named: the warning stays, without the rebinding.
+    let named = log_until_serving(
+        &db(2),
+        &[
+            "--addr",
+            "0.0.0.0:0",
+            "--token-file",
+            tokens,
+            "--allowed-hosts",
+            "runs.example",
+        ],
+    )
+    .await;
+    let line = warning(&named).unwrap_or_else(|| panic!("{named:?}"));
+    assert!(line.contains("any_host=false"), "{line}");
+    // Reads need the token too, or only loopback listens: nothing to warn of.
+    let guarded = log_until_serving(
+        &db(3),
+        &[
+            "--addr",
+            "0.0.0.0:0",
+            "--token-file",
+            tokens,
+            "--auth-reads",
+        ],
+    )
+    .await;
+    assert_eq!(warning(&guarded), None, "{guarded:?}");
+    let loopback =
+        log_until_serving(&db(4), &["--addr", "127.0.0.1:0", "--token-file", tokens]).await;
+    assert_eq!(warning(&loopback), None, "{loopback:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn refusals_of_who_may_act_are_logged_as_warnings() {
+    let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens.txt");
+    std::fs::write(&tokens, "ops-token-0123456789abcdef\n").unwrap();
+    let server = ServeProcess::start_with(
+        &dir.path().join("runs.db"),
+        &["--token-file", tokens.to_str().unwrap()],
+    )
+    .await;
+    let http = reqwest::Client::new();
+    // A write without the token: 401, and a warning naming it.
+    let r = http
+        .post(server.url("/v1/runs"))
+        .json(&json!({ "scenario": read("scenarios/cyclist_overtake.toml") }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    let line = server
+        .log_line(&["WARN", "request refused", "status=401", "unauthorized"])
+        .await
+        .unwrap_or_else(|| panic!("no warning of the 401"));
+    assert!(line.contains("no token was sent"), "{line}");
+    // A wrong token says so.
+    let r = http
+        .delete(server.url("/v1/runs/1"))
+        .bearer_auth("not-the-token")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    server
+        .log_line(&["WARN", "status=401", "the token is not one of the server's"])
+        .await
+        .unwrap_or_else(|| panic!("no warning of the wrong token"));
+    // A foreign Host (421) and a cross-site write (403) are warnings too.
+    let r = http
+        .get(server.url("/healthz"))
+        .header("host", "evil.example")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 421);
+    server
+        .log_line(&["WARN", "status=421", "host-not-allowed"])
+        .await
+        .unwrap_or_else(|| panic!("no warning of the 421"));
+    let r = http
+        .post(server.url("/dashboard/session"))
+        .header("origin", "http://evil.example")
+        .bearer_auth("ops-token-0123456789abcdef")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    server
+        .log_line(&["WARN", "status=403", "cross-site"])
+        .await
+        .unwrap_or_else(|| panic!("no warning of the 403"));
+    // A plain 404 is not one (debug level only).
+    let r = http
+        .get(server.url("/v1/runs/999"))
+        .bearer_auth("ops-token-0123456789abcdef")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    server.signal("TERM");
+    assert!(server.wait().await.success());
+}
+
 /// A tmpfs of `bytes` at `dir` (we are root in CI), or `None` where mounting is not allowed.
 fn mount_tmpfs(dir: &Path, bytes: u64) -> Option<TmpfsGuard> {
     let status = std::process::Command::new("mount")
@@ -649,20 +777,22 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
         let url = server.url(&format!("/v1/runs/{id}/events"));
         live.push((
             id,
-            tokio::spawn(async move { events(&client(), &url, None, None).await }),
+            // As long as the run takes: 40 runs at once on a loaded machine take minutes.
+            tokio::spawn(async move { events(&stream_client(), &url, None, None).await }),
         ));
     }
     assert!(refused > 0, "the disk never filled");
     let mut failed = 0;
     for (id, watcher) in live {
-        let seen = tokio::time::timeout(Duration::from_secs(60), watcher)
+        // A bound only against a hang, far beyond any run's time.
+        let seen = tokio::time::timeout(Duration::from_secs(900), watcher)
             .await
-            .unwrap()
+            .unwrap_or_else(|_| panic!("run {id}: its stream did not end within 15 min"))
             .unwrap();
         let run = get_json(&http, server.url(&format!("/v1/runs/{id}"))).await;
         assert_ne!(run["status"], "running", "run {id} left running: {run}");
         let replay = events(
-            &http,
+            &stream_client(),
             &server.url(&format!("/v1/runs/{id}/events")),
             None,
             None,
@@ -682,10 +812,10 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             failed += 1;
         }
     }
-    // A run's thread (its slot) ends just after its end is stored and published: give it
-    // a moment, no more.
+    // A run's thread (its slot) ends just after its end is stored and published: wait for
+    // it (bounded only against a hang).
     let mut health = Value::Null;
-    for _ in 0..50 {
+    for _ in 0..1200 {
         health = get_json(&http, server.url("/healthz")).await;
         if health["runs_executing"] == 0 {
             break;
@@ -724,6 +854,47 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             .iter()
             .all(|r| r["status"] != "running"),
         "{list}"
+    );
+    // Room returns (the filler goes; or, on the database's own limit, the runs go): new
+    // runs are taken again, without a restart (the store looks for room at most once a
+    // second). Bounded only against a hang; the time it took is printed.
+    if mount.is_some() {
+        std::fs::remove_file(dir.path().join("filler")).unwrap();
+    } else {
+        for run in list["runs"].as_array().unwrap() {
+            let id = run["id"].as_u64().unwrap();
+            let r = http
+                .delete(again.url(&format!("/v1/runs/{id}")))
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 204, "DELETE run {id}");
+        }
+    }
+    let freed = Instant::now();
+    let mut statuses = Vec::new();
+    let mut accepted = None;
+    for _ in 0..600 {
+        let r = http
+            .post(again.url("/v1/runs"))
+            .json(&json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": "max" }))
+            .send()
+            .await
+            .unwrap();
+        statuses.push(r.status().as_u16());
+        if r.status() == 201 {
+            accepted = Some(freed.elapsed());
+            break;
+        }
+        assert_eq!(r.status(), 507, "{statuses:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let accepted =
+        accepted.unwrap_or_else(|| panic!("no run taken after room returned: {statuses:?}"));
+    eprintln!(
+        "full disk: a new run taken {:.2} s after room returned ({} refusals first)",
+        accepted.as_secs_f64(),
+        statuses.len() - 1
     );
     again.signal("TERM");
     let status = again.wait().await;

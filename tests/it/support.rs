@@ -31,17 +31,23 @@ pub(crate) fn external_tool(test: &str, candidates: &[&str], install: &str) -> O
         })
         .find(|p| p.is_file());
     if found.is_none() {
-        let message = format!(
-            "{test}: skipped, {} not found ({install})",
-            candidates.join(" or ")
+        skipped(
+            test,
+            &format!("{} not found ({install})", candidates.join(" or ")),
         );
-        assert!(
-            std::env::var_os("REASONABLE_REQUIRE_TOOLS").is_none_or(|v| v != "1"),
-            "{message}; REASONABLE_REQUIRE_TOOLS=1 requires it"
-        );
-        eprintln!("{message}");
     }
     found
+}
+
+/// Says that `test` is skipped for want of `what` (a tool, a database, a cluster), or fails
+/// it under `REASONABLE_REQUIRE_TOOLS=1`, so that CI never skips silently.
+pub(crate) fn skipped(test: &str, what: &str) {
+    let message = format!("{test}: skipped, {what}");
+    assert!(
+        std::env::var_os("REASONABLE_REQUIRE_TOOLS").is_none_or(|v| v != "1"),
+        "{message}; REASONABLE_REQUIRE_TOOLS=1 requires it"
+    );
+    eprintln!("{message}");
 }
 
 /// `curl` and `sh`, for the tests that run the docs' shell examples.
@@ -149,6 +155,25 @@ pub(crate) fn client() -> reqwest::Client {
         .unwrap()
 }
 
+/// A client for streams that last as long as their run does (many runs on a loaded
+/// machine): no bound on the whole response, only on a silence between its reads (an
+/// event stream sends a keep-alive every few seconds).
+pub(crate) fn stream_client() -> reqwest::Client {
+    let mut headers = reqwest::header::HeaderMap::new();
+    if let Some(token) = test_token() {
+        headers.insert(
+            reqwest::header::AUTHORIZATION,
+            format!("Bearer {token}").parse().unwrap(),
+        );
+    }
+    reqwest::Client::builder()
+        .connect_timeout(Duration::from_secs(60))
+        .read_timeout(Duration::from_secs(120))
+        .default_headers(headers)
+        .build()
+        .unwrap()
+}
+
 /// GET `url`, its body as JSON (whatever the status: the caller asserts on the body).
 pub(crate) async fn get_json(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> Value {
     client.get(url).send().await.unwrap().json().await.unwrap()
@@ -215,7 +240,7 @@ pub(crate) async fn events(
     out
 }
 
-fn parse_block(block: &str) -> Option<Sse> {
+pub(crate) fn parse_block(block: &str) -> Option<Sse> {
     let (mut id, mut event, mut data) = (None, String::from("message"), String::new());
     for line in block.lines() {
         if let Some(v) = line.strip_prefix("id:") {
@@ -242,7 +267,7 @@ pub(crate) fn assert_complete(events: &[Sse]) {
     assert_eq!(events.last().map(|e| e.event.as_str()), Some("end"));
 }
 
-/// Polls the run until it is no longer `running` (for up to 2 min: the fattest run the
+/// Polls the run until it is no longer `queued` or `running` (for up to 2 min: the fattest run the
 /// hardening tests start takes about 10 s alone, longer beside other tests on 2 cores).
 pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> Value {
     for _ in 0..2400 {
@@ -254,7 +279,7 @@ pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> Value
             .json()
             .await
             .unwrap();
-        if run["status"] != "running" {
+        if run["status"] != "running" && run["status"] != "queued" {
             return run;
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
@@ -262,10 +287,14 @@ pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> Value
     panic!("{run_url} did not end within 2 min");
 }
 
+/// Log lines a [`ServeProcess`] keeps (the newest).
+const LOG_LINES_KEPT: usize = 10_000;
+
 /// A `reasonable serve` process on a free port.
 pub(crate) struct ServeProcess {
     child: tokio::process::Child,
     pub base: String,
+    log: Arc<std::sync::Mutex<std::collections::VecDeque<String>>>,
 }
 
 impl ServeProcess {
@@ -302,16 +331,52 @@ impl ServeProcess {
         })
         .await
         .expect("the server logs its address within 30 s");
-        // Keep draining the log so that the process never blocks on a full pipe.
-        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
+        // Keep draining the log so that the process never blocks on a full pipe; its last
+        // lines are kept for the tests of what it logs.
+        let log = Arc::new(std::sync::Mutex::new(std::collections::VecDeque::new()));
+        let kept = log.clone();
+        tokio::spawn(async move {
+            while let Ok(Some(line)) = lines.next_line().await {
+                let mut kept = kept.lock().unwrap();
+                if kept.len() >= LOG_LINES_KEPT {
+                    kept.pop_front();
+                }
+                kept.push_back(line);
+            }
+        });
         ServeProcess {
             child,
             base: format!("http://{addr}"),
+            log,
         }
+    }
+
+    /// Waits (up to 60 s) for a log line after the "serving" line that contains every one
+    /// of `parts`; the line, or `None`.
+    pub(crate) async fn log_line(&self, parts: &[&str]) -> Option<String> {
+        for _ in 0..600 {
+            let found = self
+                .log
+                .lock()
+                .unwrap()
+                .iter()
+                .find(|l| parts.iter().all(|p| l.contains(p)))
+                .cloned();
+            if found.is_some() {
+                return found;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        None
     }
 
     pub(crate) fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
+    }
+
+    /// The process's id, until it has been waited for.
+    pub(crate) fn pid(&self) -> Option<u32> {
+        self.child.id()
     }
 
     pub(crate) fn signal(&self, name: &str) {

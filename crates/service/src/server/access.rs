@@ -23,12 +23,10 @@ use std::collections::HashMap;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use axum::Router;
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use axum::routing::post;
 
 use super::AppState;
 use super::error::{
@@ -379,16 +377,20 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
     next.run(req).await
 }
 
-/// `POST /dashboard/session` (with the token, as every write) sets the session cookie;
-/// `DELETE` ends the session. Without tokens there is nothing to hold: 204, no cookie.
-pub(super) fn routes() -> Router<AppState> {
-    Router::new().route(
-        "/dashboard/session",
-        post(open_session).delete(close_session),
+/// Open a dashboard session: with the server's token (`Authorization: Bearer`), the server
+/// sets the `reasonable_session` cookie (a random id, `HttpOnly`, `SameSite=Strict`, 12 h),
+/// which then stands for the token on reads of run data (`--auth-reads`), never on writes.
+/// Without a token file there is nothing to hold: 204 and no cookie.
+#[utoipa::path(
+    post,
+    path = "/dashboard/session",
+    tag = "service",
+    responses(
+        (status = 204, description = "The session is open (`Set-Cookie: reasonable_session=...; HttpOnly; SameSite=Strict`), or the server has no tokens (no cookie)",
+            headers(("Set-Cookie" = String, description = "The session cookie, when the server has tokens"))),
     )
-}
-
-async fn open_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
+)]
+pub(super) async fn open_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
     // The guard let the request through: with tokens it presented one.
     let Some(token) = app.settings().access.token_index(bearer(&headers)) else {
         return StatusCode::NO_CONTENT.into_response();
@@ -404,7 +406,18 @@ async fn open_session(State(app): State<AppState>, headers: HeaderMap) -> Respon
     set_cookie(cookie)
 }
 
-async fn close_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
+/// End the dashboard session of the `reasonable_session` cookie sent (if any); the answer
+/// clears the cookie.
+#[utoipa::path(
+    delete,
+    path = "/dashboard/session",
+    tag = "service",
+    responses(
+        (status = 204, description = "The session is ended and the cookie cleared",
+            headers(("Set-Cookie" = String, description = "`reasonable_session=; Max-Age=0`"))),
+    )
+)]
+pub(super) async fn close_session(State(app): State<AppState>, headers: HeaderMap) -> Response {
     if let Some(id) = session_id(&headers) {
         app.sessions().close(id);
     }

@@ -56,7 +56,7 @@ const EVERY_OPERATION: &[Common] = &[
     ),
 ];
 
-/// The response of an operation of `/v1` with tokens (`--token-file`).
+/// The response of a write, or of an operation of `/v1`, with tokens (`--token-file`).
 const UNAUTHORIZED: Common = (
     "401",
     "Unauthorized",
@@ -171,8 +171,9 @@ pub(super) fn complete(doc: &mut Value, auth: Auth) {
 }
 
 fn complete_operation(method: &str, path: &str, op: &mut Value, auth: Auth) {
-    let api = path.starts_with("/v1/");
     let write = matches!(method, "post" | "put" | "patch" | "delete");
+    // Every write needs the token (`/dashboard/session` too); reads only under `/v1`.
+    let api = path.starts_with("/v1/") || write;
     let body = op.get("requestBody").is_some();
     if api {
         let required = if write { auth.writes } else { auth.reads };

@@ -91,6 +91,9 @@ pub struct ServerSettings {
     /// Heavy requests waiting for a turn; beyond it, 503 `busy` with `Retry-After`.
     /// Default 8.
     pub heavy_queue: usize,
+    /// A stream of a run executing on another replica (or queued) reads the store when the
+    /// store says the run has new events, and at least this often, ms. Default 1000.
+    pub sse_poll_ms: u64,
     /// Tokens, `Host` names, the bounds of a request's head.
     pub access: AccessSettings,
 }
@@ -112,6 +115,7 @@ impl Default for ServerSettings {
             write_timeout_s: 30,
             max_heavy: 2,
             heavy_queue: 8,
+            sse_poll_ms: 1000,
             access: AccessSettings::default(),
         }
     }
@@ -150,6 +154,7 @@ impl ServerSettings {
         v.check_count("write_timeout_s", secs(self.write_timeout_s), 1, 3600);
         v.check_count("max_heavy", self.max_heavy, 1, 1024);
         v.check_count("heavy_queue", self.heavy_queue, 0, 100_000);
+        v.check_count("sse_poll_ms", secs(self.sse_poll_ms), 10, 60_000);
         let a = &self.access;
         v.check_count("max_uri_bytes", a.max_uri_bytes, 256, 1 << 20);
         v.check_count("max_header_bytes", a.max_header_bytes, 1024, 1 << 20);
@@ -413,6 +418,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(docs::healthz))
         .routes(routes!(docs::openapi_json))
         .routes(routes!(docs::docs_page))
+        .routes(routes!(access::open_session, access::close_session))
 }
 
 /// The OpenAPI document of the API (what `GET /openapi.json` serves).
@@ -544,7 +550,6 @@ pub fn router(state: AppState) -> Router {
     let trace = TraceLayer::new_for_http().on_failure(());
     router
         .merge(dashboard::routes())
-        .merge(access::routes())
         .merge(docs::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)

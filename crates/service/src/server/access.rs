@@ -377,8 +377,10 @@ pub(super) async fn guard(State(app): State<AppState>, req: Request, next: Next)
     next.run(req).await
 }
 
-/// Open a dashboard session: with the server's token (`Authorization: Bearer`), the server
-/// sets the `reasonable_session` cookie (a random id, `HttpOnly`, `SameSite=Strict`, 12 h),
+/// Open a dashboard session
+///
+/// With the server's token (`Authorization: Bearer`), the server sets the
+/// `reasonable_session` cookie (a random id, `HttpOnly`, `SameSite=Strict`, 12 h),
 /// which then stands for the token on reads of run data (`--auth-reads`), never on writes.
 /// Without a token file there is nothing to hold: 204 and no cookie.
 #[utoipa::path(
@@ -406,8 +408,10 @@ pub(super) async fn open_session(State(app): State<AppState>, headers: HeaderMap
     set_cookie(cookie)
 }
 
-/// End the dashboard session of the `reasonable_session` cookie sent (if any); the answer
-/// clears the cookie.
+/// End the dashboard session
+///
+/// Ends the session of the `reasonable_session` cookie sent (if any); the answer clears the
+/// cookie.
 #[utoipa::path(
     delete,
     path = "/dashboard/session",

@@ -823,6 +823,45 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     assert_eq!(health["runs_executing"], 0, "{health}");
+    // Room returns (the filler goes): new runs are taken again without a restart (the
+    // store looks for room at most once a second). Bounded only against a hang; the time
+    // it took is printed. Then the disk is filled again for what follows.
+    if mount.is_some() {
+        let new_run = || {
+            http.post(server.url("/v1/runs"))
+                .json(
+                    &json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": "max" }),
+                )
+                .send()
+        };
+        let r = new_run().await.unwrap();
+        assert_eq!(r.status(), 507, "the disk is still full");
+        std::fs::remove_file(dir.path().join("filler")).unwrap();
+        let freed = Instant::now();
+        let mut statuses = Vec::new();
+        let mut accepted = None;
+        for _ in 0..600 {
+            let r = new_run().await.unwrap();
+            statuses.push(r.status().as_u16());
+            if r.status() == 201 {
+                let created: Value = r.json().await.unwrap();
+                accepted = Some((freed.elapsed(), created["id"].as_u64().unwrap()));
+                break;
+            }
+            assert_eq!(r.status(), 507, "{statuses:?}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        let (after, id) =
+            accepted.unwrap_or_else(|| panic!("no run taken after room returned: {statuses:?}"));
+        eprintln!(
+            "full disk: a new run taken {:.2} s after room returned ({} refusals first)",
+            after.as_secs_f64(),
+            statuses.len() - 1
+        );
+        let ended = crate::support::wait_ended(&http, &server.url(&format!("/v1/runs/{id}"))).await;
+        assert_eq!(ended["status"], "finished", "{ended}");
+        fill(dir.path(), 400 << 10);
+    }
     // Deleting a run needs little room: it works on the full disk (its log goes after).
     let list = get_json(&http, server.url("/v1/runs?limit=100")).await;
     let first = list["runs"].as_array().unwrap().last().unwrap()["id"]
@@ -854,47 +893,6 @@ async fn a_full_disk_loses_nothing_and_lies_about_nothing_and_the_restart_starts
             .iter()
             .all(|r| r["status"] != "running"),
         "{list}"
-    );
-    // Room returns (the filler goes; or, on the database's own limit, the runs go): new
-    // runs are taken again, without a restart (the store looks for room at most once a
-    // second). Bounded only against a hang; the time it took is printed.
-    if mount.is_some() {
-        std::fs::remove_file(dir.path().join("filler")).unwrap();
-    } else {
-        for run in list["runs"].as_array().unwrap() {
-            let id = run["id"].as_u64().unwrap();
-            let r = http
-                .delete(again.url(&format!("/v1/runs/{id}")))
-                .send()
-                .await
-                .unwrap();
-            assert_eq!(r.status(), 204, "DELETE run {id}");
-        }
-    }
-    let freed = Instant::now();
-    let mut statuses = Vec::new();
-    let mut accepted = None;
-    for _ in 0..600 {
-        let r = http
-            .post(again.url("/v1/runs"))
-            .json(&json!({ "scenario": read("scenarios/cyclist_overtake.toml"), "pace": "max" }))
-            .send()
-            .await
-            .unwrap();
-        statuses.push(r.status().as_u16());
-        if r.status() == 201 {
-            accepted = Some(freed.elapsed());
-            break;
-        }
-        assert_eq!(r.status(), 507, "{statuses:?}");
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-    let accepted =
-        accepted.unwrap_or_else(|| panic!("no run taken after room returned: {statuses:?}"));
-    eprintln!(
-        "full disk: a new run taken {:.2} s after room returned ({} refusals first)",
-        accepted.as_secs_f64(),
-        statuses.len() - 1
     );
     again.signal("TERM");
     let status = again.wait().await;

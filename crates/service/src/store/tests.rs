@@ -501,7 +501,10 @@ fn steps_pages_are_bounded_in_rows_and_bytes_alike_on_each_store() {
         // Up to the row that reaches the bound (its stored bytes).
         let size = |i: usize| codec::encode(&outs[i].record, "step record").unwrap().len();
         assert_eq!(seqs(&page(0, u64::MAX, 100, size(0) + size(1))), [1, 2]);
-        assert_eq!(seqs(&page(0, u64::MAX, 100, size(0) + size(1) + 1)), [1, 2, 3]);
+        assert_eq!(
+            seqs(&page(0, u64::MAX, 100, size(0) + size(1) + 1)),
+            [1, 2, 3]
+        );
         let one_row = size(0);
         // Not past `max_seq`, and pages chained by their last seq give the run once, in order.
         assert_eq!(seqs(&page(25, 27, 100, usize::MAX)), [26, 27]);

@@ -5,14 +5,23 @@
 # sent, and every request tried without it too). The hooks (scripts/schemathesis_hooks.py)
 # give valid requests what a JSON Schema cannot say. Bounded: a fixed seed and a number of
 # examples per operation, printed; every pass runs, and any failure fails.
-#   SCHEMATHESIS_SEED (default 20261215), SCHEMATHESIS_EXAMPLES (default 150).
+#   SCHEMATHESIS_SEED (default 20261215), SCHEMATHESIS_EXAMPLES (default 100, what CI runs:
+#   about 4 700 cases), SCHEMATHESIS_MIN_CASES (fail with fewer cases in all; default 0).
+#   SCHEMATHESIS_FULL=1: the issue-26 run, 230 examples per operation and at least 10 000
+#   cases in all (opt-in: several minutes more than CI's; BENCHMARKS.md has its figures).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 st=.venv-tools/bin/schemathesis
 [ -x "$st" ] || { echo "schemathesis: not installed (run bash scripts/setup.sh)"; exit 1; }
 seed=${SCHEMATHESIS_SEED:-20261215}
-examples=${SCHEMATHESIS_EXAMPLES:-150}
+if [ "${SCHEMATHESIS_FULL:-0}" = 1 ]; then
+  examples=${SCHEMATHESIS_EXAMPLES:-230}
+  min_cases=${SCHEMATHESIS_MIN_CASES:-10000}
+else
+  examples=${SCHEMATHESIS_EXAMPLES:-100}
+  min_cases=${SCHEMATHESIS_MIN_CASES:-0}
+fi
 bin=target/debug/reasonable
 [ -x "$bin" ] || cargo build --locked -q
 
@@ -73,6 +82,10 @@ pass token --token-file "$dir/tokens.txt" --auth-reads -- -H "Authorization: Bea
 # Every pass runs; any failed pass fails the script.
 if [ -n "$failed" ]; then
   echo "schemathesis: FAILED in pass(es):$failed (seed $seed)"
+  exit 1
+fi
+if [ "$cases" -lt "$min_cases" ]; then
+  echo "schemathesis: 0 failures but only $cases cases in all, fewer than $min_cases (seed $seed)"
   exit 1
 fi
 echo "schemathesis: 0 failures, $cases cases in all, seed $seed"

@@ -7,7 +7,7 @@
 # examples per operation, printed; every pass runs, and any failure fails.
 #   SCHEMATHESIS_SEED (default 20261215), SCHEMATHESIS_EXAMPLES (default 100, what CI runs:
 #   about 4 700 cases), SCHEMATHESIS_MIN_CASES (fail with fewer cases in all; default 0).
-#   SCHEMATHESIS_FULL=1: the issue-26 run, 230 examples per operation and at least 10 000
+#   SCHEMATHESIS_FULL=1: the issue-26 run, 300 examples per operation and at least 10 000
 #   cases in all (opt-in: several minutes more than CI's; BENCHMARKS.md has its figures).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +16,7 @@ st=.venv-tools/bin/schemathesis
 [ -x "$st" ] || { echo "schemathesis: not installed (run bash scripts/setup.sh)"; exit 1; }
 seed=${SCHEMATHESIS_SEED:-20261215}
 if [ "${SCHEMATHESIS_FULL:-0}" = 1 ]; then
-  examples=${SCHEMATHESIS_EXAMPLES:-230}
+  examples=${SCHEMATHESIS_EXAMPLES:-300}
   min_cases=${SCHEMATHESIS_MIN_CASES:-10000}
 else
   examples=${SCHEMATHESIS_EXAMPLES:-100}

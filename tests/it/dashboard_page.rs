@@ -176,7 +176,8 @@ async fn the_scene_of_a_run_comes_from_its_scenario_and_errors_are_problems() {
     assert_eq!(post.headers()["allow"], "GET, HEAD");
     assert_eq!(post.headers()["content-type"], "application/problem+json");
 
-    // The page is not part of the API's contract.
+    // The page is not part of the API's contract; its session is (a client with a token
+    // opens it: `POST /dashboard/session`), and nothing else of the dashboard.
     let spec: Value = http
         .get(server.url("/openapi.json"))
         .send()
@@ -189,7 +190,7 @@ async fn the_scene_of_a_run_comes_from_its_scenario_and_errors_are_problems() {
     assert!(
         paths
             .keys()
-            .all(|p| p != "/" && !p.starts_with("/dashboard")),
+            .all(|p| p != "/" && (p == "/dashboard/session" || !p.starts_with("/dashboard"))),
         "{:?}",
         paths.keys()
     );

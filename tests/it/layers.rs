@@ -109,6 +109,9 @@ const ALLOWED: &[(&str, &[&str], &[&str])] = &[
             "tokio-postgres",
             "deadpool-postgres",
             "ciborium",
+            // The session cookie's random id; the accept loop's socket options (issue 26).
+            "getrandom",
+            "socket2",
         ],
     ),
 ];

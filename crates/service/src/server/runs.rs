@@ -98,7 +98,10 @@ fn form_pace(text: &str) -> Result<Pace, SettingError> {
     };
     match text.parse::<f64>() {
         Ok(f) if in_range => Ok(Pace::RealTime(f)),
-        _ => Err(refuse()),
+        // A number, but not a factor the server runs at (as a JSON number's error says).
+        Ok(_) => Err(SettingError::new("pace", format!("{text} is out of range"))
+            .with_allowed("0.01 ..= 1000")),
+        Err(_) => Err(refuse()),
     }
 }
 

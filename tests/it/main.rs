@@ -42,6 +42,7 @@ mod plan_astar;
 mod replicas;
 mod scenarios;
 mod serve_hardening;
+mod serve_limits;
 mod serve_load;
 mod serve_process;
 mod slurm;

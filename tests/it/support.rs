@@ -155,6 +155,25 @@ pub(crate) fn client() -> reqwest::Client {
         .unwrap()
 }
 
+/// A client for streams that last as long as their run does (many runs on a loaded
+/// machine): no bound on the whole response, only on a silence between its reads (an
+/// event stream sends a keep-alive every few seconds).
+pub(crate) fn stream_client() -> reqwest::Client {
+    let mut headers = reqwest::header::HeaderMap::new();
+    if let Some(token) = test_token() {
+        headers.insert(
+            reqwest::header::AUTHORIZATION,
+            format!("Bearer {token}").parse().unwrap(),
+        );
+    }
+    reqwest::Client::builder()
+        .connect_timeout(Duration::from_secs(60))
+        .read_timeout(Duration::from_secs(120))
+        .default_headers(headers)
+        .build()
+        .unwrap()
+}
+
 /// GET `url`, its body as JSON (whatever the status: the caller asserts on the body).
 pub(crate) async fn get_json(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> Value {
     client.get(url).send().await.unwrap().json().await.unwrap()
@@ -268,10 +287,14 @@ pub(crate) async fn wait_ended(client: &reqwest::Client, run_url: &str) -> Value
     panic!("{run_url} did not end within 2 min");
 }
 
+/// Log lines a [`ServeProcess`] keeps (the newest).
+const LOG_LINES_KEPT: usize = 10_000;
+
 /// A `reasonable serve` process on a free port.
 pub(crate) struct ServeProcess {
     child: tokio::process::Child,
     pub base: String,
+    log: Arc<std::sync::Mutex<std::collections::VecDeque<String>>>,
 }
 
 impl ServeProcess {
@@ -308,12 +331,43 @@ impl ServeProcess {
         })
         .await
         .expect("the server logs its address within 30 s");
-        // Keep draining the log so that the process never blocks on a full pipe.
-        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
+        // Keep draining the log so that the process never blocks on a full pipe; its last
+        // lines are kept for the tests of what it logs.
+        let log = Arc::new(std::sync::Mutex::new(std::collections::VecDeque::new()));
+        let kept = log.clone();
+        tokio::spawn(async move {
+            while let Ok(Some(line)) = lines.next_line().await {
+                let mut kept = kept.lock().unwrap();
+                if kept.len() >= LOG_LINES_KEPT {
+                    kept.pop_front();
+                }
+                kept.push_back(line);
+            }
+        });
         ServeProcess {
             child,
             base: format!("http://{addr}"),
+            log,
         }
+    }
+
+    /// Waits (up to 60 s) for a log line after the "serving" line that contains every one
+    /// of `parts`; the line, or `None`.
+    pub(crate) async fn log_line(&self, parts: &[&str]) -> Option<String> {
+        for _ in 0..600 {
+            let found = self
+                .log
+                .lock()
+                .unwrap()
+                .iter()
+                .find(|l| parts.iter().all(|p| l.contains(p)))
+                .cloned();
+            if found.is_some() {
+                return found;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        None
     }
 
     pub(crate) fn url(&self, path: &str) -> String {

@@ -14,12 +14,14 @@
 
 mod access;
 mod analysis;
+mod contract;
 mod dashboard;
 mod docs;
 mod error;
 mod events;
 mod extract;
 mod figures;
+mod heavy;
 mod net;
 mod runs;
 mod wire;
@@ -72,14 +74,23 @@ pub struct ServerSettings {
     /// A connection with no request for this long is closed, s. Default 60.
     pub idle_timeout_s: u64,
     /// Connections held at once; beyond it the one idle the longest is closed, or, when
-    /// none is idle, the newcomer gets 503. Default 512.
+    /// none is idle, the oldest of the client holding the most beyond its share, or else
+    /// the newcomer gets 503. Default 1024.
     pub max_connections: usize,
-    /// What an SSE client may have buffered, bytes (store pages and events on their way);
-    /// a client that takes nothing for `sse_stall_s` while its buffer is full is dropped
-    /// (it resumes with `Last-Event-ID`). Default 1 MiB.
+    /// A client's share of `max_connections`: at the bound, a client holding fewer may take
+    /// the place of one holding more. A client is its address, or its token. Default 128.
+    pub max_connections_per_client: usize,
+    /// What an SSE client may have buffered, bytes (store pages and events on their way).
+    /// Default 256 KiB.
     pub sse_buffer_bytes: usize,
-    /// See `sse_buffer_bytes`, s. Default 30.
-    pub sse_stall_s: u64,
+    /// A response (an event stream too) whose client takes nothing for this long is dropped
+    /// with its connection, s; an event stream resumes with `Last-Event-ID`. Default 30.
+    pub write_timeout_s: u64,
+    /// Heavy requests (figures, evaluations) worked on at once. Default 2.
+    pub max_heavy: usize,
+    /// Heavy requests waiting for a turn; beyond it, 503 `busy` with `Retry-After`.
+    /// Default 8.
+    pub heavy_queue: usize,
     /// A stream of a run executing on another replica (or queued) reads the store when the
     /// store says the run has new events, and at least this often, ms. Default 1000.
     pub sse_poll_ms: u64,
@@ -98,9 +109,12 @@ impl Default for ServerSettings {
             body_timeout_s: 30,
             header_timeout_s: 10,
             idle_timeout_s: 60,
-            max_connections: 512,
-            sse_buffer_bytes: 1 << 20,
-            sse_stall_s: 30,
+            max_connections: 1024,
+            max_connections_per_client: 128,
+            sse_buffer_bytes: 256 << 10,
+            write_timeout_s: 30,
+            max_heavy: 2,
+            heavy_queue: 8,
             sse_poll_ms: 1000,
             access: AccessSettings::default(),
         }
@@ -130,8 +144,16 @@ impl ServerSettings {
         v.check_count("header_timeout_s", secs(self.header_timeout_s), 1, 3600);
         v.check_count("idle_timeout_s", secs(self.idle_timeout_s), 1, 86_400);
         v.check_count("max_connections", self.max_connections, 4, 1_000_000);
+        v.check_count(
+            "max_connections_per_client",
+            self.max_connections_per_client,
+            1,
+            1_000_000,
+        );
         v.check_count("sse_buffer_bytes", self.sse_buffer_bytes, 64 << 10, 1 << 30);
-        v.check_count("sse_stall_s", secs(self.sse_stall_s), 1, 3600);
+        v.check_count("write_timeout_s", secs(self.write_timeout_s), 1, 3600);
+        v.check_count("max_heavy", self.max_heavy, 1, 1024);
+        v.check_count("heavy_queue", self.heavy_queue, 0, 100_000);
         v.check_count("sse_poll_ms", secs(self.sse_poll_ms), 10, 60_000);
         let a = &self.access;
         v.check_count("max_uri_bytes", a.max_uri_bytes, 256, 1 << 20);
@@ -151,8 +173,12 @@ impl ServerSettings {
         ConnectionSettings {
             header_timeout_s: self.header_timeout_s,
             idle_timeout_s: self.idle_timeout_s,
+            write_timeout_s: self.write_timeout_s,
             max_connections: self.max_connections,
+            // A share beyond the bound is the bound.
+            max_connections_per_client: self.max_connections_per_client.min(self.max_connections),
             head_buffer_bytes: (self.access.max_header_bytes + self.access.max_uri_bytes) * 2,
+            head_max_headers: (self.access.max_headers * 2).max(1000),
         }
     }
 }
@@ -164,7 +190,19 @@ struct Inner {
     shutdown: watch::Sender<bool>,
     /// Compiled stakeholders of recently explained runs.
     programs: Mutex<HashMap<RunId, Arc<Program>>>,
+    /// The dashboard's sessions (its cookie for event streams).
+    sessions: access::Sessions,
+    /// Turns of heavy work (figures, evaluations).
+    heavy: heavy::Heavy,
+    /// Figures of ended runs, once drawn.
+    figures: figures::FigureCache,
+    /// Turns of the pages of streamed responses ([`AppState::bulk_db`]).
+    bulk: tokio::sync::Semaphore,
 }
+
+/// Pages of streamed responses read from the store at once (the store has three readers:
+/// one is always left for other requests).
+const BULK_READS: usize = 2;
 
 /// Programs kept for `explain`; the cache is emptied when full (compiling takes a few ms).
 const PROGRAM_CACHE: usize = 64;
@@ -182,9 +220,13 @@ impl AppState {
         Ok(AppState {
             inner: Arc::new(Inner {
                 runtime,
+                heavy: heavy::Heavy::new(settings.max_heavy, settings.heavy_queue),
                 settings,
                 shutdown,
                 programs: Mutex::new(HashMap::new()),
+                sessions: access::Sessions::default(),
+                figures: figures::FigureCache::default(),
+                bulk: tokio::sync::Semaphore::new(BULK_READS),
             }),
         })
     }
@@ -195,6 +237,18 @@ impl AppState {
 
     pub fn settings(&self) -> &ServerSettings {
         &self.inner.settings
+    }
+
+    fn sessions(&self) -> &access::Sessions {
+        &self.inner.sessions
+    }
+
+    fn heavy(&self) -> &heavy::Heavy {
+        &self.inner.heavy
+    }
+
+    fn figures(&self) -> &figures::FigureCache {
+        &self.inner.figures
     }
 
     /// The request limits (the runtime's: one set for the server and the runs).
@@ -216,6 +270,23 @@ impl AppState {
             .await
             .map_err(|e| ApiError::internal(format!("store task failed: {e}")))?
             .map_err(ApiError::from)
+    }
+
+    /// [`AppState::db`] for the pages of a streamed response (`/steps`, an event stream's
+    /// stored events): [`BULK_READS`] at once, the others waiting their turn without a
+    /// thread, so that hundreds of streams never take every reader of the store and every
+    /// thread of the blocking pool from the requests of other clients.
+    async fn bulk_db<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Store) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let _turn = self
+            .inner
+            .bulk
+            .acquire()
+            .await
+            .map_err(|e| ApiError::internal(format!("bulk reads closed: {e}")))?;
+        self.db(f).await
     }
 
     /// Runs CPU-bound work (compiling, scoring) on the blocking pool.
@@ -347,6 +418,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(docs::healthz))
         .routes(routes!(docs::openapi_json))
         .routes(routes!(docs::docs_page))
+        .routes(routes!(access::open_session, access::close_session))
 }
 
 /// The OpenAPI document of the API (what `GET /openapi.json` serves).
@@ -375,9 +447,22 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     spec
 }
 
-/// The OpenAPI document as committed in `api/openapi.json`: pretty JSON and a newline.
+/// The OpenAPI document as committed in `api/openapi.json` (a server without tokens):
+/// pretty JSON and a newline.
 pub fn openapi_json() -> String {
+    openapi_json_for(&AccessSettings::default())
+}
+
+/// The OpenAPI document of a server with `access`: where it needs a token, the operations
+/// require the bearer scheme.
+fn openapi_json_for(access: &AccessSettings) -> String {
     let mut doc = serde_json::to_value(openapi()).unwrap_or_default();
+    let tokens = !access.tokens.is_empty();
+    let auth = contract::Auth {
+        writes: tokens,
+        reads: tokens && access.auth_reads,
+    };
+    contract::complete(&mut doc, auth);
     let requests = request_schemas(&doc);
     if let Some(schemas) = doc
         .pointer_mut("/components/schemas")
@@ -538,10 +623,13 @@ pub async fn serve(
     let connections = state.settings().connections();
     let maintenance = tokio::spawn(maintain(state.clone()));
     let stopping = state.clone();
+    let identifying = state.clone();
+    let identify: net::Identify = Arc::new(move |headers| identifying.client_token(headers));
     net::serve_until(
         listener,
         app,
         connections,
+        identify,
         shutdown,
         async move { stopping.shut_down(grace).await },
         grace + std::time::Duration::from_secs(5),

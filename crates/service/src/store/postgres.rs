@@ -25,7 +25,7 @@ use super::codec::{
 };
 use super::{
     CHANGES, Change, Event, EventData, NewRun, Progress, RunEnd, RunId, RunQuery, RunRow,
-    RunSources, RunStatus, StoreError, StoreSettings, StoreUsage,
+    RunSources, RunStatus, StepsPage, StoreError, StoreSettings, StoreUsage,
 };
 use reasonable_base::text::Source;
 use reasonable_episode::records::{ReplanRecord, StepRecord};
@@ -604,6 +604,13 @@ impl Db {
         })
     }
 
+    /// Nothing to do: on PostgreSQL a run is deleted at once ([`Db::delete_run`]); its
+    /// delete holds only that run's rows (other writers go on), and the space goes back
+    /// by autovacuum. Always `false` (nothing remains).
+    pub(super) fn purge_deleted(&self) -> Result<bool, StoreError> {
+        Ok(false)
+    }
+
     pub(super) fn prune(
         &self,
         keep_runs: Option<u64>,
@@ -811,26 +818,32 @@ impl Db {
         id: RunId,
         from_s: f64,
         to_s: f64,
-        after_seq: u64,
-        max_seq: u64,
-        limit: u32,
+        page: StepsPage,
     ) -> Result<Vec<(u64, StepRecord)>, StoreError> {
-        let rows = self.rows(
+        let mut rows = self.rows(
             "SELECT seq, v, data FROM events WHERE run_id = $1 AND seq > $2 AND seq <= $3 \
              AND kind = 'step' AND t_s >= $4 AND t_s <= $5 ORDER BY seq LIMIT $6",
             (
                 to_sql_id(id),
-                to_sql_id(after_seq),
-                to_sql_id(max_seq),
+                to_sql_id(page.after_seq),
+                to_sql_id(page.max_seq),
                 from_s,
                 to_s,
-                i64::from(limit),
+                i64::from(page.limit),
             ),
             |r| {
                 let (seq, v, data): (i64, i64, Vec<u8>) = (r.get(0), r.get(1), r.get(2));
                 Ok((seq, v, data))
             },
         )?;
+        // The same page as SQLite's: rows up to the one that reaches `max_bytes` (at least one).
+        let mut bytes = 0usize;
+        if let Some(last) = rows.iter().position(|(_, _, d)| {
+            bytes = bytes.saturating_add(d.len());
+            bytes >= page.max_bytes
+        }) {
+            rows.truncate(last + 1);
+        }
         rows.iter()
             .map(|(seq, v, d)| Ok((*seq as u64, decode(*v, d, "step record")?)))
             .collect()

@@ -461,3 +461,157 @@ fn a_cancel_closes_a_queued_run_and_marks_a_running_one_for_its_replica() {
         assert!(store.heartbeat("elsewhere", 0, 10).unwrap().is_empty());
     });
 }
+
+#[test]
+fn steps_pages_are_bounded_in_rows_and_bytes_alike_on_each_store() {
+    on_each_store("steps_pages_are_bounded_in_rows_and_bytes", |store| {
+        let id = store.create_run(&new_run("a")).unwrap();
+        let outs = outcomes(30);
+        let events = step_events(&outs, 1);
+        store
+            .append(
+                id,
+                &events.iter().collect::<Vec<_>>(),
+                progress(&events, 30),
+            )
+            .unwrap();
+        let all = (f64::NEG_INFINITY, f64::INFINITY);
+        let page = |after_seq, max_seq, limit, max_bytes| {
+            store
+                .steps_page(
+                    id,
+                    all,
+                    StepsPage {
+                        after_seq,
+                        max_seq,
+                        limit,
+                        max_bytes,
+                    },
+                )
+                .unwrap()
+        };
+        let seqs = |rows: &[(u64, StepRecord)]| rows.iter().map(|(s, _)| *s).collect::<Vec<_>>();
+        // By rows: after 5, ten of them.
+        assert_eq!(
+            seqs(&page(5, u64::MAX, 10, usize::MAX)),
+            (6..=15).collect::<Vec<_>>()
+        );
+        // By bytes: one row at least, however small the bound.
+        assert_eq!(seqs(&page(0, u64::MAX, 100, 1)), [1]);
+        // Up to the row that reaches the bound (its stored bytes).
+        let size = |i: usize| codec::encode(&outs[i].record, "step record").unwrap().len();
+        assert_eq!(seqs(&page(0, u64::MAX, 100, size(0) + size(1))), [1, 2]);
+        assert_eq!(
+            seqs(&page(0, u64::MAX, 100, size(0) + size(1) + 1)),
+            [1, 2, 3]
+        );
+        let one_row = size(0);
+        // Not past `max_seq`, and pages chained by their last seq give the run once, in order.
+        assert_eq!(seqs(&page(25, 27, 100, usize::MAX)), [26, 27]);
+        let mut after = 0;
+        let mut read = Vec::new();
+        loop {
+            let rows = page(after, 30, 7, one_row * 3);
+            let Some(&(last, _)) = rows.last() else { break };
+            assert!(rows.len() <= 7);
+            read.extend(rows.into_iter().map(|(_, r)| r));
+            after = last;
+        }
+        assert_eq!(read, store.steps(id, all.0, all.1).unwrap());
+        assert_eq!(read.len(), 30);
+        // A time range: the steps within it, paged the same way.
+        let (from_s, to_s) = (outs[10].record.t_s, outs[19].record.t_s);
+        let within = store
+            .steps_page(
+                id,
+                (from_s, to_s),
+                StepsPage {
+                    after_seq: 0,
+                    max_seq: u64::MAX,
+                    limit: 4,
+                    max_bytes: usize::MAX,
+                },
+            )
+            .unwrap();
+        assert_eq!(seqs(&within), [11, 12, 13, 14]);
+        assert_eq!(store.count_steps(id, (from_s, to_s), u64::MAX).unwrap(), 10);
+    });
+}
+
+#[test]
+fn a_deleted_runs_log_goes_in_small_batches_and_readers_never_see_it() {
+    on_each_store("a_deleted_runs_log_goes_in_small_batches", |store| {
+        let outs = outcomes(20);
+        let id = store.create_run(&new_run("big")).unwrap();
+        let kept = store.create_run(&new_run("kept")).unwrap();
+        // 1300 step events: more than two batches of the purge.
+        let events: Vec<Event> = (0..1300u64)
+            .map(|i| Event {
+                seq: i + 1,
+                data: EventData::Step(outs[(i % 20) as usize].record.clone()),
+            })
+            .collect();
+        for chunk in events.chunks(100) {
+            store
+                .append(id, &chunk.iter().collect::<Vec<_>>(), progress(chunk, 0))
+                .unwrap();
+        }
+        let end = Event {
+            seq: 1301,
+            data: EventData::End(RunEnd {
+                status: RunStatus::Cancelled,
+                summary: None,
+                detail: None,
+            }),
+        };
+        store
+            .append(id, &[&end], progress(std::slice::from_ref(&end), 1300))
+            .unwrap();
+        assert_eq!(
+            store.delete_run(kept),
+            Ok(Some(false)),
+            "a running run stays"
+        );
+        assert_eq!(store.delete_run(id), Ok(Some(true)));
+        // Gone for every reader at once, and not deleted twice.
+        assert!(store.run(id).unwrap().is_none());
+        assert!(
+            store
+                .runs(RunQuery {
+                    before: None,
+                    limit: 100,
+                    status: None
+                })
+                .unwrap()
+                .iter()
+                .all(|r| r.id != id)
+        );
+        assert!(store.sources(id).unwrap().is_none());
+        assert_eq!(store.delete_run(id), Ok(None));
+        assert_eq!(store.prune(Some(0), None).unwrap(), Vec::<RunId>::new());
+        let remaining = |store: &Store| {
+            store
+                .events_after(id, 0, u32::MAX, usize::MAX)
+                .unwrap()
+                .len()
+        };
+        let mut batches = 0;
+        let mut seen = vec![remaining(store)];
+        while store.purge_deleted().unwrap() {
+            batches += 1;
+            seen.push(remaining(store));
+            assert!(batches < 100, "the purge does not end");
+        }
+        if store.is_shared() {
+            // PostgreSQL deletes the log with the run (its writers go on meanwhile).
+            assert_eq!((batches, seen), (0, vec![0]));
+        } else {
+            // 512 events a transaction: 1301, 789, 277, then the last with the row.
+            assert_eq!(seen, [1301, 789, 277, 0]);
+            assert_eq!(batches, 3);
+        }
+        // The other run is untouched; nothing left to purge.
+        assert!(store.run(kept).unwrap().is_some());
+        assert!(!store.purge_deleted().unwrap());
+    });
+}

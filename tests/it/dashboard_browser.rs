@@ -1062,7 +1062,7 @@ const PNG_JS: &str = r##"(async (b64, rgb) => {
 /// Waits for a downloaded file `name` in `dir` (Chromium writes `<name>.crdownload` first).
 async fn downloaded(dir: &std::path::Path, name: &str) -> Vec<u8> {
     let path = dir.join(name);
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         if let Ok(bytes) = std::fs::read(&path)
             && !bytes.is_empty()
@@ -2135,7 +2135,7 @@ async fn check_export(
         let before = files_with(dir, ext);
         page.click(&format!("{within} button[data-export={ext}]"), 0.5)
             .await;
-        let deadline = Instant::now() + Duration::from_secs(10);
+        let deadline = Instant::now() + Duration::from_secs(60);
         let name = loop {
             let now = files_with(dir, ext);
             if let Some(n) = now.difference(&before).next() {

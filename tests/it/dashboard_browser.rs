@@ -460,6 +460,15 @@ impl Browser {
     async fn launch() -> Browser {
         use tokio::io::{AsyncBufReadExt, BufReader};
         let profile = tempfile::tempdir().unwrap();
+        // The page may download many files, one per press of an export button: allowed, as
+        // a user answers Chromium's "download multiple files?" once (a headless browser
+        // cannot ask, and refuses from the eleventh on).
+        std::fs::create_dir_all(profile.path().join("Default")).unwrap();
+        std::fs::write(
+            profile.path().join("Default/Preferences"),
+            r#"{"profile":{"default_content_setting_values":{"automatic_downloads":1}}}"#,
+        )
+        .unwrap();
         let mut chromium = tokio::process::Command::new(chromium_path())
             .args([
                 "--headless",
@@ -626,6 +635,17 @@ impl Browser {
             ))
             .await;
         let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+        // A click lands on what is drawn there: say so when that is not the element.
+        let hit = self
+            .eval(&format!(
+                "(() => {{ const e = document.querySelector({s}); const h = document.elementFromPoint({x}, {y});
+                   return e.contains(h) ? '' : (h ? h.outerHTML.slice(0, 200) : 'nothing'); }})()",
+                s = json!(selector)
+            ))
+            .await;
+        if hit.as_str().is_some_and(|h| !h.is_empty()) {
+            eprintln!("click on {selector} at ({x:.0}, {y:.0}) lands on {hit}");
+        }
         for kind in ["mousePressed", "mouseReleased"] {
             self.call(
                 "Input.dispatchMouseEvent",
@@ -2131,6 +2151,9 @@ async fn check_export(
     legend: &[&str],
 ) {
     let mut found = Vec::new();
+    // An export's failure is an exception in its handler, not a console message: kept.
+    page.eval("window.__exportErrors = window.__exportErrors || (addEventListener('error', (e) => __exportErrors.push(String(e.message))), [])")
+        .await;
     for ext in ["svg", "png"] {
         let before = files_with(dir, ext);
         page.click(&format!("{within} button[data-export={ext}]"), 0.5)
@@ -2142,8 +2165,20 @@ async fn check_export(
                 break n.clone();
             }
             if Instant::now() > deadline {
-                page.eval("1").await;
-                panic!("no {ext} from {within}: {:?}", page.console);
+                let probe = page
+                    .eval(&format!(
+                        "(() => {{ const b = document.querySelector({s}); return [b ? b.outerHTML.slice(0, 300) : 'no button', window.__exportErrors]; }})()",
+                        s = json!(format!("{within} button[data-export={ext}]"))
+                    ))
+                    .await;
+                panic!(
+                    "no {ext} from {within}: {:?}; button {probe}; files {:?}",
+                    page.console,
+                    std::fs::read_dir(dir)
+                        .unwrap()
+                        .map(|e| e.unwrap().file_name())
+                        .collect::<Vec<_>>()
+                );
             }
             tokio::time::sleep(Duration::from_millis(50)).await;
         };

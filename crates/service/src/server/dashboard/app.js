@@ -681,7 +681,7 @@ function renderPanels(all, names, common) {
       panels.delete(name);
     }
   }
-  for (const name of names) {
+  for (const [index, name] of names.entries()) {
     let p = panels.get(name);
     if (!p) {
       const wrap = h("div", { class: "panel", "data-stakeholder": name });
@@ -694,7 +694,10 @@ function renderPanels(all, names, common) {
       p = { wrap, chart };
       panels.set(name, p);
     }
-    $("score-panels").append(p.wrap); // Keeps the order of `names`.
+    // Keeps the order of `names`, moving a panel only when it is out of place: a move
+    // between a button's press and release would lose the click.
+    const box = $("score-panels");
+    if (box.children[index] !== p.wrap) box.insertBefore(p.wrap, box.children[index] || null);
     const series = [];
     for (const run of all) {
       const i = run.stakeholders.indexOf(name);
